@@ -1,0 +1,314 @@
+//! The tokio shell of a MAVLink link: one task owns the socket, serial port or TCP stream; frames
+//! come out of a channel and encoded frames go in. UDP peers are re-learned from each datagram,
+//! TCP and serial links reopen after an error, so a lost link recovers without a restart.
+
+use crate::conn::ConnectionSpec;
+use crate::frame::{Framer, FramerStats, Received};
+use crate::LinkError;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
+use tokio::net::{TcpListener, TcpStream, UdpSocket};
+use tokio::sync::mpsc;
+use tokio::task::JoinHandle;
+
+const CHANNEL: usize = 1024;
+const REOPEN_DELAY: Duration = Duration::from_millis(500);
+
+/// Counters of one link, readable while it runs.
+#[derive(Debug, Default)]
+pub struct LinkStats {
+    pub frames_in: AtomicU64,
+    pub frames_out: AtomicU64,
+    pub garbage_bytes: AtomicU64,
+    /// Frames dropped by the decoder: bad CRC, unknown id, undecodable, truncated.
+    pub bad_frames: AtomicU64,
+    /// Outgoing frames that could not be sent (no peer yet, link down, queue full).
+    pub send_failures: AtomicU64,
+    pub reconnects: AtomicU64,
+}
+
+impl LinkStats {
+    fn absorb(&self, before: &mut FramerStats, now: FramerStats) {
+        self.garbage_bytes.fetch_add(now.garbage_bytes - before.garbage_bytes, Ordering::Relaxed);
+        self.bad_frames.fetch_add(now.dropped() - before.dropped(), Ordering::Relaxed);
+        *before = now;
+    }
+
+    pub fn get(c: &AtomicU64) -> u64 {
+        c.load(Ordering::Relaxed)
+    }
+}
+
+/// Sends encoded frames on a link; cheap to clone.
+#[derive(Debug, Clone)]
+pub struct LinkSender {
+    tx: mpsc::Sender<Vec<u8>>,
+    stats: Arc<LinkStats>,
+}
+
+impl LinkSender {
+    /// Queues one encoded frame; never blocks (a full queue drops and counts the frame).
+    pub fn send(&self, frame: Vec<u8>) {
+        if self.tx.try_send(frame).is_err() {
+            self.stats.send_failures.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
+/// An open MAVLink link.
+#[derive(Debug)]
+pub struct Link {
+    rx: mpsc::Receiver<Received>,
+    sender: LinkSender,
+    stats: Arc<LinkStats>,
+    local_addr: Option<SocketAddr>,
+    task: JoinHandle<()>,
+}
+
+impl Drop for Link {
+    fn drop(&mut self) {
+        self.task.abort();
+    }
+}
+
+impl Link {
+    /// Opens the link a connection string describes.
+    pub async fn open(spec: &ConnectionSpec) -> Result<Link, LinkError> {
+        let open_err = |source| LinkError::Open { spec: spec.to_string(), source };
+        match spec {
+            ConnectionSpec::UdpIn(addr) => {
+                let sock = UdpSocket::bind(addr).await.map_err(open_err)?;
+                Ok(Self::from_udp(sock, None))
+            }
+            ConnectionSpec::UdpOut(addr) => {
+                let remote = tokio::net::lookup_host(addr)
+                    .await
+                    .map_err(open_err)?
+                    .next()
+                    .ok_or_else(|| open_err(std::io::Error::other("address did not resolve")))?;
+                let bind: SocketAddr = if remote.is_ipv4() { ([0, 0, 0, 0], 0).into() } else { ([0u16; 8], 0).into() };
+                let sock = UdpSocket::bind(bind).await.map_err(open_err)?;
+                Ok(Self::from_udp(sock, Some(remote)))
+            }
+            ConnectionSpec::TcpIn(addr) => {
+                let listener = TcpListener::bind(addr).await.map_err(open_err)?;
+                let local = listener.local_addr().ok();
+                Ok(Self::spawn(local, move |io| tcp_in(listener, io)))
+            }
+            ConnectionSpec::TcpOut(addr) => {
+                let addr = addr.clone();
+                Ok(Self::spawn(None, move |io| tcp_out(addr, io)))
+            }
+            ConnectionSpec::Serial { path, baud } => {
+                // Open once here so a wrong path is a clear start-up error; reopen in the task.
+                let port = open_serial(path, *baud)?;
+                let (path, baud) = (path.clone(), *baud);
+                Ok(Self::spawn(None, move |io| serial(path, baud, port, io)))
+            }
+        }
+    }
+
+    /// A link on an already bound UDP socket (tests bind port 0 and pass the socket in). With
+    /// `remote` unset the link answers whoever sent last, as PX4's UDP links do.
+    pub fn from_udp(sock: UdpSocket, remote: Option<SocketAddr>) -> Link {
+        let local = sock.local_addr().ok();
+        Self::spawn(local, move |io| udp(sock, remote, io))
+    }
+
+    fn spawn<F, Fut>(local_addr: Option<SocketAddr>, run: F) -> Link
+    where
+        F: FnOnce(TaskIo) -> Fut,
+        Fut: std::future::Future<Output = ()> + Send + 'static,
+    {
+        let (in_tx, rx) = mpsc::channel(CHANNEL);
+        let (tx, out_rx) = mpsc::channel(CHANNEL);
+        let stats = Arc::new(LinkStats::default());
+        let io = TaskIo { inbound: in_tx, outbound: out_rx, stats: stats.clone() };
+        let task = tokio::spawn(run(io));
+        Link { rx, sender: LinkSender { tx, stats: stats.clone() }, stats, local_addr, task }
+    }
+
+    pub fn local_addr(&self) -> Option<SocketAddr> {
+        self.local_addr
+    }
+
+    /// The next decoded frame; `None` once the link task has ended.
+    pub async fn recv(&mut self) -> Option<Received> {
+        self.rx.recv().await
+    }
+
+    pub fn sender(&self) -> LinkSender {
+        self.sender.clone()
+    }
+
+    pub fn send(&self, frame: Vec<u8>) {
+        self.sender.send(frame);
+    }
+
+    pub fn stats(&self) -> &LinkStats {
+        &self.stats
+    }
+}
+
+struct TaskIo {
+    inbound: mpsc::Sender<Received>,
+    outbound: mpsc::Receiver<Vec<u8>>,
+    stats: Arc<LinkStats>,
+}
+
+impl TaskIo {
+    /// Hands decoded frames to the reader; false once the reader is gone.
+    fn deliver(&self, frames: Vec<Received>, framer: &Framer, seen: &mut FramerStats) -> bool {
+        self.stats.absorb(seen, framer.stats());
+        for f in frames {
+            self.stats.frames_in.fetch_add(1, Ordering::Relaxed);
+            if let Err(mpsc::error::TrySendError::Closed(_)) = self.inbound.try_send(f) {
+                return false;
+            }
+        }
+        true
+    }
+}
+
+async fn udp(sock: UdpSocket, mut remote: Option<SocketAddr>, mut io: TaskIo) {
+    let learn = remote.is_none();
+    let mut framer = Framer::new();
+    let mut seen = FramerStats::default();
+    let mut buf = vec![0u8; 65536];
+    loop {
+        tokio::select! {
+            r = sock.recv_from(&mut buf) => match r {
+                Ok((n, from)) => {
+                    let frames = framer.push_datagram(&buf[..n]);
+                    if learn && !frames.is_empty() {
+                        remote = Some(from);
+                    }
+                    if !io.deliver(frames, &framer, &mut seen) {
+                        return;
+                    }
+                }
+                // ICMP port unreachable from an earlier send shows up here on Linux; harmless.
+                Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {}
+                Err(e) => {
+                    tracing::warn!("udp receive failed: {e}");
+                    tokio::time::sleep(REOPEN_DELAY).await;
+                }
+            },
+            frame = io.outbound.recv() => {
+                let Some(frame) = frame else { return };
+                match remote {
+                    Some(to) => match sock.send_to(&frame, to).await {
+                        Ok(_) => { io.stats.frames_out.fetch_add(1, Ordering::Relaxed); }
+                        Err(_) => { io.stats.send_failures.fetch_add(1, Ordering::Relaxed); }
+                    },
+                    None => { io.stats.send_failures.fetch_add(1, Ordering::Relaxed); }
+                }
+            }
+        }
+    }
+}
+
+/// Serves one byte stream until it fails or the reader goes away; returns false in the latter case.
+async fn serve_stream<S: AsyncRead + AsyncWrite + Unpin>(stream: S, io: &mut TaskIo) -> bool {
+    let (mut rd, mut wr) = tokio::io::split(stream);
+    let mut framer = Framer::new();
+    let mut seen = FramerStats::default();
+    let mut buf = vec![0u8; 4096];
+    loop {
+        tokio::select! {
+            r = rd.read(&mut buf) => match r {
+                Ok(0) | Err(_) => return true,
+                Ok(n) => {
+                    let frames = framer.push(&buf[..n]);
+                    if !io.deliver(frames, &framer, &mut seen) {
+                        return false;
+                    }
+                }
+            },
+            frame = io.outbound.recv() => {
+                let Some(frame) = frame else { return false };
+                if wr.write_all(&frame).await.is_err() {
+                    io.stats.send_failures.fetch_add(1, Ordering::Relaxed);
+                    return true;
+                }
+                io.stats.frames_out.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+}
+
+/// Drops what is queued while there is no peer to send it to.
+fn drain_unsendable(io: &mut TaskIo) {
+    while io.outbound.try_recv().is_ok() {
+        io.stats.send_failures.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+async fn tcp_in(listener: TcpListener, mut io: TaskIo) {
+    loop {
+        drain_unsendable(&mut io);
+        let accepted = tokio::select! {
+            a = listener.accept() => a,
+            _ = tokio::time::sleep(REOPEN_DELAY) => continue,
+        };
+        match accepted {
+            Ok((stream, peer)) => {
+                tracing::info!("tcp client {peer} connected");
+                let _ = stream.set_nodelay(true);
+                if !serve_stream(stream, &mut io).await {
+                    return;
+                }
+                io.stats.reconnects.fetch_add(1, Ordering::Relaxed);
+                tracing::warn!("tcp client {peer} went away");
+            }
+            Err(e) => {
+                tracing::warn!("tcp accept failed: {e}");
+                tokio::time::sleep(REOPEN_DELAY).await;
+            }
+        }
+    }
+}
+
+async fn tcp_out(addr: String, mut io: TaskIo) {
+    loop {
+        drain_unsendable(&mut io);
+        match TcpStream::connect(&addr).await {
+            Ok(stream) => {
+                let _ = stream.set_nodelay(true);
+                if !serve_stream(stream, &mut io).await {
+                    return;
+                }
+                tracing::warn!("tcp link to {addr} lost; reconnecting");
+            }
+            Err(e) => tracing::debug!("tcp connect to {addr}: {e}"),
+        }
+        io.stats.reconnects.fetch_add(1, Ordering::Relaxed);
+        tokio::time::sleep(REOPEN_DELAY).await;
+    }
+}
+
+fn open_serial(path: &str, baud: u32) -> Result<tokio_serial::SerialStream, LinkError> {
+    use tokio_serial::SerialPortBuilderExt;
+    tokio_serial::new(path, baud)
+        .open_native_async()
+        .map_err(|source| LinkError::Serial { path: path.to_string(), baud, source })
+}
+
+async fn serial(path: String, baud: u32, first: tokio_serial::SerialStream, mut io: TaskIo) {
+    let mut port = Some(first);
+    loop {
+        if let Some(p) = port.take() {
+            if !serve_stream(p, &mut io).await {
+                return;
+            }
+            tracing::warn!("serial port {path} failed; reopening");
+        }
+        drain_unsendable(&mut io);
+        tokio::time::sleep(REOPEN_DELAY).await;
+        io.stats.reconnects.fetch_add(1, Ordering::Relaxed);
+        port = open_serial(&path, baud).ok();
+    }
+}

@@ -1,0 +1,1 @@
+//! laei-mock-px4
