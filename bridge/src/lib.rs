@@ -1,1 +1,57 @@
-//! laei-bridge
+//! `laei bridge`: the companion-computer daemon that flies one PX4 vehicle.
+//!
+//! * [`offboard`]: the sans-IO core — PX4 link state, the offboard state machine, the control loop.
+//! * [`controller`]: the deterministic local controller (goal seeking, Collision Avoidance
+//!   Vector, obstacle repulsion), kept as fallback autonomy.
+//! * [`safety`]: the safety filter every command passes.
+//! * [`swarm`]: neighbour state exchange and the neighbour table.
+//! * [`daemon`]: the tokio shell.
+
+pub mod controller;
+pub mod daemon;
+pub mod offboard;
+pub mod safety;
+pub mod swarm;
+
+pub use offboard::{Bridge, BridgeConfig, Phase};
+
+use controller::{CircleObstacle, Gains};
+use laei_config::Fleet;
+
+#[derive(Debug, thiserror::Error)]
+pub enum BridgeError {
+    #[error("fleet has no uav with id {0}")]
+    NoSuchUav(u32),
+    #[error(transparent)]
+    Config(#[from] laei_config::ConfigError),
+    #[error(transparent)]
+    Link(#[from] laei_link::LinkError),
+    #[error("cannot open {what}")]
+    Socket {
+        what: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("the PX4 link task stopped")]
+    LinkClosed,
+}
+
+impl BridgeConfig {
+    /// The configuration of UAV `id` of `fleet`.
+    pub fn from_fleet(fleet: &Fleet, id: u32) -> Result<Self, BridgeError> {
+        let (index, uav) = fleet.uav(id).ok_or(BridgeError::NoSuchUav(id))?;
+        Ok(BridgeConfig {
+            id,
+            px4_sysid: uav.sysid(),
+            transform: fleet.transform_for(index)?,
+            goal: uav.goal(),
+            obstacles: fleet.obstacles.iter().map(|o| CircleObstacle { center: o.center(), radius: o.radius }).collect(),
+            peers: fleet.uavs.iter().map(|u| u.id).filter(|u| *u != id).collect(),
+            mission: fleet.mission.clone(),
+            guidance: fleet.guidance,
+            control: fleet.control,
+            px4: fleet.px4,
+            gains: Gains::default(),
+        })
+    }
+}

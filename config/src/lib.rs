@@ -1,1 +1,386 @@
-//! laei-config
+//! `fleet.toml`: the mission, the VMAS ↔ NED transform, the UAVs and their links, the obstacles.
+//!
+//! Every table denies unknown fields, every number has a default where one makes sense, and
+//! [`Fleet::validate`] names the first bad field and its value (NaN included) so a typo never
+//! flies. Positions in the file are VMAS units unless a field name says metres (`_m`) or seconds
+//! (`_s`).
+
+use laei_link::ConnectionSpec;
+use laei_transforms::{FrameParams, Transform, VmasPos};
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::path::Path;
+
+/// Why a fleet file was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read {path}")]
+    Read {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: {source}")]
+    Parse {
+        path: String,
+        #[source]
+        source: toml::de::Error,
+    },
+    #[error("{field} = {value}: {why}")]
+    Invalid { field: String, value: String, why: String },
+    #[error(transparent)]
+    Transform(#[from] laei_transforms::TransformError),
+    #[error("{field}: {source}")]
+    Link {
+        field: String,
+        #[source]
+        source: laei_link::LinkError,
+    },
+}
+
+fn invalid(field: impl Into<String>, value: impl std::fmt::Display, why: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid { field: field.into(), value: value.to_string(), why: why.into() }
+}
+
+/// A whole fleet file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fleet {
+    #[serde(default)]
+    pub mission: Mission,
+    #[serde(default)]
+    pub transform: FrameParams,
+    #[serde(default)]
+    pub guidance: Guidance,
+    #[serde(default)]
+    pub control: Control,
+    #[serde(default)]
+    pub px4: Px4Link,
+    #[serde(default)]
+    pub swarm: Swarm,
+    #[serde(default, rename = "uav")]
+    pub uavs: Vec<Uav>,
+    #[serde(default, rename = "obstacle")]
+    pub obstacles: Vec<Obstacle>,
+}
+
+/// `[mission]`: what the swarm is asked to do.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Mission {
+    pub name: String,
+    /// A UAV within this distance of its goal has reached it (VMAS units).
+    pub goal_radius: f64,
+    /// UAV body radius for collisions and clearance (VMAS units).
+    pub uav_radius: f64,
+    /// Geofence `[x_min, y_min, x_max, y_max]` (VMAS units).
+    pub bounds: [f64; 4],
+    /// Seconds every UAV holds at its goal, once all have arrived, before the fleet lands.
+    pub hold_s: f64,
+    /// Seconds after take-off after which a UAV lands whatever happened.
+    pub timeout_s: f64,
+}
+
+impl Default for Mission {
+    fn default() -> Self {
+        Self {
+            name: "laei".into(),
+            goal_radius: 0.05,
+            uav_radius: 0.05,
+            bounds: [-1.5, -1.5, 1.5, 1.5],
+            hold_s: 2.0,
+            timeout_s: 180.0,
+        }
+    }
+}
+
+/// `[guidance]`: the default η vector, used until (and unless) a supervisor sends another.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Guidance {
+    /// Safety margin: minimum centre-to-centre clearance kept from neighbours and obstacle
+    /// surfaces (VMAS units).
+    pub alpha_safe: f64,
+    /// Weight of the Collision Avoidance Vector and repulsion terms.
+    pub alpha_avoid: f64,
+    /// Speed bound (VMAS units per VMAS second).
+    pub v_max: f64,
+    /// Seconds without guidance before fallback autonomy.
+    pub tau_comm: f64,
+    /// Reassignment threshold ε (VMAS units).
+    pub tau_reassign: f64,
+    /// Recovery priority in [0, 1].
+    pub rho_recover: f64,
+}
+
+impl Default for Guidance {
+    fn default() -> Self {
+        Self { alpha_safe: 0.15, alpha_avoid: 1.0, v_max: 0.3, tau_comm: 2.0, tau_reassign: 0.05, rho_recover: 0.0 }
+    }
+}
+
+/// `[control]`: the onboard loop.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Control {
+    /// Control-loop rate (Hz).
+    pub rate_hz: f64,
+    /// Offboard setpoint stream rate (Hz); PX4 wants > 2, the bridge insists on ≥ 20.
+    pub setpoint_rate_hz: f64,
+    /// Seconds of setpoints before arming (PX4 wants about 1).
+    pub prime_s: f64,
+    /// Climb and descent speed while reaching the mission altitude (m/s).
+    pub climb_mps: f64,
+    /// The loop counts as stalled when its last output is older than this (s); setpoints stop.
+    pub stall_s: f64,
+    /// Neighbour states older than this are ignored (s).
+    pub neighbor_timeout_s: f64,
+}
+
+impl Default for Control {
+    fn default() -> Self {
+        Self { rate_hz: 10.0, setpoint_rate_hz: 50.0, prime_s: 1.2, climb_mps: 1.5, stall_s: 0.5, neighbor_timeout_s: 3.0 }
+    }
+}
+
+/// `[px4]`: the autopilot link.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Px4Link {
+    /// PX4 counts as lost after this long without a heartbeat (s).
+    pub heartbeat_timeout_s: f64,
+    /// Seconds to wait for a COMMAND_ACK before resending.
+    pub command_timeout_s: f64,
+    /// Attempts per command.
+    pub command_attempts: u32,
+    /// Local position older than this is not valid (s).
+    pub position_timeout_s: f64,
+}
+
+impl Default for Px4Link {
+    fn default() -> Self {
+        Self { heartbeat_timeout_s: 3.0, command_timeout_s: 1.0, command_attempts: 5, position_timeout_s: 0.5 }
+    }
+}
+
+/// `[swarm]`: the state exchange between bridges.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Swarm {
+    /// Where every bridge sends its state (`HOST:PORT`); a relay, a supervisor or a broadcast
+    /// address. Bridges also accept state from anyone on their own swarm port.
+    pub endpoints: Vec<String>,
+}
+
+/// One `[[uav]]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Uav {
+    /// Fleet-wide id, 1-based.
+    pub id: u32,
+    /// PX4's MAVLink system id (defaults to `id`).
+    #[serde(default)]
+    pub sysid: Option<u8>,
+    /// The PX4 link of this UAV's bridge.
+    pub px4: String,
+    /// Where this UAV's bridge receives swarm state (`HOST:PORT`, port 0 for any).
+    #[serde(default = "default_swarm_bind")]
+    pub swarm: String,
+    /// Where the UAV boots (its PX4 local origin), VMAS.
+    pub start: [f64; 2],
+    /// Its goal, VMAS.
+    pub goal: [f64; 2],
+}
+
+fn default_swarm_bind() -> String {
+    "0.0.0.0:0".into()
+}
+
+impl Uav {
+    pub fn sysid(&self) -> u8 {
+        self.sysid.unwrap_or(self.id as u8)
+    }
+    pub fn start(&self) -> VmasPos {
+        VmasPos::new(self.start[0], self.start[1])
+    }
+    pub fn goal(&self) -> VmasPos {
+        VmasPos::new(self.goal[0], self.goal[1])
+    }
+}
+
+/// One `[[obstacle]]`: a vertical cylinder.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Obstacle {
+    pub center: [f64; 2],
+    pub radius: f64,
+}
+
+impl Obstacle {
+    pub fn center(&self) -> VmasPos {
+        VmasPos::new(self.center[0], self.center[1])
+    }
+}
+
+impl Fleet {
+    /// Reads and validates a fleet file.
+    pub fn load(path: &Path) -> Result<Fleet, ConfigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ConfigError::Read { path: path.display().to_string(), source })?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+
+    /// Parses and validates fleet TOML; `origin` names the source in errors.
+    pub fn from_toml(text: &str, origin: &str) -> Result<Fleet, ConfigError> {
+        let fleet: Fleet =
+            toml::from_str(text).map_err(|source| ConfigError::Parse { path: origin.to_string(), source })?;
+        fleet.validate()?;
+        Ok(fleet)
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// The UAV with fleet id `id`, and its index.
+    pub fn uav(&self, id: u32) -> Option<(usize, &Uav)> {
+        self.uavs.iter().enumerate().find(|(_, u)| u.id == id)
+    }
+
+    /// The VMAS ↔ local-NED transform of the UAV at `index`: its local origin is its start.
+    pub fn transform_for(&self, index: usize) -> Result<Transform, ConfigError> {
+        let uav = self.uavs.get(index).ok_or_else(|| invalid("uav", index, "no such index"))?;
+        Ok(Transform::for_vehicle(&self.transform, index, uav.start())?)
+    }
+
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.transform.validate()?;
+        let m = &self.mission;
+        positive("mission.goal_radius", m.goal_radius)?;
+        positive("mission.uav_radius", m.uav_radius)?;
+        positive("mission.hold_s", m.hold_s).or_else(|e| if m.hold_s == 0.0 { Ok(()) } else { Err(e) })?;
+        positive("mission.timeout_s", m.timeout_s)?;
+        for (i, v) in m.bounds.iter().enumerate() {
+            finite(&format!("mission.bounds[{i}]"), *v)?;
+        }
+        if m.bounds[0] >= m.bounds[2] || m.bounds[1] >= m.bounds[3] {
+            return Err(invalid("mission.bounds", format!("{:?}", m.bounds), "must be [x_min, y_min, x_max, y_max] with min < max"));
+        }
+        let g = &self.guidance;
+        positive("guidance.alpha_safe", g.alpha_safe)?;
+        non_negative("guidance.alpha_avoid", g.alpha_avoid)?;
+        positive("guidance.v_max", g.v_max)?;
+        positive("guidance.tau_comm", g.tau_comm)?;
+        non_negative("guidance.tau_reassign", g.tau_reassign)?;
+        non_negative("guidance.rho_recover", g.rho_recover)?;
+        if g.rho_recover > 1.0 {
+            return Err(invalid("guidance.rho_recover", g.rho_recover, "must be in [0, 1]"));
+        }
+        let c = &self.control;
+        positive("control.rate_hz", c.rate_hz)?;
+        positive("control.setpoint_rate_hz", c.setpoint_rate_hz)?;
+        if c.setpoint_rate_hz < 20.0 {
+            return Err(invalid("control.setpoint_rate_hz", c.setpoint_rate_hz, "must be at least 20 (PX4 offboard needs a steady stream)"));
+        }
+        positive("control.prime_s", c.prime_s)?;
+        positive("control.climb_mps", c.climb_mps)?;
+        positive("control.stall_s", c.stall_s)?;
+        positive("control.neighbor_timeout_s", c.neighbor_timeout_s)?;
+        let p = &self.px4;
+        positive("px4.heartbeat_timeout_s", p.heartbeat_timeout_s)?;
+        positive("px4.command_timeout_s", p.command_timeout_s)?;
+        positive("px4.position_timeout_s", p.position_timeout_s)?;
+        if p.command_attempts == 0 {
+            return Err(invalid("px4.command_attempts", 0, "must be at least 1"));
+        }
+        for (i, e) in self.swarm.endpoints.iter().enumerate() {
+            socket_addr(&format!("swarm.endpoints[{i}]"), e)?;
+        }
+        if self.uavs.is_empty() {
+            return Err(invalid("uav", "[]", "the fleet needs at least one [[uav]]"));
+        }
+        let mut ids = HashMap::new();
+        let mut sysids = HashMap::new();
+        let mut ports = HashMap::new();
+        for (i, u) in self.uavs.iter().enumerate() {
+            let f = |name: &str| format!("uav[{i}].{name}");
+            if u.id == 0 || u.id > 255 {
+                return Err(invalid(f("id"), u.id, "must be 1..=255"));
+            }
+            if let Some(j) = ids.insert(u.id, i) {
+                return Err(invalid(f("id"), u.id, format!("duplicate: uav[{j}] has the same id")));
+            }
+            if u.sysid == Some(0) {
+                return Err(invalid(f("sysid"), 0, "must be 1..=255"));
+            }
+            if let Some(j) = sysids.insert(u.sysid(), i) {
+                return Err(invalid(f("sysid"), u.sysid(), format!("duplicate: uav[{j}] has the same MAVLink system id")));
+            }
+            let spec = ConnectionSpec::parse(&u.px4).map_err(|source| ConfigError::Link { field: f("px4"), source })?;
+            let key = spec.to_string();
+            if spec.port() != Some(0) {
+                if let Some(j) = ports.insert(key, i) {
+                    return Err(invalid(f("px4"), &u.px4, format!("duplicate: uav[{j}] uses the same link")));
+                }
+            }
+            let swarm_port = socket_addr(&f("swarm"), &u.swarm)?;
+            if swarm_port != 0 {
+                if let Some(j) = ports.insert(format!("swarm:{}", u.swarm), i) {
+                    return Err(invalid(f("swarm"), &u.swarm, format!("duplicate: uav[{j}] uses the same swarm port")));
+                }
+            }
+            for (name, p) in [("start", u.start), ("goal", u.goal)] {
+                for (k, v) in p.iter().enumerate() {
+                    finite(&format!("uav[{i}].{name}[{k}]"), *v)?;
+                }
+                if !(m.bounds[0]..=m.bounds[2]).contains(&p[0]) || !(m.bounds[1]..=m.bounds[3]).contains(&p[1]) {
+                    return Err(invalid(f(name), format!("{p:?}"), "is outside mission.bounds"));
+                }
+            }
+        }
+        for (i, o) in self.obstacles.iter().enumerate() {
+            finite(&format!("obstacle[{i}].center[0]"), o.center[0])?;
+            finite(&format!("obstacle[{i}].center[1]"), o.center[1])?;
+            positive(&format!("obstacle[{i}].radius"), o.radius)?;
+            for (j, u) in self.uavs.iter().enumerate() {
+                for (name, p) in [("start", u.start()), ("goal", u.goal())] {
+                    if p.distance(o.center()) < o.radius + m.uav_radius {
+                        return Err(invalid(format!("uav[{j}].{name}"), format!("{:?}", [p.x, p.y]), format!("is inside obstacle[{i}]")));
+                    }
+                }
+            }
+        }
+        for i in 0..self.uavs.len() {
+            for j in i + 1..self.uavs.len() {
+                if self.uavs[i].start().distance(self.uavs[j].start()) < 2.0 * m.uav_radius {
+                    return Err(invalid(format!("uav[{j}].start"), format!("{:?}", self.uavs[j].start), format!("overlaps uav[{i}].start")));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+fn finite(field: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() { Ok(()) } else { Err(invalid(field, v, "must be a finite number")) }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(invalid(field, v, "must be a finite number > 0")) }
+}
+
+fn non_negative(field: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(invalid(field, v, "must be a finite number ≥ 0")) }
+}
+
+fn socket_addr(field: &str, s: &str) -> Result<u16, ConfigError> {
+    let (host, port) = s.rsplit_once(':').ok_or_else(|| invalid(field, s, "expected HOST:PORT"))?;
+    if host.is_empty() {
+        return Err(invalid(field, s, "empty host"));
+    }
+    port.parse::<u16>().map_err(|_| invalid(field, s, "port must be a number 0-65535"))
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,146 @@
+//! The tokio shell around [`Bridge`]: owns the PX4 link, the swarm socket and the loop timer.
+
+use crate::offboard::{Bridge, Event, ONBOARD_COMPONENT, Output};
+use crate::swarm::SwarmState;
+use crate::BridgeError;
+use laei_link::{ConnectionSpec, Encoder, Link};
+use std::net::SocketAddr;
+use std::time::Duration;
+use tokio::net::UdpSocket;
+use tokio::time::{Instant, MissedTickBehavior};
+
+/// How the daemon is wired.
+#[derive(Debug, Clone)]
+pub struct DaemonOptions {
+    pub px4: ConnectionSpec,
+    /// Where to receive swarm state (`HOST:PORT`).
+    pub swarm_bind: String,
+    /// Where to send our state.
+    pub swarm_endpoints: Vec<String>,
+    /// Exit once the vehicle has landed and disarmed at the end of the mission. Without it the
+    /// daemon stays up (and does not fly again until restarted).
+    pub exit_after_landing: bool,
+}
+
+/// What the daemon did, returned when it exits.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RunSummary {
+    pub id: u32,
+    pub final_phase: String,
+    pub yielded_reason: Option<String>,
+    pub setpoints_sent: u64,
+    pub safety_interventions: u64,
+    pub px4_frames_in: u64,
+    pub px4_garbage_bytes: u64,
+    pub px4_bad_frames: u64,
+    pub swarm_rejected: u64,
+}
+
+/// Runs the bridge until the mission is over (with `exit_after_landing`) or `stop` resolves.
+pub async fn run(mut bridge: Bridge, opts: DaemonOptions, stop: impl std::future::Future<Output = ()>) -> Result<RunSummary, BridgeError> {
+    let mut link = Link::open(&opts.px4).await?;
+    let swarm = UdpSocket::bind(&opts.swarm_bind)
+        .await
+        .map_err(|source| BridgeError::Socket { what: format!("swarm socket {}", opts.swarm_bind), source })?;
+    swarm.set_broadcast(true).map_err(|source| BridgeError::Socket { what: "SO_BROADCAST".into(), source })?;
+    let mut endpoints: Vec<SocketAddr> = Vec::new();
+    for e in &opts.swarm_endpoints {
+        let addr = tokio::net::lookup_host(e)
+            .await
+            .ok()
+            .and_then(|mut a| a.next())
+            .ok_or_else(|| BridgeError::Socket { what: format!("swarm endpoint {e}"), source: std::io::Error::other("does not resolve") })?;
+        endpoints.push(addr);
+    }
+    let id = bridge.config().id;
+    tracing::info!(
+        uav = id,
+        px4 = %opts.px4,
+        local = ?link.local_addr(),
+        swarm = ?swarm.local_addr().ok(),
+        "bridge up; waiting for PX4 (system {})", bridge.config().px4_sysid
+    );
+    let mut enc = Encoder::new(bridge.config().px4_sysid, ONBOARD_COMPONENT);
+    let start = Instant::now();
+    let period = Duration::from_secs_f64(1.0 / bridge.config().control.setpoint_rate_hz);
+    let mut timer = tokio::time::interval(period);
+    timer.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    let mut buf = vec![0u8; 2048];
+    let mut warned_silent = false;
+    tokio::pin!(stop);
+    loop {
+        let outputs = tokio::select! {
+            _ = &mut stop => break,
+            _ = timer.tick() => {
+                let now = start.elapsed();
+                if !warned_silent && now > Duration::from_secs(5) && bridge.px4().mode.is_none() {
+                    warned_silent = true;
+                    tracing::warn!(uav = id, "no heartbeat from PX4 system {} on {} yet; still trying", bridge.config().px4_sysid, opts.px4);
+                }
+                bridge.tick(now)
+            }
+            frame = link.recv() => {
+                let Some(frame) = frame else { return Err(BridgeError::LinkClosed) };
+                bridge.on_mavlink(start.elapsed(), &frame.header, &frame.msg)
+            }
+            r = swarm.recv_from(&mut buf) => {
+                if let Ok((n, _)) = r {
+                    match SwarmState::decode(&buf[..n]) {
+                        Ok(s) => bridge.on_swarm(start.elapsed(), s),
+                        Err(e) => {
+                            tracing::debug!(uav = id, "dropped swarm datagram: {e}");
+                            bridge.on_swarm_garbage();
+                        }
+                    }
+                }
+                Vec::new()
+            }
+        };
+        for o in outputs {
+            match o {
+                Output::Mavlink(m) => link.send(enc.encode(&m)),
+                Output::Swarm(s) => {
+                    let bytes = s.encode();
+                    for e in &endpoints {
+                        let _ = swarm.try_send_to(&bytes, *e);
+                    }
+                }
+                Output::Event(ev) => log_event(id, &ev),
+            }
+        }
+        if opts.exit_after_landing && bridge.finished() {
+            break;
+        }
+    }
+    let stats = link.stats();
+    let c = bridge.counters();
+    Ok(RunSummary {
+        id,
+        final_phase: bridge.phase().name().to_string(),
+        yielded_reason: match bridge.phase() {
+            crate::offboard::Phase::Yielded { reason } => Some(reason.clone()),
+            _ => None,
+        },
+        setpoints_sent: c.setpoints,
+        safety_interventions: c.safety_interventions,
+        px4_frames_in: laei_link::LinkStats::get(&stats.frames_in),
+        px4_garbage_bytes: laei_link::LinkStats::get(&stats.garbage_bytes),
+        px4_bad_frames: laei_link::LinkStats::get(&stats.bad_frames),
+        swarm_rejected: bridge.neighbors().rejected(),
+    })
+}
+
+fn log_event(id: u32, ev: &Event) {
+    use laei_link::monitor::LinkEvent;
+    match ev {
+        Event::Phase { from, to } => tracing::info!(uav = id, "{from} -> {to}"),
+        Event::Px4Link(LinkEvent::Connected) => tracing::info!(uav = id, "PX4 heartbeat received"),
+        Event::Px4Link(LinkEvent::Lost { silent_for }) => tracing::warn!(uav = id, "PX4 link lost: no heartbeat for {:.1} s", silent_for.as_secs_f64()),
+        Event::Px4Link(LinkEvent::Recovered { after }) => tracing::info!(uav = id, "PX4 link recovered after {:.1} s", after.as_secs_f64()),
+        Event::CommandRejected { command, result } => tracing::warn!(uav = id, "PX4 rejected {command:?}: {result}"),
+        Event::CommandTimedOut { command, attempts } => tracing::warn!(uav = id, "no COMMAND_ACK for {command:?} after {attempts} attempts"),
+        Event::Yielded { reason } => tracing::warn!(uav = id, "stopped commanding: {reason}"),
+        Event::GoalReached => tracing::info!(uav = id, "goal reached; holding"),
+        Event::MissionComplete { reason } => tracing::info!(uav = id, "mission complete ({reason}); landing"),
+    }
+}
