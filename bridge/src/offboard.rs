@@ -563,3 +563,6 @@ pub fn velocity_setpoint(now: Duration, target: u8, v: NedVel) -> SET_POSITION_T
         ..Default::default()
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,71 @@
+//! Property tests of the safety filter against its definition.
+
+use laei_bridge::controller::{CircleObstacle, Neighbor};
+use laei_bridge::safety::{filter, SafetyLimits};
+use laei_transforms::{VmasPos, VmasVel};
+use proptest::prelude::*;
+
+const LIM: SafetyLimits = SafetyLimits { v_max: 0.3, alpha_safe: 0.15, bounds: [-1.5, -1.5, 1.5, 1.5], uav_radius: 0.05 };
+
+fn pos() -> impl Strategy<Value = VmasPos> {
+    (-1.6f64..1.6, -1.6f64..1.6).prop_map(|(x, y)| VmasPos::new(x, y))
+}
+fn vel() -> impl Strategy<Value = VmasVel> {
+    (-2.0f64..2.0, -2.0f64..2.0).prop_map(|(x, y)| VmasVel::new(x, y))
+}
+
+proptest! {
+    #[test]
+    fn never_faster_than_v_max_or_the_command(p in pos(), v in vel(),
+        ns in proptest::collection::vec((pos(), vel()), 0..6),
+        os in proptest::collection::vec((pos(), 0.02f64..0.3), 0..8)) {
+        let neighbors: Vec<Neighbor> = ns.iter().map(|(p, v)| Neighbor { pos: *p, vel: *v }).collect();
+        let obstacles: Vec<CircleObstacle> = os.iter().map(|(c, r)| CircleObstacle { center: *c, radius: *r }).collect();
+        let (out, _) = filter(p, v, &neighbors, &obstacles, &LIM);
+        prop_assert!(out.is_finite());
+        prop_assert!(out.norm() <= LIM.v_max + 1e-12);
+        prop_assert!(out.norm() <= v.norm() + 1e-12);
+    }
+
+    #[test]
+    fn never_closes_on_anything_within_alpha_safe(p in pos(), v in vel(),
+        ns in proptest::collection::vec((pos(), vel()), 0..6),
+        os in proptest::collection::vec((pos(), 0.02f64..0.3), 0..8)) {
+        let neighbors: Vec<Neighbor> = ns.iter().map(|(p, v)| Neighbor { pos: *p, vel: *v }).collect();
+        let obstacles: Vec<CircleObstacle> = os.iter().map(|(c, r)| CircleObstacle { center: *c, radius: *r }).collect();
+        let (out, _) = filter(p, v, &neighbors, &obstacles, &LIM);
+        for n in &neighbors {
+            if n.pos.distance(p) < LIM.alpha_safe && n.pos.distance(p) > 1e-9 {
+                prop_assert!(n.pos.to(p).dot(out) >= -1e-9, "closing on a neighbour");
+            }
+        }
+        for o in &obstacles {
+            if o.center.distance(p) - o.radius < LIM.alpha_safe && o.center.distance(p) > 1e-9 {
+                prop_assert!(o.center.to(p).dot(out) >= -1e-9, "closing on an obstacle");
+            }
+        }
+    }
+
+    #[test]
+    fn leaves_a_clear_command_alone(p in (-1.0f64..1.0, -1.0f64..1.0), v in (-0.2f64..0.2, -0.2f64..0.2)) {
+        let (p, v) = (VmasPos::new(p.0, p.1), VmasVel::new(v.0, v.1));
+        prop_assume!(v.norm() <= LIM.v_max);
+        let (out, iv) = filter(p, v, &[], &[], &LIM);
+        prop_assert_eq!(out, v);
+        prop_assert_eq!(iv, Default::default());
+    }
+
+    #[test]
+    fn non_finite_becomes_hold(p in pos(), which in 0usize..3) {
+        let bad = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY][which];
+        let (out, iv) = filter(p, VmasVel::new(bad, 0.1), &[], &[], &LIM);
+        prop_assert_eq!(out, VmasVel::ZERO);
+        prop_assert!(iv.non_finite);
+    }
+}
+
+#[test]
+fn geofence_removes_the_outward_part() {
+    let (out, iv) = filter(VmasPos::new(1.46, 0.0), VmasVel::new(0.2, 0.1), &[], &[], &LIM);
+    assert!(out.x <= 0.0 && (out.y - 0.1).abs() < 1e-12 && iv.geofence);
+}
