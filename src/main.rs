@@ -1,1 +1,274 @@
-fn main() {}
+//! `laei`: the companion bridge, the mock PX4, and the loopback demo.
+
+mod bench;
+mod demo;
+mod plot;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use laei_bridge::daemon::DaemonOptions;
+use laei_bridge::{Bridge, BridgeConfig};
+use laei_config::Fleet;
+use laei_link::ConnectionSpec;
+use std::path::PathBuf;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "laei",
+    version,
+    about = "LAEI UAV swarm: companion bridge, mock PX4, loopback demo"
+)]
+struct Cli {
+    /// Log filter (tracing EnvFilter syntax), e.g. `info`, `laei_bridge=debug`.
+    #[arg(long, global = true, default_value = "info", env = "LAEI_LOG")]
+    log: String,
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Fly one UAV: the companion-computer daemon beside PX4.
+    Bridge(BridgeArgs),
+    /// A drop-in for PX4 SITL: N simulated multicopters in one world, on PX4 SITL's ports.
+    MockPx4(mock::MockArgs),
+    /// Fly the whole mission of fleet.toml on loopback: the mock world, one bridge per UAV.
+    Demo(demo::DemoArgs),
+    /// Measure the bridge loop, setpoint jitter, CPU and memory, and the mock's real-time factor.
+    Bench(bench::BenchArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct BridgeArgs {
+    /// The fleet file.
+    #[arg(long, default_value = "fleet.toml")]
+    fleet: PathBuf,
+    /// This UAV's id in the fleet file.
+    #[arg(long)]
+    uav: u32,
+    /// PX4 link, overriding the fleet file (udpin:, udpout:, tcpin:, tcpout:, serial:PATH:BAUD).
+    #[arg(long)]
+    px4: Option<String>,
+    /// Where to receive swarm state, overriding the fleet file.
+    #[arg(long)]
+    swarm_bind: Option<String>,
+    /// Where to send swarm state (repeatable), overriding the fleet file's [swarm] endpoints.
+    #[arg(long = "swarm-endpoint")]
+    swarm_endpoints: Vec<String>,
+    /// Exit after the vehicle has landed at the end of the mission.
+    #[arg(long)]
+    exit_after_landing: bool,
+    /// Write the run summary as JSON here on exit.
+    #[arg(long)]
+    summary: Option<PathBuf>,
+}
+
+mod mock {
+    use anyhow::{Context, Result, bail};
+    use laei_config::Fleet;
+    use laei_mock_px4::{Faults, MockOptions};
+    use std::path::PathBuf;
+
+    #[derive(clap::Args, Debug)]
+    pub struct MockArgs {
+        /// The fleet file (vehicles, starts, obstacles).
+        #[arg(long, conflicts_with = "vehicles")]
+        pub fleet: Option<PathBuf>,
+        /// Fly N vehicles on a grid, without a fleet file.
+        #[arg(long)]
+        pub vehicles: Option<usize>,
+        /// Vehicle i listens on UDP LISTEN_BASE+i (PX4 SITL: 14580); 0 picks free ports.
+        #[arg(long, default_value_t = 14580)]
+        pub listen_base: u16,
+        /// Vehicle i sends to REMOTE_HOST:REMOTE_BASE+i (PX4 SITL: 14540) until a peer talks to it.
+        #[arg(long, default_value_t = 14540)]
+        pub remote_base: u16,
+        #[arg(long, default_value = "127.0.0.1")]
+        pub remote_host: String,
+        /// Fault-injection and status socket (TCP, JSON lines).
+        #[arg(long, default_value = "127.0.0.1:0")]
+        pub control: String,
+        /// Record one .tlog per vehicle here.
+        #[arg(long)]
+        pub tlog_dir: Option<PathBuf>,
+        /// Write the ground-truth report (JSON) here on exit.
+        #[arg(long)]
+        pub report: Option<PathBuf>,
+        /// Kill vehicle ID at T seconds: `--kill 3@10` (repeatable).
+        #[arg(long)]
+        pub kill: Vec<String>,
+        /// Cut vehicle ID's link at T for D seconds: `--cut 2@5:3` (repeatable).
+        #[arg(long)]
+        pub cut: Vec<String>,
+        /// Drop this percentage of datagrams in both directions.
+        #[arg(long, default_value_t = 0.0)]
+        pub loss: f64,
+        /// Delay every datagram by this many milliseconds.
+        #[arg(long, default_value_t = 0.0)]
+        pub latency_ms: f64,
+        #[arg(long, default_value_t = 1)]
+        pub seed: u64,
+        /// Physics rate (Hz).
+        #[arg(long, default_value_t = 100.0)]
+        pub physics_hz: f64,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        pub duration: Option<f64>,
+    }
+
+    fn parse_at(s: &str) -> Result<(u32, f64, Option<f64>)> {
+        let (id, rest) = s.split_once('@').context("expected ID@SECONDS")?;
+        let (at, dur) = match rest.split_once(':') {
+            Some((a, d)) => (a, Some(d.parse::<f64>().context("duration")?)),
+            None => (rest, None),
+        };
+        Ok((
+            id.parse().context("vehicle id")?,
+            at.parse().context("seconds")?,
+            dur,
+        ))
+    }
+
+    pub fn options(a: &MockArgs) -> Result<MockOptions> {
+        let fleet = match (&a.fleet, a.vehicles) {
+            (Some(path), _) => Fleet::load(path)?,
+            (None, Some(n)) => MockOptions::for_vehicles(n).fleet,
+            (None, None) => Fleet::load(std::path::Path::new("fleet.toml"))
+                .context("no --fleet or --vehicles, and no ./fleet.toml")?,
+        };
+        let index_of = |id: u32| {
+            fleet
+                .uav(id)
+                .map(|(i, _)| i)
+                .with_context(|| format!("no vehicle with id {id}"))
+        };
+        let mut faults = Faults {
+            loss_pct: a.loss,
+            latency_ms: a.latency_ms,
+            seed: a.seed,
+            ..Default::default()
+        };
+        for k in &a.kill {
+            let (id, at, _) = parse_at(k).with_context(|| format!("--kill {k}"))?;
+            faults.kill.push((index_of(id)?, at));
+        }
+        for c in &a.cut {
+            let (id, at, dur) = parse_at(c).with_context(|| format!("--cut {c}"))?;
+            let Some(dur) = dur else {
+                bail!("--cut {c}: expected ID@SECONDS:DURATION")
+            };
+            faults.cut.push((index_of(id)?, at, dur));
+        }
+        if !(0.0..=100.0).contains(&a.loss) {
+            bail!("--loss {} must be a percentage 0-100", a.loss);
+        }
+        Ok(MockOptions {
+            fleet,
+            listen_base: a.listen_base,
+            remote_host: a.remote_host.clone(),
+            remote_base: a.remote_base,
+            control: a.control.clone(),
+            tlog_dir: a.tlog_dir.clone(),
+            physics_hz: a.physics_hz,
+            faults,
+            duration: a.duration.map(std::time::Duration::from_secs_f64),
+        })
+    }
+
+    pub async fn run(a: MockArgs) -> Result<()> {
+        let opts = options(&a)?;
+        if let Some(dir) = &opts.tlog_dir {
+            std::fs::create_dir_all(dir).with_context(|| format!("create {}", dir.display()))?;
+        }
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        let report_path = a.report.clone();
+        let task = tokio::spawn(laei_mock_px4::run(opts, tx));
+        if let Ok(ready) = rx.await {
+            // One machine-readable line for whoever started us (the demo reads it).
+            println!("READY {}", serde_json::to_string(&ready)?);
+        }
+        let report = tokio::select! {
+            r = task => r.context("mock task")??,
+            _ = tokio::signal::ctrl_c() => bail!("interrupted"),
+        };
+        if let Some(p) = report_path {
+            std::fs::write(&p, serde_json::to_vec_pretty(&report)?)
+                .with_context(|| format!("write {}", p.display()))?;
+        }
+        Ok(())
+    }
+}
+
+fn init_logging(filter: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_new(filter)
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    use std::io::IsTerminal;
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_target(false)
+        .init();
+}
+
+async fn run_bridge(a: BridgeArgs) -> Result<()> {
+    let fleet = Fleet::load(&a.fleet)?;
+    let (_, uav) = fleet
+        .uav(a.uav)
+        .with_context(|| format!("{}: no [[uav]] with id {}", a.fleet.display(), a.uav))?;
+    let px4 = ConnectionSpec::parse(a.px4.as_deref().unwrap_or(&uav.px4))?;
+    let swarm_bind = a.swarm_bind.clone().unwrap_or_else(|| uav.swarm.clone());
+    let swarm_endpoints = if a.swarm_endpoints.is_empty() {
+        fleet.swarm.endpoints.clone()
+    } else {
+        a.swarm_endpoints.clone()
+    };
+    let cfg = BridgeConfig::from_fleet(&fleet, a.uav)?;
+    let opts = DaemonOptions {
+        px4,
+        swarm_bind,
+        swarm_endpoints,
+        exit_after_landing: a.exit_after_landing,
+    };
+    let stop = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    let summary = laei_bridge::daemon::run(Bridge::new(cfg), opts, stop).await?;
+    tracing::info!(uav = a.uav, "exiting in phase {}", summary.final_phase);
+    if let Some(p) = a.summary {
+        std::fs::write(&p, serde_json::to_vec_pretty(&summary)?)
+            .with_context(|| format!("write {}", p.display()))?;
+    }
+    Ok(())
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    init_logging(&cli.log);
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: cannot start the runtime: {e}");
+            return std::process::ExitCode::FAILURE;
+        }
+    };
+    let result = rt.block_on(async {
+        match cli.cmd {
+            Cmd::Bridge(a) => run_bridge(a).await,
+            Cmd::MockPx4(a) => mock::run(a).await,
+            Cmd::Demo(a) => demo::run(a).await,
+            Cmd::Bench(a) => bench::run(a).await,
+        }
+    });
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

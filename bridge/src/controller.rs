@@ -5,7 +5,7 @@
 //! afterwards. Everything is in VMAS units; the bridge converts through `laei-transforms`.
 //!
 //! ```text
-//! v = v_max·û_goal·min(1, d/d_slow)                       goal seeking, slowing near the goal
+//! v = v_max·û_wp·min(1, d_goal/d_slow)                   goal seeking via the path's waypoint
 //!   + α_avoid·(k_cav·R_i + Σ repulsion + Σ detour)        avoidance
 //! R_ij = max(0, −(v_j − v_i)·(p_j − p_i)) / (|p_j − p_i|³ + ε) · (p_i − p_j)/|p_i − p_j|
 //! ```
@@ -55,12 +55,24 @@ pub struct Gains {
 
 impl Default for Gains {
     fn default() -> Self {
-        Self { slow_radius: 0.25, k_cav: 0.02, k_repulse: 0.02, k_detour: 0.8, sensing_range: 1.0, cav_epsilon: 1e-3 }
+        Self {
+            slow_radius: 0.25,
+            k_cav: 0.02,
+            k_repulse: 0.02,
+            k_detour: 0.8,
+            sensing_range: 1.0,
+            cav_epsilon: 1e-3,
+        }
     }
 }
 
 /// The Collision Avoidance Vector `R_i = Σ_j R_ij` of the paper.
-pub fn collision_avoidance_vector(pos: VmasPos, vel: VmasVel, neighbors: &[Neighbor], epsilon: f64) -> VmasVel {
+pub fn collision_avoidance_vector(
+    pos: VmasPos,
+    vel: VmasVel,
+    neighbors: &[Neighbor],
+    epsilon: f64,
+) -> VmasVel {
     neighbors.iter().fold(VmasVel::ZERO, |acc, n| {
         let d = pos.to(n.pos); // p_j − p_i
         let dist = d.norm();
@@ -73,24 +85,37 @@ pub fn collision_avoidance_vector(pos: VmasPos, vel: VmasVel, neighbors: &[Neigh
 }
 
 /// The controller's velocity command for a UAV at `pos` moving at `vel`.
+#[allow(clippy::too_many_arguments)]
 pub fn local_controller(
     pos: VmasPos,
     vel: VmasVel,
     goal: VmasPos,
+    waypoint: VmasPos,
     neighbors: &[Neighbor],
     obstacles: &[CircleObstacle],
     p: &ControlParams,
     g: &Gains,
 ) -> VmasVel {
-    let to_goal = pos.to(goal);
-    let d_goal = to_goal.norm();
-    let dir = if d_goal > 1e-9 { to_goal * (1.0 / d_goal) } else { VmasVel::ZERO };
+    let d_goal = pos.distance(goal);
+    let to_wp = pos.to(waypoint);
+    let d_wp = to_wp.norm();
+    let dir = if d_wp > 1e-9 {
+        to_wp * (1.0 / d_wp)
+    } else {
+        VmasVel::ZERO
+    };
     let seek = dir * (p.v_max * (d_goal / g.slow_radius).min(1.0));
-    let near: Vec<Neighbor> = neighbors.iter().copied().filter(|n| n.pos.distance(pos) < g.sensing_range).collect();
+    // Following a planned detour: the plan already goes around obstacles.
+    let detour_obstacles = waypoint == goal;
+    let near: Vec<Neighbor> = neighbors
+        .iter()
+        .copied()
+        .filter(|n| n.pos.distance(pos) < g.sensing_range)
+        .collect();
     let mut avoid = collision_avoidance_vector(pos, vel, &near, g.cav_epsilon) * g.k_cav;
     let influence = 2.0 * p.alpha_safe;
     let right = VmasVel::new(dir.y, -dir.x);
-    let mut push = |center: VmasPos, clearance: f64, detour_side: VmasVel| {
+    let mut push = |center: VmasPos, clearance: f64, detour_side: Option<VmasVel>| {
         if clearance >= influence {
             return;
         }
@@ -104,7 +129,10 @@ pub fn local_controller(
         avoid = avoid + away * (g.k_repulse * (1.0 / c - 1.0 / influence));
         // In the way: ahead of us and the goal is beyond it.
         let ahead = (-away.dot(dir)).max(0.0);
-        if ahead > 0.0 && center.distance(pos) < d_goal + p.alpha_safe {
+        let Some(detour_side) = detour_side else {
+            return;
+        };
+        if ahead > 0.0 && center.distance(pos) < d_wp + p.alpha_safe {
             let closeness = 1.0 - clearance.max(0.0) / influence;
             avoid = avoid + detour_side * (g.k_detour * p.v_max * ahead * closeness);
         }
@@ -112,12 +140,16 @@ pub fn local_controller(
     for o in obstacles {
         let clearance = o.center.distance(pos) - o.radius - p.uav_radius;
         // Go around on the side the goal already lies on.
-        let side = if pos.to(o.center).x * dir.y - pos.to(o.center).y * dir.x >= 0.0 { VmasVel::new(-right.x, -right.y) } else { right };
-        push(o.center, clearance, side);
+        let side = if pos.to(o.center).x * dir.y - pos.to(o.center).y * dir.x >= 0.0 {
+            VmasVel::new(-right.x, -right.y)
+        } else {
+            right
+        };
+        push(o.center, clearance, detour_obstacles.then_some(side));
     }
     for n in &near {
         let clearance = n.pos.distance(pos) - 2.0 * p.uav_radius;
-        push(n.pos, clearance, right);
+        push(n.pos, clearance, Some(right));
     }
     (seek + avoid * p.alpha_avoid).clamp_norm(p.v_max)
 }

@@ -1,8 +1,8 @@
 //! The tokio shell around [`Bridge`]: owns the PX4 link, the swarm socket and the loop timer.
 
+use crate::BridgeError;
 use crate::offboard::{Bridge, Event, ONBOARD_COMPONENT, Output};
 use crate::swarm::SwarmState;
-use crate::BridgeError;
 use laei_link::{ConnectionSpec, Encoder, Link};
 use std::net::SocketAddr;
 use std::time::Duration;
@@ -37,19 +37,34 @@ pub struct RunSummary {
 }
 
 /// Runs the bridge until the mission is over (with `exit_after_landing`) or `stop` resolves.
-pub async fn run(mut bridge: Bridge, opts: DaemonOptions, stop: impl std::future::Future<Output = ()>) -> Result<RunSummary, BridgeError> {
+pub async fn run(
+    mut bridge: Bridge,
+    opts: DaemonOptions,
+    stop: impl std::future::Future<Output = ()>,
+) -> Result<RunSummary, BridgeError> {
     let mut link = Link::open(&opts.px4).await?;
     let swarm = UdpSocket::bind(&opts.swarm_bind)
         .await
-        .map_err(|source| BridgeError::Socket { what: format!("swarm socket {}", opts.swarm_bind), source })?;
-    swarm.set_broadcast(true).map_err(|source| BridgeError::Socket { what: "SO_BROADCAST".into(), source })?;
+        .map_err(|source| BridgeError::Socket {
+            what: format!("swarm socket {}", opts.swarm_bind),
+            source,
+        })?;
+    swarm
+        .set_broadcast(true)
+        .map_err(|source| BridgeError::Socket {
+            what: "SO_BROADCAST".into(),
+            source,
+        })?;
     let mut endpoints: Vec<SocketAddr> = Vec::new();
     for e in &opts.swarm_endpoints {
         let addr = tokio::net::lookup_host(e)
             .await
             .ok()
             .and_then(|mut a| a.next())
-            .ok_or_else(|| BridgeError::Socket { what: format!("swarm endpoint {e}"), source: std::io::Error::other("does not resolve") })?;
+            .ok_or_else(|| BridgeError::Socket {
+                what: format!("swarm endpoint {e}"),
+                source: std::io::Error::other("does not resolve"),
+            })?;
         endpoints.push(addr);
     }
     let id = bridge.config().id;
@@ -135,12 +150,27 @@ fn log_event(id: u32, ev: &Event) {
     match ev {
         Event::Phase { from, to } => tracing::info!(uav = id, "{from} -> {to}"),
         Event::Px4Link(LinkEvent::Connected) => tracing::info!(uav = id, "PX4 heartbeat received"),
-        Event::Px4Link(LinkEvent::Lost { silent_for }) => tracing::warn!(uav = id, "PX4 link lost: no heartbeat for {:.1} s", silent_for.as_secs_f64()),
-        Event::Px4Link(LinkEvent::Recovered { after }) => tracing::info!(uav = id, "PX4 link recovered after {:.1} s", after.as_secs_f64()),
-        Event::CommandRejected { command, result } => tracing::warn!(uav = id, "PX4 rejected {command:?}: {result}"),
-        Event::CommandTimedOut { command, attempts } => tracing::warn!(uav = id, "no COMMAND_ACK for {command:?} after {attempts} attempts"),
+        Event::Px4Link(LinkEvent::Lost { silent_for }) => tracing::warn!(
+            uav = id,
+            "PX4 link lost: no heartbeat for {:.1} s",
+            silent_for.as_secs_f64()
+        ),
+        Event::Px4Link(LinkEvent::Recovered { after }) => tracing::info!(
+            uav = id,
+            "PX4 link recovered after {:.1} s",
+            after.as_secs_f64()
+        ),
+        Event::CommandRejected { command, result } => {
+            tracing::warn!(uav = id, "PX4 rejected {command:?}: {result}")
+        }
+        Event::CommandTimedOut { command, attempts } => tracing::warn!(
+            uav = id,
+            "no COMMAND_ACK for {command:?} after {attempts} attempts"
+        ),
         Event::Yielded { reason } => tracing::warn!(uav = id, "stopped commanding: {reason}"),
         Event::GoalReached => tracing::info!(uav = id, "goal reached; holding"),
-        Event::MissionComplete { reason } => tracing::info!(uav = id, "mission complete ({reason}); landing"),
+        Event::MissionComplete { reason } => {
+            tracing::info!(uav = id, "mission complete ({reason}); landing")
+        }
     }
 }

@@ -3,13 +3,16 @@
 //! * [`offboard`]: the sans-IO core — PX4 link state, the offboard state machine, the control loop.
 //! * [`controller`]: the deterministic local controller (goal seeking, Collision Avoidance
 //!   Vector, obstacle repulsion), kept as fallback autonomy.
+//! * [`planner`] and [`navigator`]: grid A* around the static world, followed by the controller.
 //! * [`safety`]: the safety filter every command passes.
 //! * [`swarm`]: neighbour state exchange and the neighbour table.
 //! * [`daemon`]: the tokio shell.
 
 pub mod controller;
 pub mod daemon;
+pub mod navigator;
 pub mod offboard;
+pub mod planner;
 pub mod safety;
 pub mod swarm;
 
@@ -45,8 +48,20 @@ impl BridgeConfig {
             px4_sysid: uav.sysid(),
             transform: fleet.transform_for(index)?,
             goal: uav.goal(),
-            obstacles: fleet.obstacles.iter().map(|o| CircleObstacle { center: o.center(), radius: o.radius }).collect(),
-            peers: fleet.uavs.iter().map(|u| u.id).filter(|u| *u != id).collect(),
+            obstacles: fleet
+                .obstacles
+                .iter()
+                .map(|o| CircleObstacle {
+                    center: o.center(),
+                    radius: o.radius,
+                })
+                .collect(),
+            peers: fleet
+                .uavs
+                .iter()
+                .map(|u| u.id)
+                .filter(|u| *u != id)
+                .collect(),
             mission: fleet.mission.clone(),
             guidance: fleet.guidance,
             control: fleet.control,

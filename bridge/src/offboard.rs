@@ -13,7 +13,8 @@
 //! ```
 //! In `Yielded` the bridge sends no setpoint and no command: it never fights for control.
 
-use crate::controller::{self, CircleObstacle, ControlParams, Gains, Neighbor};
+use crate::controller::{CircleObstacle, ControlParams, Gains, Neighbor};
+use crate::navigator::{Navigator, NeighborInfo};
 use crate::safety::{self, SafetyLimits};
 use crate::swarm::{NeighborTable, SWARM_VERSION, SwarmState};
 use laei_config::{Control, Guidance, Mission, Px4Link};
@@ -33,6 +34,8 @@ const AUTOPILOT_COMPONENT: u8 = 1;
 const RETRY_AFTER_REJECT: Duration = Duration::from_secs(2);
 const OFFBOARD_CONFIRM: Duration = Duration::from_secs(3);
 const ALTITUDE_TOLERANCE_M: f64 = 0.3;
+/// Neighbour states younger than this are extrapolated by their velocity.
+const FRESH: Duration = Duration::from_millis(300);
 
 /// Where the bridge is in its mission.
 #[derive(Debug, Clone, PartialEq)]
@@ -74,13 +77,26 @@ impl Phase {
 /// Something worth logging.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {
-    Phase { from: &'static str, to: &'static str },
+    Phase {
+        from: &'static str,
+        to: &'static str,
+    },
     Px4Link(LinkEvent),
-    CommandRejected { command: MavCmd, result: String },
-    CommandTimedOut { command: MavCmd, attempts: u32 },
-    Yielded { reason: String },
+    CommandRejected {
+        command: MavCmd,
+        result: String,
+    },
+    CommandTimedOut {
+        command: MavCmd,
+        attempts: u32,
+    },
+    Yielded {
+        reason: String,
+    },
     GoalReached,
-    MissionComplete { reason: &'static str },
+    MissionComplete {
+        reason: &'static str,
+    },
 }
 
 /// What the core asks the shell to do.
@@ -143,14 +159,17 @@ pub struct Bridge {
     at_goal_since: Option<Duration>,
     all_done_since: Option<Duration>,
     airborne_since: Option<Duration>,
+    navigator: Navigator,
     counters: Counters,
 }
 
 impl Bridge {
     pub fn new(cfg: BridgeConfig) -> Self {
         let monitor = HeartbeatMonitor::new(secs(cfg.px4.heartbeat_timeout_s));
-        let commands = CommandTracker::new(secs(cfg.px4.command_timeout_s), cfg.px4.command_attempts);
+        let commands =
+            CommandTracker::new(secs(cfg.px4.command_timeout_s), cfg.px4.command_attempts);
         let neighbors = NeighborTable::new(cfg.id);
+        let navigator = Navigator::new(cfg.gains);
         Self {
             cfg,
             phase: Phase::WaitPx4,
@@ -165,6 +184,7 @@ impl Bridge {
             at_goal_since: None,
             all_done_since: None,
             airborne_since: None,
+            navigator,
             counters: Counters::default(),
         }
     }
@@ -199,9 +219,16 @@ impl Bridge {
     }
 
     /// A MAVLink message from the PX4 link.
-    pub fn on_mavlink(&mut self, now: Duration, header: &MavHeader, msg: &MavMessage) -> Vec<Output> {
+    pub fn on_mavlink(
+        &mut self,
+        now: Duration,
+        header: &MavHeader,
+        msg: &MavMessage,
+    ) -> Vec<Output> {
         let mut out = Vec::new();
-        if header.system_id != u32::from(self.cfg.px4_sysid) || header.component_id != AUTOPILOT_COMPONENT {
+        if header.system_id != u32::from(self.cfg.px4_sysid)
+            || header.component_id != AUTOPILOT_COMPONENT
+        {
             self.counters.foreign_messages += 1;
             return out;
         }
@@ -225,10 +252,8 @@ impl Bridge {
             MavMessage::EXTENDED_SYS_STATE(s) => self.px4.landed = Some(s.landed_state),
             MavMessage::COMMAND_ACK(ack) => {
                 let for_us = ack.target_system == 0 || ack.target_system == self.cfg.px4_sysid;
-                if for_us {
-                    if let Some(outcome) = self.commands.on_ack(now, ack) {
-                        self.on_command_outcome(now, outcome, &mut out);
-                    }
+                if for_us && let Some(outcome) = self.commands.on_ack(now, ack) {
+                    self.on_command_outcome(now, outcome, &mut out);
                 }
             }
             _ => {}
@@ -246,7 +271,12 @@ impl Bridge {
         }
         if let Some(ev) = self.monitor.poll(now) {
             out.push(Output::Event(Event::Px4Link(ev)));
-            if !self.phase.in_control() && !matches!(self.phase, Phase::Landing | Phase::Landed | Phase::Yielded { .. }) {
+            if !self.phase.in_control()
+                && !matches!(
+                    self.phase,
+                    Phase::Landing | Phase::Landed | Phase::Yielded { .. }
+                )
+            {
                 self.commands.cancel();
                 self.set_phase(Phase::WaitPx4, &mut out);
             }
@@ -265,16 +295,23 @@ impl Bridge {
         }
         if let Some(sp) = self.setpoint(now) {
             self.counters.setpoints += 1;
-            out.push(Output::Mavlink(MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp)));
+            out.push(Output::Mavlink(MavMessage::SET_POSITION_TARGET_LOCAL_NED(
+                sp,
+            )));
         }
         out
     }
 
     fn set_phase(&mut self, to: Phase, out: &mut Vec<Output>) {
         if to != self.phase {
-            out.push(Output::Event(Event::Phase { from: self.phase.name(), to: to.name() }));
+            out.push(Output::Event(Event::Phase {
+                from: self.phase.name(),
+                to: to.name(),
+            }));
             if let Phase::Yielded { reason } = &to {
-                out.push(Output::Event(Event::Yielded { reason: reason.clone() }));
+                out.push(Output::Event(Event::Yielded {
+                    reason: reason.clone(),
+                }));
             }
             self.phase = to;
         }
@@ -285,8 +322,17 @@ impl Bridge {
         (now.saturating_sub(at) <= secs(self.cfg.px4.position_timeout_s)).then_some((p, v))
     }
 
-    fn send_command(&mut self, now: Duration, command: MavCmd, params: [f32; 7], out: &mut Vec<Output>) {
-        let cmd = self.commands.start(now, command_long(self.cfg.px4_sysid, AUTOPILOT_COMPONENT, command, params));
+    fn send_command(
+        &mut self,
+        now: Duration,
+        command: MavCmd,
+        params: [f32; 7],
+        out: &mut Vec<Output>,
+    ) {
+        let cmd = self.commands.start(
+            now,
+            command_long(self.cfg.px4_sysid, AUTOPILOT_COMPONENT, command, params),
+        );
         out.push(Output::Mavlink(MavMessage::COMMAND_LONG(cmd)));
     }
 
@@ -296,11 +342,14 @@ impl Bridge {
         let why = if self.phase.in_control() && !self.px4.armed {
             Some("PX4 disarmed the vehicle".to_string())
         } else if self.phase.in_control() && !mode.is_offboard() {
-            let failsafe = mode == Px4Mode::RTL || self.px4.system_status == Some(MavState::MAV_STATE_CRITICAL);
+            let failsafe = mode == Px4Mode::RTL
+                || self.px4.system_status == Some(MavState::MAV_STATE_CRITICAL);
             Some(if failsafe {
                 format!("PX4 left OFFBOARD for {mode} (failsafe); not taking control back")
             } else {
-                format!("mode changed to {mode} by another controller (pilot or GCS); not taking control back")
+                format!(
+                    "mode changed to {mode} by another controller (pilot or GCS); not taking control back"
+                )
             })
         } else {
             None
@@ -312,23 +361,40 @@ impl Bridge {
         }
     }
 
-    fn on_command_outcome(&mut self, now: Duration, outcome: CommandOutcome, out: &mut Vec<Output>) {
+    fn on_command_outcome(
+        &mut self,
+        now: Duration,
+        outcome: CommandOutcome,
+        out: &mut Vec<Output>,
+    ) {
         match outcome {
-            CommandOutcome::Acked { command, result, .. } => {
+            CommandOutcome::Acked {
+                command, result, ..
+            } => {
                 let accepted = result == MavResult::MAV_RESULT_ACCEPTED;
                 if !accepted {
-                    out.push(Output::Event(Event::CommandRejected { command, result: px4::result_name(result) }));
+                    out.push(Output::Event(Event::CommandRejected {
+                        command,
+                        result: px4::result_name(result),
+                    }));
                 }
                 match (&self.phase, command, accepted) {
                     (Phase::Arming, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, true) => {
-                        self.send_command(now, MavCmd::MAV_CMD_DO_SET_MODE, set_mode_params(Px4Mode::OFFBOARD), out);
+                        self.send_command(
+                            now,
+                            MavCmd::MAV_CMD_DO_SET_MODE,
+                            set_mode_params(Px4Mode::OFFBOARD),
+                            out,
+                        );
                         self.set_phase(Phase::EnteringOffboard { since: now }, out);
                     }
                     (Phase::Arming, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, false)
                     | (Phase::EnteringOffboard { .. }, MavCmd::MAV_CMD_DO_SET_MODE, false) => {
                         self.retry_at = Some(now + RETRY_AFTER_REJECT);
                     }
-                    (Phase::Landing, MavCmd::MAV_CMD_NAV_LAND, false) => self.retry_at = Some(now + RETRY_AFTER_REJECT),
+                    (Phase::Landing, MavCmd::MAV_CMD_NAV_LAND, false) => {
+                        self.retry_at = Some(now + RETRY_AFTER_REJECT)
+                    }
                     _ => {}
                 }
             }
@@ -348,8 +414,16 @@ impl Bridge {
                 }
             }
             Phase::WaitPosition => {
-                if self.px4.armed && self.px4.landed != Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND) {
-                    self.set_phase(Phase::Yielded { reason: "vehicle already armed and flying under another controller".into() }, out);
+                if self.px4.armed
+                    && self.px4.landed != Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND)
+                {
+                    self.set_phase(
+                        Phase::Yielded {
+                            reason: "vehicle already armed and flying under another controller"
+                                .into(),
+                        },
+                        out,
+                    );
                 } else if self.position_valid(now).is_some() {
                     self.set_phase(Phase::Priming { since: now }, out);
                 }
@@ -357,16 +431,28 @@ impl Bridge {
             Phase::Priming { since } => {
                 if self.position_valid(now).is_none() {
                     self.set_phase(Phase::WaitPosition, out);
-                } else if now.saturating_sub(since) >= secs(self.cfg.control.prime_s) && self.retry_at.is_none_or(|t| now >= t) {
+                } else if now.saturating_sub(since) >= secs(self.cfg.control.prime_s)
+                    && self.retry_at.is_none_or(|t| now >= t)
+                {
                     self.retry_at = None;
-                    self.send_command(now, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], out);
+                    self.send_command(
+                        now,
+                        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                        out,
+                    );
                     self.set_phase(Phase::Arming, out);
                 }
             }
             Phase::Arming => {
                 if retry_due {
                     // Keep the stream going and ask again.
-                    self.set_phase(Phase::Priming { since: now.saturating_sub(secs(self.cfg.control.prime_s)) }, out);
+                    self.set_phase(
+                        Phase::Priming {
+                            since: now.saturating_sub(secs(self.cfg.control.prime_s)),
+                        },
+                        out,
+                    );
                 }
             }
             Phase::EnteringOffboard { since } => {
@@ -378,33 +464,53 @@ impl Bridge {
                 } else if !self.px4.armed && now.saturating_sub(since) > OFFBOARD_CONFIRM {
                     // PX4 disarmed on the ground before we got OFFBOARD (e.g. auto-disarm): start over.
                     self.set_phase(Phase::Priming { since: now }, out);
-                } else if retry_due || (now.saturating_sub(since) > OFFBOARD_CONFIRM && self.commands.pending().is_none()) {
+                } else if retry_due
+                    || (now.saturating_sub(since) > OFFBOARD_CONFIRM
+                        && self.commands.pending().is_none())
+                {
                     self.retry_at = None;
-                    self.send_command(now, MavCmd::MAV_CMD_DO_SET_MODE, set_mode_params(Px4Mode::OFFBOARD), out);
+                    self.send_command(
+                        now,
+                        MavCmd::MAV_CMD_DO_SET_MODE,
+                        set_mode_params(Px4Mode::OFFBOARD),
+                        out,
+                    );
                     self.set_phase(Phase::EnteringOffboard { since: now }, out);
                 }
             }
             Phase::Climbing => {
-                if let Some((p, _)) = self.position_valid(now) {
-                    if (p.altitude() - self.cfg.transform.altitude()).abs() < ALTITUDE_TOLERANCE_M {
-                        self.set_phase(Phase::Mission, out);
-                    }
+                if let Some((p, _)) = self.position_valid(now)
+                    && (p.altitude() - self.cfg.transform.altitude()).abs() < ALTITUDE_TOLERANCE_M
+                {
+                    self.set_phase(Phase::Mission, out);
                 }
             }
             Phase::Mission => {
                 if let Some(reason) = self.mission_over(now) {
                     out.push(Output::Event(Event::MissionComplete { reason }));
                     self.command = None;
-                    self.send_command(now, MavCmd::MAV_CMD_NAV_LAND, [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN], out);
+                    self.send_command(
+                        now,
+                        MavCmd::MAV_CMD_NAV_LAND,
+                        [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN],
+                        out,
+                    );
                     self.set_phase(Phase::Landing, out);
                 }
             }
             Phase::Landing => {
                 if retry_due && self.commands.pending().is_none() {
                     self.retry_at = None;
-                    self.send_command(now, MavCmd::MAV_CMD_NAV_LAND, [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN], out);
+                    self.send_command(
+                        now,
+                        MavCmd::MAV_CMD_NAV_LAND,
+                        [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN],
+                        out,
+                    );
                 }
-                if !self.px4.armed && self.px4.landed == Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND) {
+                if !self.px4.armed
+                    && self.px4.landed == Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND)
+                {
                     self.set_phase(Phase::Landed, out);
                 }
             }
@@ -414,7 +520,10 @@ impl Bridge {
 
     /// Why the mission is over for this UAV, if it is.
     fn mission_over(&mut self, now: Duration) -> Option<&'static str> {
-        if self.airborne_since.is_some_and(|t| now.saturating_sub(t) > secs(self.cfg.mission.timeout_s)) {
+        if self
+            .airborne_since
+            .is_some_and(|t| now.saturating_sub(t) > secs(self.cfg.mission.timeout_s))
+        {
             return Some("mission timeout");
         }
         self.at_goal_since?;
@@ -430,7 +539,8 @@ impl Bridge {
             return None;
         }
         let since = *self.all_done_since.get_or_insert(now);
-        (now.saturating_sub(since) >= secs(self.cfg.mission.hold_s)).then_some("every UAV at its goal")
+        (now.saturating_sub(since) >= secs(self.cfg.mission.hold_s))
+            .then_some("every UAV at its goal")
     }
 
     fn control_step(&mut self, now: Duration, out: &mut Vec<Output>) {
@@ -451,8 +561,32 @@ impl Bridge {
                 uav_radius: self.cfg.mission.uav_radius,
                 goal_radius: self.cfg.mission.goal_radius,
             };
-            let raw = controller::local_controller(pos, vel, self.cfg.goal, &neighbors, &self.cfg.obstacles, &params, &self.cfg.gains);
-            let limits = SafetyLimits { v_max: g.v_max, alpha_safe: g.alpha_safe, bounds: self.cfg.mission.bounds, uav_radius: self.cfg.mission.uav_radius };
+            let t_vmas = now.as_secs_f64() / t.time_scale();
+            let raw = self.navigator.command(
+                t_vmas,
+                pos,
+                vel,
+                self.cfg.goal,
+                &neighbors,
+                &self.cfg.obstacles,
+                &params,
+                self.cfg.mission.bounds,
+            );
+            let neighbors: Vec<Neighbor> = neighbors
+                .iter()
+                .map(|n| Neighbor {
+                    pos: n.pos,
+                    vel: n.vel,
+                })
+                .collect();
+            let ts = t.time_scale();
+            let limits = SafetyLimits {
+                v_max: g.v_max,
+                alpha_safe: g.alpha_safe,
+                bounds: self.cfg.mission.bounds,
+                uav_radius: self.cfg.mission.uav_radius,
+                brake_accel: self.cfg.control.brake_mps2 * ts * ts / t.scale(),
+            };
             let (safe, iv) = safety::filter(pos, raw, &neighbors, &self.cfg.obstacles, &limits);
             if iv != safety::Interventions::default() {
                 self.counters.safety_interventions += 1;
@@ -463,7 +597,11 @@ impl Bridge {
                     self.at_goal_since = Some(now);
                     out.push(Output::Event(Event::GoalReached));
                 }
-                (false, Some(_)) if pos.distance(self.cfg.goal) > 2.0 * self.cfg.mission.goal_radius => self.at_goal_since = None,
+                (false, Some(_))
+                    if pos.distance(self.cfg.goal) > 2.0 * self.cfg.mission.goal_radius =>
+                {
+                    self.at_goal_since = None
+                }
                 _ => {}
             }
             safe
@@ -490,12 +628,36 @@ impl Bridge {
         }
     }
 
-    fn neighbor_list(&self, now: Duration) -> Vec<Neighbor> {
+    fn neighbor_list(&self, now: Duration) -> Vec<NeighborInfo> {
         let stale = secs(self.cfg.control.neighbor_timeout_s);
         self.neighbors
             .all(now)
-            // A silent peer stays where it was last seen: safer to avoid a ghost than hit a wreck.
-            .map(|(s, age)| Neighbor { pos: s.pos(), vel: if age > stale { VmasVel::ZERO } else { s.vel() } })
+            // A fresh state (up to a control period or two old) is carried forward by its age; an
+            // older one stays where it was last seen, and a silent peer is kept there as a static
+            // obstacle: safer to avoid a ghost than to hit a wreck.
+            .map(|(s, age)| {
+                let holding = s.at_goal && s.vel().norm() < 0.2 * self.cfg.guidance.v_max;
+                if age > stale {
+                    NeighborInfo {
+                        pos: s.pos(),
+                        vel: VmasVel::ZERO,
+                        stationary: true,
+                    }
+                } else if age > FRESH {
+                    NeighborInfo {
+                        pos: s.pos(),
+                        vel: s.vel(),
+                        stationary: holding,
+                    }
+                } else {
+                    let dt = age.as_secs_f64() / self.cfg.transform.time_scale();
+                    NeighborInfo {
+                        pos: s.pos().advanced(s.vel(), dt),
+                        vel: s.vel(),
+                        stationary: holding,
+                    }
+                }
+            })
             .collect()
     }
 
@@ -516,7 +678,14 @@ impl Bridge {
 
     /// The setpoint due now, if the bridge is streaming and its loop is healthy.
     fn setpoint(&self, now: Duration) -> Option<SET_POSITION_TARGET_LOCAL_NED_DATA> {
-        let streaming = matches!(self.phase, Phase::Priming { .. } | Phase::Arming | Phase::EnteringOffboard { .. } | Phase::Climbing | Phase::Mission);
+        let streaming = matches!(
+            self.phase,
+            Phase::Priming { .. }
+                | Phase::Arming
+                | Phase::EnteringOffboard { .. }
+                | Phase::Climbing
+                | Phase::Mission
+        );
         if !streaming {
             return None;
         }
@@ -534,7 +703,15 @@ fn secs(s: f64) -> Duration {
 
 fn set_mode_params(mode: Px4Mode) -> [f32; 7] {
     let custom = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits();
-    [f32::from(custom), f32::from(mode.main), f32::from(mode.sub), 0.0, 0.0, 0.0, 0.0]
+    [
+        f32::from(custom),
+        f32::from(mode.main),
+        f32::from(mode.sub),
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    ]
 }
 
 /// The bridge's heartbeat: an onboard computer, not an autopilot.
@@ -550,7 +727,11 @@ pub fn own_heartbeat() -> MavMessage {
 }
 
 /// A velocity-only setpoint in `MAV_FRAME_LOCAL_NED`.
-pub fn velocity_setpoint(now: Duration, target: u8, v: NedVel) -> SET_POSITION_TARGET_LOCAL_NED_DATA {
+pub fn velocity_setpoint(
+    now: Duration,
+    target: u8,
+    v: NedVel,
+) -> SET_POSITION_TARGET_LOCAL_NED_DATA {
     SET_POSITION_TARGET_LOCAL_NED_DATA {
         time_boot_ms: now.as_millis() as u32,
         target_system: target,

@@ -1,9 +1,12 @@
 //! The safety filter between any controller (learned or fallback) and the setpoint stream.
 //!
 //! In order: a non-finite command becomes a hold (zero velocity); speed is clamped to `v_max`;
-//! near the geofence the outward part of the velocity is removed; within `α_safe` of a neighbour
-//! (centre to centre) or an obstacle surface, the part of the velocity that closes the distance
-//! is removed. The filter never adds speed, so `|out| ≤ min(|in|, v_max)` always holds.
+//! near the geofence the outward part of the velocity is removed; toward a neighbour (centre to
+//! centre) or an obstacle surface at clearance `c`, the closing speed is limited to what the
+//! vehicle can still brake from before reaching `α_safe`, `√(2·a_brake·(c − α_safe))`, less the
+//! speed at which the other one is coming (each UAV takes the whole closing speed on itself), so
+//! within `α_safe` nothing closes at all. The filter never adds speed, so `|out| ≤ min(|in|, v_max)`
+//! always holds.
 
 use crate::controller::{CircleObstacle, Neighbor};
 use laei_transforms::{VmasPos, VmasVel};
@@ -16,6 +19,8 @@ pub struct SafetyLimits {
     /// `[x_min, y_min, x_max, y_max]`.
     pub bounds: [f64; 4],
     pub uav_radius: f64,
+    /// Deceleration the vehicle can be counted on for (VMAS units/s²).
+    pub brake_accel: f64,
 }
 
 /// Why the filter changed a command (several can apply).
@@ -27,10 +32,19 @@ pub struct Interventions {
     pub separation: bool,
 }
 
-/// Removes the component of `v` along `-n` (toward what `n` points away from), if closing.
+/// Limits the component of `v` along `-n` (toward what the unit vector `n` points away from) to
+/// `max_closing`.
+fn limit_closing(v: VmasVel, n: VmasVel, max_closing: f64) -> (VmasVel, bool) {
+    let closing = -v.dot(n);
+    if closing > max_closing {
+        (v + n * (closing - max_closing), true)
+    } else {
+        (v, false)
+    }
+}
+
 fn remove_closing(v: VmasVel, n: VmasVel) -> (VmasVel, bool) {
-    let along = v.dot(n);
-    if along < 0.0 { (v - n * along, true) } else { (v, false) }
+    limit_closing(v, n, 0.0)
 }
 
 pub fn filter(
@@ -64,28 +78,46 @@ pub fn filter(
             iv.geofence |= changed;
         }
     }
-    let mut guard = |center: VmasPos, clearance: f64| {
-        if clearance >= lim.alpha_safe {
-            return;
-        }
+    // `approach` is how fast the other one is coming at us along the line between us: both UAVs
+    // apply the same rule, and each takes the whole closing speed on itself.
+    let mut guard = |center: VmasPos, clearance: f64, other_vel: VmasVel| {
         let away = center.to(pos);
         let d = away.norm();
         if d <= 1e-12 {
             return;
         }
-        let (nv, changed) = remove_closing(v, away * (1.0 / d));
+        let n = away * (1.0 / d);
+        let approach = other_vel.dot(n).max(0.0);
+        let margin = clearance - lim.alpha_safe;
+        let max_closing = if margin > 0.0 {
+            (2.0 * lim.brake_accel * margin).sqrt()
+        } else {
+            0.0
+        };
+        let allowed = (max_closing - approach).max(0.0);
+        if allowed >= lim.v_max {
+            return;
+        }
+        let (nv, changed) = limit_closing(v, n, allowed);
         v = nv;
         iv.separation |= changed;
     };
     for n in neighbors {
-        guard(n.pos, n.pos.distance(pos));
+        guard(n.pos, n.pos.distance(pos), n.vel);
     }
     for o in obstacles {
-        guard(o.center, o.center.distance(pos) - o.radius);
+        guard(o.center, o.center.distance(pos) - o.radius, VmasVel::ZERO);
     }
     // Removing components one constraint at a time can leave a closing part on an earlier one
     // when two constraints meet at an angle: stop rather than push into either.
-    let still_closing = neighbors.iter().map(|n| (n.pos, n.pos.distance(pos))).chain(obstacles.iter().map(|o| (o.center, o.center.distance(pos) - o.radius)))
+    let still_closing = neighbors
+        .iter()
+        .map(|n| (n.pos, n.pos.distance(pos)))
+        .chain(
+            obstacles
+                .iter()
+                .map(|o| (o.center, o.center.distance(pos) - o.radius)),
+        )
         .any(|(c, clearance)| clearance < lim.alpha_safe && c.to(pos).dot(v) < -1e-12);
     if still_closing {
         v = VmasVel::ZERO;

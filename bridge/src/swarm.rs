@@ -46,9 +46,14 @@ impl SwarmState {
     pub fn decode(bytes: &[u8]) -> Result<SwarmState, String> {
         let s: SwarmState = serde_json::from_slice(bytes).map_err(|e| e.to_string())?;
         if s.v != SWARM_VERSION {
-            return Err(format!("swarm message version {} (expected {SWARM_VERSION})", s.v));
+            return Err(format!(
+                "swarm message version {} (expected {SWARM_VERSION})",
+                s.v
+            ));
         }
-        let nums = [s.t, s.pos[0], s.pos[1], s.vel[0], s.vel[1], s.goal[0], s.goal[1]];
+        let nums = [
+            s.t, s.pos[0], s.pos[1], s.vel[0], s.vel[1], s.goal[0], s.goal[1],
+        ];
         if nums.iter().any(|x| !x.is_finite()) {
             return Err("non-finite number in swarm state".into());
         }
@@ -72,7 +77,10 @@ pub struct NeighborTable {
 
 impl NeighborTable {
     pub fn new(own_id: u32) -> Self {
-        Self { own_id, ..Default::default() }
+        Self {
+            own_id,
+            ..Default::default()
+        }
     }
 
     /// Takes a peer's state; out-of-order (older `t`) states and our own echo are ignored.
@@ -80,12 +88,19 @@ impl NeighborTable {
         if state.id == self.own_id {
             return;
         }
-        if let Some(e) = self.peers.get(&state.id) {
-            if state.t < e.state.t && now.saturating_sub(e.received) < Duration::from_secs(5) {
-                return;
-            }
+        if let Some(e) = self.peers.get(&state.id)
+            && state.t < e.state.t
+            && now.saturating_sub(e.received) < Duration::from_secs(5)
+        {
+            return;
         }
-        self.peers.insert(state.id, Entry { state, received: now });
+        self.peers.insert(
+            state.id,
+            Entry {
+                state,
+                received: now,
+            },
+        );
     }
 
     pub fn reject(&mut self) {
@@ -98,7 +113,9 @@ impl NeighborTable {
 
     /// Every peer ever heard, with the age of its last state.
     pub fn all(&self, now: Duration) -> impl Iterator<Item = (&SwarmState, Duration)> {
-        self.peers.values().map(move |e| (&e.state, now.saturating_sub(e.received)))
+        self.peers
+            .values()
+            .map(move |e| (&e.state, now.saturating_sub(e.received)))
     }
 
     pub fn len(&self) -> usize {

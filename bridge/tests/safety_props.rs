@@ -1,11 +1,17 @@
 //! Property tests of the safety filter against its definition.
 
 use laei_bridge::controller::{CircleObstacle, Neighbor};
-use laei_bridge::safety::{filter, SafetyLimits};
+use laei_bridge::safety::{SafetyLimits, filter};
 use laei_transforms::{VmasPos, VmasVel};
 use proptest::prelude::*;
 
-const LIM: SafetyLimits = SafetyLimits { v_max: 0.3, alpha_safe: 0.15, bounds: [-1.5, -1.5, 1.5, 1.5], uav_radius: 0.05 };
+const LIM: SafetyLimits = SafetyLimits {
+    v_max: 0.3,
+    alpha_safe: 0.15,
+    bounds: [-1.5, -1.5, 1.5, 1.5],
+    uav_radius: 0.05,
+    brake_accel: 0.15,
+};
 
 fn pos() -> impl Strategy<Value = VmasPos> {
     (-1.6f64..1.6, -1.6f64..1.6).prop_map(|(x, y)| VmasPos::new(x, y))
@@ -53,6 +59,11 @@ proptest! {
         let (out, iv) = filter(p, v, &[], &[], &LIM);
         prop_assert_eq!(out, v);
         prop_assert_eq!(iv, Default::default());
+        // A neighbour farther than the braking distance changes nothing either.
+        let far = p.advanced(VmasVel::new(1.0, 0.0), LIM.alpha_safe + LIM.v_max * LIM.v_max / (2.0 * LIM.brake_accel) + 0.01);
+        let (out, iv) = filter(p, v, &[Neighbor { pos: far, vel: VmasVel::ZERO }], &[], &LIM);
+        prop_assert_eq!(out, v);
+        prop_assert_eq!(iv, Default::default());
     }
 
     #[test]
@@ -64,8 +75,27 @@ proptest! {
     }
 }
 
+proptest! {
+    /// Closing speed toward anything is at most what can still be braked away before `α_safe`.
+    #[test]
+    fn closing_speed_is_brakeable(p in pos(), v in vel(), n in pos()) {
+        let (out, _) = filter(p, v, &[Neighbor { pos: n, vel: VmasVel::ZERO }], &[], &LIM);
+        let d = n.distance(p);
+        prop_assume!(d > 1e-9);
+        let closing = -(n.to(p) * (1.0 / d)).dot(out);
+        let allowed = (2.0 * LIM.brake_accel * (d - LIM.alpha_safe).max(0.0)).sqrt();
+        prop_assert!(closing <= allowed + 1e-9, "closing {} allowed {}", closing, allowed);
+    }
+}
+
 #[test]
 fn geofence_removes_the_outward_part() {
-    let (out, iv) = filter(VmasPos::new(1.46, 0.0), VmasVel::new(0.2, 0.1), &[], &[], &LIM);
+    let (out, iv) = filter(
+        VmasPos::new(1.46, 0.0),
+        VmasVel::new(0.2, 0.1),
+        &[],
+        &[],
+        &LIM,
+    );
     assert!(out.x <= 0.0 && (out.y - 0.1).abs() < 1e-12 && iv.geofence);
 }

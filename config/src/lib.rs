@@ -27,7 +27,11 @@ pub enum ConfigError {
         source: toml::de::Error,
     },
     #[error("{field} = {value}: {why}")]
-    Invalid { field: String, value: String, why: String },
+    Invalid {
+        field: String,
+        value: String,
+        why: String,
+    },
     #[error(transparent)]
     Transform(#[from] laei_transforms::TransformError),
     #[error("{field}: {source}")]
@@ -38,8 +42,16 @@ pub enum ConfigError {
     },
 }
 
-fn invalid(field: impl Into<String>, value: impl std::fmt::Display, why: impl Into<String>) -> ConfigError {
-    ConfigError::Invalid { field: field.into(), value: value.to_string(), why: why.into() }
+fn invalid(
+    field: impl Into<String>,
+    value: impl std::fmt::Display,
+    why: impl Into<String>,
+) -> ConfigError {
+    ConfigError::Invalid {
+        field: field.into(),
+        value: value.to_string(),
+        why: why.into(),
+    }
 }
 
 /// A whole fleet file.
@@ -115,7 +127,14 @@ pub struct Guidance {
 
 impl Default for Guidance {
     fn default() -> Self {
-        Self { alpha_safe: 0.15, alpha_avoid: 1.0, v_max: 0.3, tau_comm: 2.0, tau_reassign: 0.05, rho_recover: 0.0 }
+        Self {
+            alpha_safe: 0.15,
+            alpha_avoid: 1.0,
+            v_max: 0.3,
+            tau_comm: 2.0,
+            tau_reassign: 0.05,
+            rho_recover: 0.0,
+        }
     }
 }
 
@@ -135,11 +154,22 @@ pub struct Control {
     pub stall_s: f64,
     /// Neighbour states older than this are ignored (s).
     pub neighbor_timeout_s: f64,
+    /// Deceleration the safety filter counts on when it limits closing speeds (m/s²); keep it
+    /// below what the airframe really does (PX4's MPC_ACC_HOR default is 3).
+    pub brake_mps2: f64,
 }
 
 impl Default for Control {
     fn default() -> Self {
-        Self { rate_hz: 10.0, setpoint_rate_hz: 50.0, prime_s: 1.2, climb_mps: 1.5, stall_s: 0.5, neighbor_timeout_s: 3.0 }
+        Self {
+            rate_hz: 10.0,
+            setpoint_rate_hz: 50.0,
+            prime_s: 1.2,
+            climb_mps: 1.5,
+            stall_s: 0.5,
+            neighbor_timeout_s: 3.0,
+            brake_mps2: 1.5,
+        }
     }
 }
 
@@ -159,7 +189,12 @@ pub struct Px4Link {
 
 impl Default for Px4Link {
     fn default() -> Self {
-        Self { heartbeat_timeout_s: 3.0, command_timeout_s: 1.0, command_attempts: 5, position_timeout_s: 0.5 }
+        Self {
+            heartbeat_timeout_s: 3.0,
+            command_timeout_s: 1.0,
+            command_attempts: 5,
+            position_timeout_s: 0.5,
+        }
     }
 }
 
@@ -225,15 +260,19 @@ impl Obstacle {
 impl Fleet {
     /// Reads and validates a fleet file.
     pub fn load(path: &Path) -> Result<Fleet, ConfigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ConfigError::Read { path: path.display().to_string(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
         Self::from_toml(&text, &path.display().to_string())
     }
 
     /// Parses and validates fleet TOML; `origin` names the source in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<Fleet, ConfigError> {
-        let fleet: Fleet =
-            toml::from_str(text).map_err(|source| ConfigError::Parse { path: origin.to_string(), source })?;
+        let fleet: Fleet = toml::from_str(text).map_err(|source| ConfigError::Parse {
+            path: origin.to_string(),
+            source,
+        })?;
         fleet.validate()?;
         Ok(fleet)
     }
@@ -249,7 +288,10 @@ impl Fleet {
 
     /// The VMAS ↔ local-NED transform of the UAV at `index`: its local origin is its start.
     pub fn transform_for(&self, index: usize) -> Result<Transform, ConfigError> {
-        let uav = self.uavs.get(index).ok_or_else(|| invalid("uav", index, "no such index"))?;
+        let uav = self
+            .uavs
+            .get(index)
+            .ok_or_else(|| invalid("uav", index, "no such index"))?;
         Ok(Transform::for_vehicle(&self.transform, index, uav.start())?)
     }
 
@@ -259,13 +301,18 @@ impl Fleet {
         let m = &self.mission;
         positive("mission.goal_radius", m.goal_radius)?;
         positive("mission.uav_radius", m.uav_radius)?;
-        positive("mission.hold_s", m.hold_s).or_else(|e| if m.hold_s == 0.0 { Ok(()) } else { Err(e) })?;
+        positive("mission.hold_s", m.hold_s)
+            .or_else(|e| if m.hold_s == 0.0 { Ok(()) } else { Err(e) })?;
         positive("mission.timeout_s", m.timeout_s)?;
         for (i, v) in m.bounds.iter().enumerate() {
             finite(&format!("mission.bounds[{i}]"), *v)?;
         }
         if m.bounds[0] >= m.bounds[2] || m.bounds[1] >= m.bounds[3] {
-            return Err(invalid("mission.bounds", format!("{:?}", m.bounds), "must be [x_min, y_min, x_max, y_max] with min < max"));
+            return Err(invalid(
+                "mission.bounds",
+                format!("{:?}", m.bounds),
+                "must be [x_min, y_min, x_max, y_max] with min < max",
+            ));
         }
         let g = &self.guidance;
         positive("guidance.alpha_safe", g.alpha_safe)?;
@@ -275,18 +322,27 @@ impl Fleet {
         non_negative("guidance.tau_reassign", g.tau_reassign)?;
         non_negative("guidance.rho_recover", g.rho_recover)?;
         if g.rho_recover > 1.0 {
-            return Err(invalid("guidance.rho_recover", g.rho_recover, "must be in [0, 1]"));
+            return Err(invalid(
+                "guidance.rho_recover",
+                g.rho_recover,
+                "must be in [0, 1]",
+            ));
         }
         let c = &self.control;
         positive("control.rate_hz", c.rate_hz)?;
         positive("control.setpoint_rate_hz", c.setpoint_rate_hz)?;
         if c.setpoint_rate_hz < 20.0 {
-            return Err(invalid("control.setpoint_rate_hz", c.setpoint_rate_hz, "must be at least 20 (PX4 offboard needs a steady stream)"));
+            return Err(invalid(
+                "control.setpoint_rate_hz",
+                c.setpoint_rate_hz,
+                "must be at least 20 (PX4 offboard needs a steady stream)",
+            ));
         }
         positive("control.prime_s", c.prime_s)?;
         positive("control.climb_mps", c.climb_mps)?;
         positive("control.stall_s", c.stall_s)?;
         positive("control.neighbor_timeout_s", c.neighbor_timeout_s)?;
+        positive("control.brake_mps2", c.brake_mps2)?;
         let p = &self.px4;
         positive("px4.heartbeat_timeout_s", p.heartbeat_timeout_s)?;
         positive("px4.command_timeout_s", p.command_timeout_s)?;
@@ -309,33 +365,58 @@ impl Fleet {
                 return Err(invalid(f("id"), u.id, "must be 1..=255"));
             }
             if let Some(j) = ids.insert(u.id, i) {
-                return Err(invalid(f("id"), u.id, format!("duplicate: uav[{j}] has the same id")));
+                return Err(invalid(
+                    f("id"),
+                    u.id,
+                    format!("duplicate: uav[{j}] has the same id"),
+                ));
             }
             if u.sysid == Some(0) {
                 return Err(invalid(f("sysid"), 0, "must be 1..=255"));
             }
             if let Some(j) = sysids.insert(u.sysid(), i) {
-                return Err(invalid(f("sysid"), u.sysid(), format!("duplicate: uav[{j}] has the same MAVLink system id")));
+                return Err(invalid(
+                    f("sysid"),
+                    u.sysid(),
+                    format!("duplicate: uav[{j}] has the same MAVLink system id"),
+                ));
             }
-            let spec = ConnectionSpec::parse(&u.px4).map_err(|source| ConfigError::Link { field: f("px4"), source })?;
+            let spec = ConnectionSpec::parse(&u.px4).map_err(|source| ConfigError::Link {
+                field: f("px4"),
+                source,
+            })?;
             let key = spec.to_string();
-            if spec.port() != Some(0) {
-                if let Some(j) = ports.insert(key, i) {
-                    return Err(invalid(f("px4"), &u.px4, format!("duplicate: uav[{j}] uses the same link")));
-                }
+            if spec.port() != Some(0)
+                && let Some(j) = ports.insert(key, i)
+            {
+                return Err(invalid(
+                    f("px4"),
+                    &u.px4,
+                    format!("duplicate: uav[{j}] uses the same link"),
+                ));
             }
             let swarm_port = socket_addr(&f("swarm"), &u.swarm)?;
-            if swarm_port != 0 {
-                if let Some(j) = ports.insert(format!("swarm:{}", u.swarm), i) {
-                    return Err(invalid(f("swarm"), &u.swarm, format!("duplicate: uav[{j}] uses the same swarm port")));
-                }
+            if swarm_port != 0
+                && let Some(j) = ports.insert(format!("swarm:{}", u.swarm), i)
+            {
+                return Err(invalid(
+                    f("swarm"),
+                    &u.swarm,
+                    format!("duplicate: uav[{j}] uses the same swarm port"),
+                ));
             }
             for (name, p) in [("start", u.start), ("goal", u.goal)] {
                 for (k, v) in p.iter().enumerate() {
                     finite(&format!("uav[{i}].{name}[{k}]"), *v)?;
                 }
-                if !(m.bounds[0]..=m.bounds[2]).contains(&p[0]) || !(m.bounds[1]..=m.bounds[3]).contains(&p[1]) {
-                    return Err(invalid(f(name), format!("{p:?}"), "is outside mission.bounds"));
+                if !(m.bounds[0]..=m.bounds[2]).contains(&p[0])
+                    || !(m.bounds[1]..=m.bounds[3]).contains(&p[1])
+                {
+                    return Err(invalid(
+                        f(name),
+                        format!("{p:?}"),
+                        "is outside mission.bounds",
+                    ));
                 }
             }
         }
@@ -346,7 +427,11 @@ impl Fleet {
             for (j, u) in self.uavs.iter().enumerate() {
                 for (name, p) in [("start", u.start()), ("goal", u.goal())] {
                     if p.distance(o.center()) < o.radius + m.uav_radius {
-                        return Err(invalid(format!("uav[{j}].{name}"), format!("{:?}", [p.x, p.y]), format!("is inside obstacle[{i}]")));
+                        return Err(invalid(
+                            format!("uav[{j}].{name}"),
+                            format!("{:?}", [p.x, p.y]),
+                            format!("is inside obstacle[{i}]"),
+                        ));
                     }
                 }
             }
@@ -354,7 +439,11 @@ impl Fleet {
         for i in 0..self.uavs.len() {
             for j in i + 1..self.uavs.len() {
                 if self.uavs[i].start().distance(self.uavs[j].start()) < 2.0 * m.uav_radius {
-                    return Err(invalid(format!("uav[{j}].start"), format!("{:?}", self.uavs[j].start), format!("overlaps uav[{i}].start")));
+                    return Err(invalid(
+                        format!("uav[{j}].start"),
+                        format!("{:?}", self.uavs[j].start),
+                        format!("overlaps uav[{i}].start"),
+                    ));
                 }
             }
         }
@@ -363,23 +452,38 @@ impl Fleet {
 }
 
 fn finite(field: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() { Ok(()) } else { Err(invalid(field, v, "must be a finite number")) }
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "must be a finite number"))
+    }
 }
 
 fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(invalid(field, v, "must be a finite number > 0")) }
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "must be a finite number > 0"))
+    }
 }
 
 fn non_negative(field: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(invalid(field, v, "must be a finite number ≥ 0")) }
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "must be a finite number ≥ 0"))
+    }
 }
 
 fn socket_addr(field: &str, s: &str) -> Result<u16, ConfigError> {
-    let (host, port) = s.rsplit_once(':').ok_or_else(|| invalid(field, s, "expected HOST:PORT"))?;
+    let (host, port) = s
+        .rsplit_once(':')
+        .ok_or_else(|| invalid(field, s, "expected HOST:PORT"))?;
     if host.is_empty() {
         return Err(invalid(field, s, "empty host"));
     }
-    port.parse::<u16>().map_err(|_| invalid(field, s, "port must be a number 0-65535"))
+    port.parse::<u16>()
+        .map_err(|_| invalid(field, s, "port must be a number 0-65535"))
 }
 
 #[cfg(test)]

@@ -2,14 +2,20 @@ use super::*;
 use std::path::PathBuf;
 
 fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(name)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name)
 }
 
 #[test]
 fn every_valid_fixture_loads() {
     for entry in std::fs::read_dir(fixture("")).expect("fixtures dir") {
         let path = entry.expect("entry").path();
-        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
+        let name = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default()
+            .to_string();
         if name.starts_with("valid-") {
             Fleet::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
         }
@@ -24,7 +30,10 @@ fn the_shipped_fleet_is_the_example_fixture_and_loads() {
     assert_eq!(fleet.obstacles.len(), 8);
     let shipped = std::fs::read_to_string(&root).expect("read");
     let fixture_text = std::fs::read_to_string(fixture("valid-example.toml")).expect("read");
-    assert_eq!(shipped, fixture_text, "keep config/tests/fixtures/valid-example.toml a copy of fleet.toml");
+    assert_eq!(
+        shipped, fixture_text,
+        "keep config/tests/fixtures/valid-example.toml a copy of fleet.toml"
+    );
 }
 
 #[test]
@@ -43,14 +52,24 @@ fn every_invalid_fixture_is_refused_naming_the_field() {
     let mut seen = 0;
     for entry in std::fs::read_dir(fixture("")).expect("fixtures dir") {
         let path = entry.expect("entry").path();
-        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
+        let name = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default()
+            .to_string();
         if !name.starts_with("invalid-") {
             continue;
         }
-        let (_, needle) = expect.iter().find(|(n, _)| *n == name).unwrap_or_else(|| panic!("add {name} to the table"));
+        let (_, needle) = expect
+            .iter()
+            .find(|(n, _)| *n == name)
+            .unwrap_or_else(|| panic!("add {name} to the table"));
         let err = Fleet::load(&path).expect_err(&name);
         let text = format!("{err}");
-        assert!(text.contains(needle), "{name}: {text:?} should name {needle}");
+        assert!(
+            text.contains(needle),
+            "{name}: {text:?} should name {needle}"
+        );
         seen += 1;
     }
     assert_eq!(seen, expect.len());

@@ -9,7 +9,11 @@ use std::time::Duration;
 #[derive(Debug, Clone, PartialEq)]
 pub enum CommandOutcome {
     /// PX4 answered; `result` may be a rejection.
-    Acked { command: MavCmd, result: MavResult, attempts: u32 },
+    Acked {
+        command: MavCmd,
+        result: MavResult,
+        attempts: u32,
+    },
     /// No answer after every attempt.
     TimedOut { command: MavCmd, attempts: u32 },
 }
@@ -31,7 +35,12 @@ pub struct CommandTracker {
 
 impl CommandTracker {
     pub fn new(timeout: Duration, max_attempts: u32) -> Self {
-        Self { pending: None, timeout, max_attempts: max_attempts.max(1), duplicate_acks: 0 }
+        Self {
+            pending: None,
+            timeout,
+            max_attempts: max_attempts.max(1),
+            duplicate_acks: 0,
+        }
     }
 
     /// The command in flight, if any.
@@ -47,14 +56,22 @@ impl CommandTracker {
     /// Starts `cmd` (replacing any command in flight) and returns the message to send.
     pub fn start(&mut self, now: Duration, mut cmd: COMMAND_LONG_DATA) -> COMMAND_LONG_DATA {
         cmd.confirmation = 0;
-        self.pending = Some(Pending { cmd: cmd.clone(), deadline: now + self.timeout, attempts: 1 });
+        self.pending = Some(Pending {
+            cmd: cmd.clone(),
+            deadline: now + self.timeout,
+            attempts: 1,
+        });
         cmd
     }
 
     /// Handles an ACK from the target system. Returns the outcome when it answers the command in
     /// flight; `None` for a duplicate or stray ACK.
     pub fn on_ack(&mut self, now: Duration, ack: &COMMAND_ACK_DATA) -> Option<CommandOutcome> {
-        let Some(p) = self.pending.as_mut().filter(|p| p.cmd.command == ack.command) else {
+        let Some(p) = self
+            .pending
+            .as_mut()
+            .filter(|p| p.cmd.command == ack.command)
+        else {
             self.duplicate_acks += 1;
             return None;
         };
@@ -64,17 +81,26 @@ impl CommandTracker {
         }
         let attempts = p.attempts;
         self.pending = None;
-        Some(CommandOutcome::Acked { command: ack.command, result: ack.result, attempts })
+        Some(CommandOutcome::Acked {
+            command: ack.command,
+            result: ack.result,
+            attempts,
+        })
     }
 
     /// Advances time: returns a retransmission to send, or the time-out outcome.
     pub fn poll(&mut self, now: Duration) -> (Option<COMMAND_LONG_DATA>, Option<CommandOutcome>) {
-        let Some(p) = self.pending.as_mut() else { return (None, None) };
+        let Some(p) = self.pending.as_mut() else {
+            return (None, None);
+        };
         if now < p.deadline {
             return (None, None);
         }
         if p.attempts >= self.max_attempts {
-            let out = CommandOutcome::TimedOut { command: p.cmd.command, attempts: p.attempts };
+            let out = CommandOutcome::TimedOut {
+                command: p.cmd.command,
+                attempts: p.attempts,
+            };
             self.pending = None;
             return (None, Some(out));
         }
@@ -112,7 +138,11 @@ mod tests {
     use super::*;
 
     fn ack(command: MavCmd, result: MavResult) -> COMMAND_ACK_DATA {
-        COMMAND_ACK_DATA { command, result, ..Default::default() }
+        COMMAND_ACK_DATA {
+            command,
+            result,
+            ..Default::default()
+        }
     }
 
     const ARM: MavCmd = MavCmd::MAV_CMD_COMPONENT_ARM_DISARM;
@@ -121,7 +151,10 @@ mod tests {
     #[test]
     fn retries_with_confirmation_then_times_out() {
         let mut t = CommandTracker::new(Duration::from_millis(500), 3);
-        let sent = t.start(Duration::ZERO, command_long(1, 1, ARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
+        let sent = t.start(
+            Duration::ZERO,
+            command_long(1, 1, ARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        );
         assert_eq!(sent.confirmation, 0);
         assert_eq!(t.poll(Duration::from_millis(499)), (None, None));
         let (resend, _) = t.poll(Duration::from_millis(500));
@@ -130,21 +163,55 @@ mod tests {
         assert_eq!(resend.expect("resend").confirmation, 2);
         let (resend, out) = t.poll(Duration::from_millis(1500));
         assert!(resend.is_none());
-        assert_eq!(out, Some(CommandOutcome::TimedOut { command: ARM, attempts: 3 }));
+        assert_eq!(
+            out,
+            Some(CommandOutcome::TimedOut {
+                command: ARM,
+                attempts: 3
+            })
+        );
         assert_eq!(t.pending(), None);
     }
 
     #[test]
     fn duplicate_acks_are_ignored_and_counted() {
         let mut t = CommandTracker::new(Duration::from_millis(500), 3);
-        t.start(Duration::ZERO, command_long(1, 1, SET_MODE, [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
-        let first = t.on_ack(Duration::from_millis(10), &ack(SET_MODE, MavResult::MAV_RESULT_ACCEPTED));
-        assert_eq!(first, Some(CommandOutcome::Acked { command: SET_MODE, result: MavResult::MAV_RESULT_ACCEPTED, attempts: 1 }));
+        t.start(
+            Duration::ZERO,
+            command_long(1, 1, SET_MODE, [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        );
+        let first = t.on_ack(
+            Duration::from_millis(10),
+            &ack(SET_MODE, MavResult::MAV_RESULT_ACCEPTED),
+        );
+        assert_eq!(
+            first,
+            Some(CommandOutcome::Acked {
+                command: SET_MODE,
+                result: MavResult::MAV_RESULT_ACCEPTED,
+                attempts: 1
+            })
+        );
         // PX4 SITL sent the OFFBOARD ACK twice.
-        assert_eq!(t.on_ack(Duration::from_millis(12), &ack(SET_MODE, MavResult::MAV_RESULT_ACCEPTED)), None);
+        assert_eq!(
+            t.on_ack(
+                Duration::from_millis(12),
+                &ack(SET_MODE, MavResult::MAV_RESULT_ACCEPTED)
+            ),
+            None
+        );
         // An ACK for another command while ARM is in flight does not complete ARM.
-        t.start(Duration::from_millis(20), command_long(1, 1, ARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
-        assert_eq!(t.on_ack(Duration::from_millis(21), &ack(SET_MODE, MavResult::MAV_RESULT_ACCEPTED)), None);
+        t.start(
+            Duration::from_millis(20),
+            command_long(1, 1, ARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        );
+        assert_eq!(
+            t.on_ack(
+                Duration::from_millis(21),
+                &ack(SET_MODE, MavResult::MAV_RESULT_ACCEPTED)
+            ),
+            None
+        );
         assert_eq!(t.pending(), Some(ARM));
         assert_eq!(t.duplicate_acks(), 2);
     }
@@ -152,10 +219,29 @@ mod tests {
     #[test]
     fn rejection_is_an_outcome_and_in_progress_extends_the_deadline() {
         let mut t = CommandTracker::new(Duration::from_millis(500), 2);
-        t.start(Duration::ZERO, command_long(1, 1, ARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
-        assert_eq!(t.on_ack(Duration::from_millis(100), &ack(ARM, MavResult::MAV_RESULT_IN_PROGRESS)), None);
+        t.start(
+            Duration::ZERO,
+            command_long(1, 1, ARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        );
+        assert_eq!(
+            t.on_ack(
+                Duration::from_millis(100),
+                &ack(ARM, MavResult::MAV_RESULT_IN_PROGRESS)
+            ),
+            None
+        );
         assert_eq!(t.poll(Duration::from_millis(900)), (None, None));
-        let out = t.on_ack(Duration::from_millis(950), &ack(ARM, MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
-        assert_eq!(out, Some(CommandOutcome::Acked { command: ARM, result: MavResult::MAV_RESULT_TEMPORARILY_REJECTED, attempts: 1 }));
+        let out = t.on_ack(
+            Duration::from_millis(950),
+            &ack(ARM, MavResult::MAV_RESULT_TEMPORARILY_REJECTED),
+        );
+        assert_eq!(
+            out,
+            Some(CommandOutcome::Acked {
+                command: ARM,
+                result: MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+                attempts: 1
+            })
+        );
     }
 }

@@ -22,7 +22,10 @@ pub enum ConnectionSpec {
 
 impl ConnectionSpec {
     pub fn parse(spec: &str) -> Result<Self, LinkError> {
-        let bad = |why: &str| LinkError::BadSpec { spec: spec.to_string(), why: why.to_string() };
+        let bad = |why: &str| LinkError::BadSpec {
+            spec: spec.to_string(),
+            why: why.to_string(),
+        };
         let (scheme, rest) = spec
             .split_once(':')
             .ok_or_else(|| bad("expected SCHEME:ADDRESS, e.g. udpin:0.0.0.0:14540"))?;
@@ -33,7 +36,8 @@ impl ConnectionSpec {
             if host.is_empty() {
                 return Err(bad("empty host"));
             }
-            port.parse::<u16>().map_err(|_| bad("port must be a number 0-65535"))?;
+            port.parse::<u16>()
+                .map_err(|_| bad("port must be a number 0-65535"))?;
             Ok(rest.to_string())
         };
         match scheme {
@@ -53,9 +57,14 @@ impl ConnectionSpec {
                     .ok()
                     .filter(|b| *b > 0)
                     .ok_or_else(|| bad("baud must be a positive number"))?;
-                Ok(Self::Serial { path: path.to_string(), baud })
+                Ok(Self::Serial {
+                    path: path.to_string(),
+                    baud,
+                })
             }
-            _ => Err(bad("unknown scheme; use udpin, udpout, tcpin, tcpout or serial")),
+            _ => Err(bad(
+                "unknown scheme; use udpin, udpout, tcpin, tcpout or serial",
+            )),
         }
     }
 
@@ -106,7 +115,12 @@ mod tests {
             let spec = ConnectionSpec::parse(s).expect(s);
             assert_eq!(spec.to_string(), s);
         }
-        assert_eq!(ConnectionSpec::parse("udpin:0.0.0.0:14540").expect("ok").port(), Some(14540));
+        assert_eq!(
+            ConnectionSpec::parse("udpin:0.0.0.0:14540")
+                .expect("ok")
+                .port(),
+            Some(14540)
+        );
     }
 
     #[test]

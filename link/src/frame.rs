@@ -58,7 +58,7 @@ pub struct Framer {
 enum Step {
     NeedMore,
     Skip(usize),
-    Frame(usize, Option<Received>),
+    Frame(usize, Option<Box<Received>>),
 }
 
 impl Framer {
@@ -82,7 +82,7 @@ impl Framer {
                 Step::Frame(n, frame) => {
                     start += n;
                     if let Some(f) = frame {
-                        out.push(f);
+                        out.push(*f);
                     }
                 }
             }
@@ -106,7 +106,11 @@ impl Framer {
         let buf = &self.buf[start..];
         let Some(pos) = buf.iter().position(|b| *b == STX_V1 || *b == STX_V2) else {
             self.stats.garbage_bytes += buf.len() as u64;
-            return if buf.is_empty() { Step::NeedMore } else { Step::Skip(buf.len()) };
+            return if buf.is_empty() {
+                Step::NeedMore
+            } else {
+                Step::Skip(buf.len())
+            };
         };
         if pos > 0 {
             self.stats.garbage_bytes += pos as u64;
@@ -119,7 +123,13 @@ impl Framer {
         }
         let payload_len = buf[1] as usize;
         let (incompat, msgid, seq, sys, comp) = if v2 {
-            (buf[2], u32::from_le_bytes([buf[7], buf[8], buf[9], 0]), buf[4], buf[5], buf[6])
+            (
+                buf[2],
+                u32::from_le_bytes([buf[7], buf[8], buf[9], 0]),
+                buf[4],
+                buf[5],
+                buf[6],
+            )
         } else {
             (0, u32::from(buf[5]), buf[2], buf[3], buf[4])
         };
@@ -129,7 +139,11 @@ impl Framer {
             self.stats.garbage_bytes += 1;
             return Step::Skip(1);
         }
-        let sig = if incompat & IFLAG_SIGNED != 0 { SIGNATURE_LEN } else { 0 };
+        let sig = if incompat & IFLAG_SIGNED != 0 {
+            SIGNATURE_LEN
+        } else {
+            0
+        };
         let total = header_len + payload_len + 2 + sig;
         if buf.len() < total {
             if buf.len() >= MAX_FRAME {
@@ -155,12 +169,28 @@ impl Framer {
             self.stats.crc_errors += 1;
             return Step::Skip(1);
         }
-        let version = if v2 { MavlinkVersion::V2 } else { MavlinkVersion::V1 };
+        let version = if v2 {
+            MavlinkVersion::V2
+        } else {
+            MavlinkVersion::V1
+        };
         match MavMessage::parse(version, msgid, &buf[header_len..crc_end]) {
             Ok(msg) => {
                 self.stats.frames += 1;
-                let header = MavHeader { system_id: u32::from(sys), component_id: comp, sequence: seq };
-                Step::Frame(total, Some(Received { header, version, msg, raw: buf[..total].to_vec() }))
+                let header = MavHeader {
+                    system_id: u32::from(sys),
+                    component_id: comp,
+                    sequence: seq,
+                };
+                Step::Frame(
+                    total,
+                    Some(Box::new(Received {
+                        header,
+                        version,
+                        msg,
+                        raw: buf[..total].to_vec(),
+                    })),
+                )
             }
             Err(_) => {
                 self.stats.parse_errors += 1;
@@ -187,7 +217,11 @@ pub struct Encoder {
 
 impl Encoder {
     pub fn new(system_id: u8, component_id: u8) -> Self {
-        Self { system_id, component_id, sequence: 0 }
+        Self {
+            system_id,
+            component_id,
+            sequence: 0,
+        }
     }
 
     pub fn system_id(&self) -> u8 {

@@ -20,8 +20,8 @@ pub mod transport;
 
 pub use conn::ConnectionSpec;
 pub use frame::{Encoder, Framer, FramerStats, Received};
-pub use mavlink::dialects::common::MavMessage;
 pub use mavlink::MavHeader;
+pub use mavlink::dialects::common::MavMessage;
 pub use transport::{Link, LinkStats};
 
 /// Errors of the link layer.

@@ -23,7 +23,12 @@ pub struct HeartbeatMonitor {
 
 impl HeartbeatMonitor {
     pub fn new(timeout: Duration) -> Self {
-        Self { timeout, last: None, lost_at: None, losses: 0 }
+        Self {
+            timeout,
+            last: None,
+            lost_at: None,
+            losses: 0,
+        }
     }
 
     /// True while heartbeats are arriving.
@@ -45,7 +50,9 @@ impl HeartbeatMonitor {
         if first {
             return Some(LinkEvent::Connected);
         }
-        self.lost_at.take().map(|at| LinkEvent::Recovered { after: now.saturating_sub(at) })
+        self.lost_at.take().map(|at| LinkEvent::Recovered {
+            after: now.saturating_sub(at),
+        })
     }
 
     pub fn poll(&mut self, now: Duration) -> Option<LinkEvent> {
@@ -75,7 +82,10 @@ mod tests {
         assert_eq!(m.poll(s(15)), Some(LinkEvent::Lost { silent_for: s(3) }));
         assert!(!m.alive());
         assert_eq!(m.poll(s(16)), None, "reported once");
-        assert_eq!(m.on_heartbeat(s(20)), Some(LinkEvent::Recovered { after: s(5) }));
+        assert_eq!(
+            m.on_heartbeat(s(20)),
+            Some(LinkEvent::Recovered { after: s(5) })
+        );
         assert!(m.alive());
         assert_eq!(m.losses(), 1);
     }

@@ -34,15 +34,36 @@ pub struct Px4Mode {
 }
 
 impl Px4Mode {
-    pub const OFFBOARD: Px4Mode = Px4Mode { main: main_mode::OFFBOARD, sub: 0 };
-    pub const LOITER: Px4Mode = Px4Mode { main: main_mode::AUTO, sub: auto_sub::LOITER };
-    pub const RTL: Px4Mode = Px4Mode { main: main_mode::AUTO, sub: auto_sub::RTL };
-    pub const LAND: Px4Mode = Px4Mode { main: main_mode::AUTO, sub: auto_sub::LAND };
-    pub const TAKEOFF: Px4Mode = Px4Mode { main: main_mode::AUTO, sub: auto_sub::TAKEOFF };
-    pub const POSCTL: Px4Mode = Px4Mode { main: main_mode::POSCTL, sub: 0 };
+    pub const OFFBOARD: Px4Mode = Px4Mode {
+        main: main_mode::OFFBOARD,
+        sub: 0,
+    };
+    pub const LOITER: Px4Mode = Px4Mode {
+        main: main_mode::AUTO,
+        sub: auto_sub::LOITER,
+    };
+    pub const RTL: Px4Mode = Px4Mode {
+        main: main_mode::AUTO,
+        sub: auto_sub::RTL,
+    };
+    pub const LAND: Px4Mode = Px4Mode {
+        main: main_mode::AUTO,
+        sub: auto_sub::LAND,
+    };
+    pub const TAKEOFF: Px4Mode = Px4Mode {
+        main: main_mode::AUTO,
+        sub: auto_sub::TAKEOFF,
+    };
+    pub const POSCTL: Px4Mode = Px4Mode {
+        main: main_mode::POSCTL,
+        sub: 0,
+    };
 
     pub fn from_custom_mode(custom_mode: u32) -> Self {
-        Self { main: ((custom_mode >> 16) & 0xff) as u8, sub: ((custom_mode >> 24) & 0xff) as u8 }
+        Self {
+            main: ((custom_mode >> 16) & 0xff) as u8,
+            sub: ((custom_mode >> 24) & 0xff) as u8,
+        }
     }
 
     pub fn custom_mode(self) -> u32 {
@@ -94,7 +115,9 @@ pub fn is_armed(base_mode: MavModeFlag) -> bool {
 
 /// PX4's result as it prints it (`MAV_RESULT_TEMPORARILY_REJECTED` → `TEMPORARILY_REJECTED`).
 pub fn result_name(r: MavResult) -> String {
-    format!("{r:?}").trim_start_matches("MAV_RESULT_").to_string()
+    format!("{r:?}")
+        .trim_start_matches("MAV_RESULT_")
+        .to_string()
 }
 
 #[cfg(test)]
@@ -109,6 +132,9 @@ mod tests {
         assert_eq!(Px4Mode::OFFBOARD.custom_mode(), 0x0006_0000);
         assert_eq!(Px4Mode::RTL.custom_mode(), 0x0504_0000);
         assert_eq!(Px4Mode::from_custom_mode(0x0604_0000).name(), "AUTO.LAND");
-        assert_eq!(result_name(MavResult::MAV_RESULT_TEMPORARILY_REJECTED), "TEMPORARILY_REJECTED");
+        assert_eq!(
+            result_name(MavResult::MAV_RESULT_TEMPORARILY_REJECTED),
+            "TEMPORARILY_REJECTED"
+        );
     }
 }

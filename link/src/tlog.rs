@@ -15,13 +15,22 @@ pub struct TlogWriter {
 
 impl TlogWriter {
     pub fn create(path: &Path) -> Result<Self, LinkError> {
-        let file = File::create(path).map_err(|source| LinkError::Tlog { path: path.display().to_string(), source })?;
-        Ok(Self { out: BufWriter::new(file), path: path.display().to_string() })
+        let file = File::create(path).map_err(|source| LinkError::Tlog {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Ok(Self {
+            out: BufWriter::new(file),
+            path: path.display().to_string(),
+        })
     }
 
     /// Appends one frame stamped with the wall-clock time now.
     pub fn write_frame(&mut self, frame: &[u8]) -> Result<(), LinkError> {
-        let us = SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_micros() as u64).unwrap_or(0);
+        let us = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|d| d.as_micros() as u64)
+            .unwrap_or(0);
         self.write_frame_at(us, frame)
     }
 
@@ -30,12 +39,18 @@ impl TlogWriter {
         self.out
             .write_all(&unix_us.to_be_bytes())
             .and_then(|()| self.out.write_all(frame))
-            .map_err(|source| LinkError::Tlog { path: path.clone(), source })
+            .map_err(|source| LinkError::Tlog {
+                path: path.clone(),
+                source,
+            })
     }
 
     pub fn flush(&mut self) -> Result<(), LinkError> {
         let path = &self.path;
-        self.out.flush().map_err(|source| LinkError::Tlog { path: path.clone(), source })
+        self.out.flush().map_err(|source| LinkError::Tlog {
+            path: path.clone(),
+            source,
+        })
     }
 }
 
@@ -50,7 +65,9 @@ pub fn read_tlog(bytes: &[u8]) -> (Vec<(u64, crate::Received)>, crate::FramerSta
         let t = u64::from_be_bytes(ts);
         i += 8;
         // The frame length is in its header; let the framer find the end.
-        let len = frame_len(&bytes[i..]).unwrap_or(bytes.len() - i).min(bytes.len() - i);
+        let len = frame_len(&bytes[i..])
+            .unwrap_or(bytes.len() - i)
+            .min(bytes.len() - i);
         for f in framer.push_datagram(&bytes[i..i + len]) {
             out.push((t, f));
         }

@@ -2,9 +2,9 @@
 //! come out of a channel and encoded frames go in. UDP peers are re-learned from each datagram,
 //! TCP and serial links reopen after an error, so a lost link recovers without a restart.
 
+use crate::LinkError;
 use crate::conn::ConnectionSpec;
 use crate::frame::{Framer, FramerStats, Received};
-use crate::LinkError;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -32,8 +32,10 @@ pub struct LinkStats {
 
 impl LinkStats {
     fn absorb(&self, before: &mut FramerStats, now: FramerStats) {
-        self.garbage_bytes.fetch_add(now.garbage_bytes - before.garbage_bytes, Ordering::Relaxed);
-        self.bad_frames.fetch_add(now.dropped() - before.dropped(), Ordering::Relaxed);
+        self.garbage_bytes
+            .fetch_add(now.garbage_bytes - before.garbage_bytes, Ordering::Relaxed);
+        self.bad_frames
+            .fetch_add(now.dropped() - before.dropped(), Ordering::Relaxed);
         *before = now;
     }
 
@@ -77,7 +79,10 @@ impl Drop for Link {
 impl Link {
     /// Opens the link a connection string describes.
     pub async fn open(spec: &ConnectionSpec) -> Result<Link, LinkError> {
-        let open_err = |source| LinkError::Open { spec: spec.to_string(), source };
+        let open_err = |source| LinkError::Open {
+            spec: spec.to_string(),
+            source,
+        };
         match spec {
             ConnectionSpec::UdpIn(addr) => {
                 let sock = UdpSocket::bind(addr).await.map_err(open_err)?;
@@ -89,7 +94,11 @@ impl Link {
                     .map_err(open_err)?
                     .next()
                     .ok_or_else(|| open_err(std::io::Error::other("address did not resolve")))?;
-                let bind: SocketAddr = if remote.is_ipv4() { ([0, 0, 0, 0], 0).into() } else { ([0u16; 8], 0).into() };
+                let bind: SocketAddr = if remote.is_ipv4() {
+                    ([0, 0, 0, 0], 0).into()
+                } else {
+                    ([0u16; 8], 0).into()
+                };
                 let sock = UdpSocket::bind(bind).await.map_err(open_err)?;
                 Ok(Self::from_udp(sock, Some(remote)))
             }
@@ -126,9 +135,22 @@ impl Link {
         let (in_tx, rx) = mpsc::channel(CHANNEL);
         let (tx, out_rx) = mpsc::channel(CHANNEL);
         let stats = Arc::new(LinkStats::default());
-        let io = TaskIo { inbound: in_tx, outbound: out_rx, stats: stats.clone() };
+        let io = TaskIo {
+            inbound: in_tx,
+            outbound: out_rx,
+            stats: stats.clone(),
+        };
         let task = tokio::spawn(run(io));
-        Link { rx, sender: LinkSender { tx, stats: stats.clone() }, stats, local_addr, task }
+        Link {
+            rx,
+            sender: LinkSender {
+                tx,
+                stats: stats.clone(),
+            },
+            stats,
+            local_addr,
+            task,
+        }
     }
 
     pub fn local_addr(&self) -> Option<SocketAddr> {
@@ -294,7 +316,11 @@ fn open_serial(path: &str, baud: u32) -> Result<tokio_serial::SerialStream, Link
     use tokio_serial::SerialPortBuilderExt;
     tokio_serial::new(path, baud)
         .open_native_async()
-        .map_err(|source| LinkError::Serial { path: path.to_string(), baud, source })
+        .map_err(|source| LinkError::Serial {
+            path: path.to_string(),
+            baud,
+            source,
+        })
 }
 
 async fn serial(path: String, baud: u32, first: tokio_serial::SerialStream, mut io: TaskIo) {

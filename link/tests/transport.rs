@@ -5,19 +5,31 @@ use mavlink::dialects::common::*;
 use std::time::Duration;
 
 fn hb() -> MavMessage {
-    MavMessage::HEARTBEAT(HEARTBEAT_DATA { mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER, mavlink_version: 3, ..Default::default() })
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        mavlink_version: 3,
+        ..Default::default()
+    })
 }
 
 async fn recv(link: &mut Link) -> laei_link::Received {
-    tokio::time::timeout(Duration::from_secs(5), link.recv()).await.expect("frame within 5 s").expect("link open")
+    tokio::time::timeout(Duration::from_secs(5), link.recv())
+        .await
+        .expect("frame within 5 s")
+        .expect("link open")
 }
 
 #[tokio::test]
 async fn udpin_answers_whoever_sent_last() {
-    let server = Link::open(&ConnectionSpec::parse("udpin:127.0.0.1:0").expect("spec")).await.expect("bind");
+    let server = Link::open(&ConnectionSpec::parse("udpin:127.0.0.1:0").expect("spec"))
+        .await
+        .expect("bind");
     let port = server.local_addr().expect("addr").port();
     let mut server = server;
-    let mut client = Link::open(&ConnectionSpec::parse(&format!("udpout:127.0.0.1:{port}")).expect("spec")).await.expect("open");
+    let mut client =
+        Link::open(&ConnectionSpec::parse(&format!("udpout:127.0.0.1:{port}")).expect("spec"))
+            .await
+            .expect("open");
     let mut enc = Encoder::new(1, 191);
     client.send(enc.encode(&hb()));
     let f = recv(&mut server).await;
@@ -27,7 +39,10 @@ async fn udpin_answers_whoever_sent_last() {
     let back = recv(&mut client).await;
     assert_eq!(back.header.component_id, 1);
     // A second client takes over the conversation (PX4 answers the latest sender too).
-    let mut other = Link::open(&ConnectionSpec::parse(&format!("udpout:127.0.0.1:{port}")).expect("spec")).await.expect("open");
+    let mut other =
+        Link::open(&ConnectionSpec::parse(&format!("udpout:127.0.0.1:{port}")).expect("spec"))
+            .await
+            .expect("open");
     other.send(Encoder::new(2, 191).encode(&hb()));
     assert_eq!(recv(&mut server).await.header.system_id, 2);
     server.send(Encoder::new(1, 1).encode(&hb()));
@@ -36,12 +51,18 @@ async fn udpin_answers_whoever_sent_last() {
 
 #[tokio::test]
 async fn garbage_datagrams_are_counted_and_the_link_keeps_working() {
-    let mut server = Link::open(&ConnectionSpec::parse("udpin:127.0.0.1:0").expect("spec")).await.expect("bind");
+    let mut server = Link::open(&ConnectionSpec::parse("udpin:127.0.0.1:0").expect("spec"))
+        .await
+        .expect("bind");
     let addr = server.local_addr().expect("addr");
-    let raw = tokio::net::UdpSocket::bind("127.0.0.1:0").await.expect("bind");
+    let raw = tokio::net::UdpSocket::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
     raw.send_to(&[1, 2, 3, 4, 5], addr).await.expect("send");
     raw.send_to(&[0xFD, 9, 0, 0], addr).await.expect("send");
-    raw.send_to(&Encoder::new(3, 1).encode(&hb()), addr).await.expect("send");
+    raw.send_to(&Encoder::new(3, 1).encode(&hb()), addr)
+        .await
+        .expect("send");
     assert_eq!(recv(&mut server).await.header.system_id, 3);
     assert_eq!(LinkStats::get(&server.stats().garbage_bytes), 5);
     assert_eq!(LinkStats::get(&server.stats().bad_frames), 1);
@@ -49,7 +70,9 @@ async fn garbage_datagrams_are_counted_and_the_link_keeps_working() {
 
 #[tokio::test]
 async fn tcp_link_recovers_after_the_peer_goes_away() {
-    let mut server = Link::open(&ConnectionSpec::parse("tcpin:127.0.0.1:0").expect("spec")).await.expect("listen");
+    let mut server = Link::open(&ConnectionSpec::parse("tcpin:127.0.0.1:0").expect("spec"))
+        .await
+        .expect("listen");
     let port = server.local_addr().expect("addr").port();
     let spec = ConnectionSpec::parse(&format!("tcpout:127.0.0.1:{port}")).expect("spec");
     for round in 0..2u8 {
@@ -58,19 +81,28 @@ async fn tcp_link_recovers_after_the_peer_goes_away() {
         let mut heard = None;
         for _ in 0..50 {
             client.send(Encoder::new(10 + round, 191).encode(&hb()));
-            if let Ok(Some(f)) = tokio::time::timeout(Duration::from_millis(100), server.recv()).await {
+            if let Ok(Some(f)) =
+                tokio::time::timeout(Duration::from_millis(100), server.recv()).await
+            {
                 heard = Some(f);
                 break;
             }
         }
-        assert_eq!(heard.expect("server hears the client").header.system_id, u32::from(10 + round));
+        assert_eq!(
+            heard.expect("server hears the client").header.system_id,
+            u32::from(10 + round)
+        );
         drop(client); // the peer goes away; the server accepts the next one without a restart
     }
 }
 
 #[tokio::test]
 async fn serial_link_over_a_pty_pair() {
-    if std::process::Command::new("socat").arg("-V").output().is_err() {
+    if std::process::Command::new("socat")
+        .arg("-V")
+        .output()
+        .is_err()
+    {
         panic!("socat is needed for the serial test (./scripts/test.sh installs it)");
     }
     let dir = tempfile::tempdir().expect("tempdir");
@@ -86,8 +118,16 @@ async fn serial_link_over_a_pty_pair() {
         }
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
-    let mut left = Link::open(&ConnectionSpec::parse(&format!("serial:{}:921600", a.display())).expect("spec")).await.expect("open a");
-    let right = Link::open(&ConnectionSpec::parse(&format!("serial:{}:921600", b.display())).expect("spec")).await.expect("open b");
+    let mut left = Link::open(
+        &ConnectionSpec::parse(&format!("serial:{}:921600", a.display())).expect("spec"),
+    )
+    .await
+    .expect("open a");
+    let right = Link::open(
+        &ConnectionSpec::parse(&format!("serial:{}:921600", b.display())).expect("spec"),
+    )
+    .await
+    .expect("open b");
     let mut enc = Encoder::new(5, 191);
     for _ in 0..3 {
         right.send(enc.encode(&hb()));
@@ -101,6 +141,8 @@ async fn serial_link_over_a_pty_pair() {
 
 #[tokio::test]
 async fn opening_a_missing_serial_device_is_a_clear_error() {
-    let err = Link::open(&ConnectionSpec::parse("serial:/dev/does-not-exist:57600").expect("spec")).await.expect_err("no device");
+    let err = Link::open(&ConnectionSpec::parse("serial:/dev/does-not-exist:57600").expect("spec"))
+        .await
+        .expect_err("no device");
     assert!(err.to_string().contains("/dev/does-not-exist"), "{err}");
 }

@@ -1,1 +1,71 @@
-//! laei-mock-px4
+//! `laei-mock-px4`: a stand-in for PX4 SITL that flies N multicopters in one process, for CI and
+//! for the researcher's first flights (policy → `mock_px4` → PX4 SITL → hardware).
+//!
+//! Layers:
+//! * [`vehicle`]: one PX4, sans-IO (time is an input): commander, offboard checks, failsafe, land
+//!   detector, streams, point-mass dynamics.
+//! * [`world`]: every vehicle in one world NED frame with the fleet's obstacles, and the ground
+//!   truth (collisions once per onset, minimum separation and clearance, trajectories).
+//! * [`shell`]: tokio: UDP per vehicle like SITL instance i, the physics timer on the real clock,
+//!   fault injection (kill, cut, loss, latency), `.tlog` recording, a JSON control socket
+//!   (requests in the `control` module docs).
+//!
+//! # Reproduced (from `docs/px4-sitl-observed.md`, a real PX4 SITL recording)
+//! * HEARTBEAT: QUADROTOR, PX4, mavlink_version 3; boots disarmed in AUTO.LOITER (custom_mode
+//!   0x03040000, base_mode 0x1d, STANDBY); armed OFFBOARD 0x91, armed AUTO 0x9d, ACTIVE; CRITICAL
+//!   during the offboard-loss failsafe; the last mode stays after an auto-disarm.
+//! * Streams from boot, without waiting for a client, at PX4's rates: HEARTBEAT 1, ATTITUDE 100,
+//!   GLOBAL_POSITION_INT 50, LOCAL_POSITION_NED 30, TIMESYNC (requests: tc1 0, ts1 boot ns) 10,
+//!   ALTITUDE 10, EXTENDED_SYS_STATE 5, SYS_STATUS 5 (sensor bits, battery -1 A, PREARM_CHECK
+//!   health cleared while disarmed in OFFBOARD unprimed), BATTERY_STATUS 0.5, HOME_POSITION 0.5 Hz;
+//!   SET_MESSAGE_INTERVAL and REQUEST_MESSAGE for these.
+//! * Commands (COMMAND_LONG and COMMAND_INT): for this sysid or 0 only; ACKs addressed to the
+//!   sender; ARM (TEMPORARILY_REJECTED + "Arming denied: Resolve system health failures first" in
+//!   OFFBOARD without a primed setpoint stream, "Armed by external command"), disarm (landed, or
+//!   forced with 21196), DO_SET_MODE (every accepted one acked twice; OFFBOARD accepted disarmed
+//!   without setpoints, TEMPORARILY_REJECTED armed without them), NAV_TAKEOFF, NAV_LAND ("Landing
+//!   at current position"), NAV_RETURN_TO_LAUNCH, anything else UNSUPPORTED.
+//! * Offboard: SET_POSITION_TARGET_LOCAL_NED in LOCAL_NED or BODY_NED; all-ignored masks rejected;
+//!   position, velocity, acceleration per axis; "present" after > 2 Hz for ≥ 1 s; lost after
+//!   COM_OF_LOSS_T = 1 s → "Failsafe activated" (severity 2), AUTO.RTL, CRITICAL.
+//! * RTL (climb to 5 m above home if lower, return, land), LAND at 0.7 m/s (0.25 below 1 m) with
+//!   landed_state LANDING, "Takeoff detected" above 0.5 m, "Landing detected", disarm 2 s after
+//!   touchdown, or 10 s after arming without taking off. Spool-up (1 s) and take-off ramp (3 s).
+//!
+//! # Not reproduced
+//! * The many other PX4 messages (HIGHRES_IMU, ODOMETRY, VFR_HUD, GPS_RAW_INT, EVENT,
+//!   CURRENT_MODE, …), PX4's self-addressed gimbal commands, parameters, missions, MAVLink
+//!   signing, RC and manual modes (rejected), battery failsafes, geofence, yaw (heading stays 0;
+//!   BODY_NED is therefore LOCAL_NED), the EKF's ground offset (ground is `down = 0` here), sensor
+//!   noise (optional, off by default), wind, lockstep timing. Failsafe RTL is held until a mode
+//!   change or disarm, even if setpoints resume.
+
+mod control;
+pub mod shell;
+pub mod vehicle;
+pub mod world;
+
+pub use shell::{Faults, MockOptions, Ready, ReadyVehicle, run};
+pub use vehicle::{Vehicle, VehicleParams};
+pub use world::{
+    FinalState, ObstacleM, Totals, TrajSample, VehicleReport, World, WorldConfig, WorldReport,
+};
+
+/// Why the mock could not start or stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum MockError {
+    #[error("{what}")]
+    Io {
+        what: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Config(#[from] laei_config::ConfigError),
+    #[error(transparent)]
+    Transform(#[from] laei_transforms::TransformError),
+    #[error(transparent)]
+    Link(#[from] laei_link::LinkError),
+    #[error("bad mock option: {0}")]
+    Invalid(String),
+}

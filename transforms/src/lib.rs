@@ -72,7 +72,11 @@ macro_rules! vec2_ops {
             /// This vector scaled down so its norm is at most `max` (unchanged when shorter).
             pub fn clamp_norm(self, max: f64) -> Self {
                 let n = self.norm();
-                if n > max && n > 0.0 { self * (max / n) } else { self }
+                if n > max && n > 0.0 {
+                    self * (max / n)
+                } else {
+                    self
+                }
             }
         }
         impl Add for $t {
@@ -133,7 +137,11 @@ impl NedPos {
 }
 
 impl NedVel {
-    pub const ZERO: NedVel = NedVel { north: 0.0, east: 0.0, down: 0.0 };
+    pub const ZERO: NedVel = NedVel {
+        north: 0.0,
+        east: 0.0,
+        down: 0.0,
+    };
     pub const fn new(north: f64, east: f64, down: f64) -> Self {
         Self { north, east, down }
     }
@@ -149,7 +157,11 @@ impl NedVel {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TransformError {
     #[error("transform.{field} = {value}: {why}")]
-    Invalid { field: &'static str, value: f64, why: &'static str },
+    Invalid {
+        field: &'static str,
+        value: f64,
+        why: &'static str,
+    },
 }
 
 /// The fleet-wide part of the mapping, as written in `fleet.toml`'s `[transform]`.
@@ -253,7 +265,11 @@ impl Transform {
         params.validate()?;
         for (field, value) in [("origin_n", origin_n), ("origin_e", origin_e)] {
             if !value.is_finite() {
-                return Err(TransformError::Invalid { field, value, why: "must be finite" });
+                return Err(TransformError::Invalid {
+                    field,
+                    value,
+                    why: "must be finite",
+                });
             }
         }
         let heading_rad = heading_deg.to_radians();
@@ -285,9 +301,23 @@ impl Transform {
                 why: "puts a vehicle at or below its origin altitude",
             });
         }
-        let unit = Self::new(params.scale_m, params.heading_deg, 0.0, 0.0, altitude, params.time_scale)?;
+        let unit = Self::new(
+            params.scale_m,
+            params.heading_deg,
+            0.0,
+            0.0,
+            altitude,
+            params.time_scale,
+        )?;
         let (n, e) = unit.rotate_scale(home.x, home.y);
-        Self::new(params.scale_m, params.heading_deg, -n, -e, altitude, params.time_scale)
+        Self::new(
+            params.scale_m,
+            params.heading_deg,
+            -n,
+            -e,
+            altitude,
+            params.time_scale,
+        )
     }
 
     /// `s·R·(x, y)` as (north, east).
@@ -300,7 +330,10 @@ impl Transform {
     /// `(s·R)⁻¹·(north, east)` as (x, y).
     fn unrotate_unscale(&self, north: f64, east: f64) -> (f64, f64) {
         let (e, n) = (east / self.scale, north / self.scale);
-        (e * self.cos_h - n * self.sin_h, e * self.sin_h + n * self.cos_h)
+        (
+            e * self.cos_h - n * self.sin_h,
+            e * self.sin_h + n * self.cos_h,
+        )
     }
 
     pub fn scale(&self) -> f64 {

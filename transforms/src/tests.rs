@@ -2,7 +2,14 @@ use super::*;
 use proptest::prelude::*;
 
 fn transform() -> impl Strategy<Value = Transform> {
-    (0.1f64..100.0, -720.0f64..720.0, -1e4f64..1e4, -1e4f64..1e4, 0.5f64..200.0, 0.1f64..10.0)
+    (
+        0.1f64..100.0,
+        -720.0f64..720.0,
+        -1e4f64..1e4,
+        -1e4f64..1e4,
+        0.5f64..200.0,
+        0.1f64..10.0,
+    )
         .prop_map(|(s, h, n0, e0, alt, ts)| {
             Transform::new(s, h, n0, e0, alt, ts).expect("strategy yields valid parameters")
         })
@@ -108,7 +115,10 @@ fn heading_ninety_points_vmas_y_east() {
     let p = t.to_ned(VmasPos::new(0.0, 1.0));
     assert!((p.north).abs() < 1e-12 && (p.east - 1.0).abs() < 1e-12);
     let q = t.to_ned(VmasPos::new(1.0, 0.0));
-    assert!((q.north + 1.0).abs() < 1e-12 && q.east.abs() < 1e-12, "VMAS +x is south");
+    assert!(
+        (q.north + 1.0).abs() < 1e-12 && q.east.abs() < 1e-12,
+        "VMAS +x is south"
+    );
 }
 
 #[test]

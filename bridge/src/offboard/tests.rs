@@ -3,15 +3,22 @@
 use super::*;
 use laei_config::Fleet;
 
-const PX4: MavHeader = MavHeader { system_id: 1, component_id: 1, sequence: 0 };
+const PX4: MavHeader = MavHeader {
+    system_id: 1,
+    component_id: 1,
+    sequence: 0,
+};
 
 fn bridge() -> Bridge {
-    let fleet = Fleet::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fleet.toml")).expect("fleet");
+    let fleet =
+        Fleet::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fleet.toml"))
+            .expect("fleet");
     Bridge::new(BridgeConfig::from_fleet(&fleet, 1).expect("uav 1"))
 }
 
 fn heartbeat(mode: Px4Mode, armed: bool, status: MavState) -> MavMessage {
-    let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED;
+    let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED;
     if armed {
         base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
     }
@@ -26,11 +33,20 @@ fn heartbeat(mode: Px4Mode, armed: bool, status: MavState) -> MavMessage {
 }
 
 fn position(z: f32) -> MavMessage {
-    MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA { z, ..Default::default() })
+    MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+        z,
+        ..Default::default()
+    })
 }
 
 fn ack(command: MavCmd, result: MavResult) -> MavMessage {
-    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA { command, result, target_system: 1, target_component: 191, ..Default::default() })
+    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+        command,
+        result,
+        target_system: 1,
+        target_component: 191,
+        ..Default::default()
+    })
 }
 
 fn ms(t: u64) -> Duration {
@@ -61,8 +77,20 @@ fn run(b: &mut Bridge, from: u64, to: u64, mode: Px4Mode, armed: bool, z: f32) -
     let mut out = Vec::new();
     let mut t = from;
     while t < to {
-        if t % 1000 == 0 {
-            out.extend(b.on_mavlink(ms(t), &PX4, &heartbeat(mode, armed, if armed { MavState::MAV_STATE_ACTIVE } else { MavState::MAV_STATE_STANDBY })));
+        if t.is_multiple_of(1000) {
+            out.extend(b.on_mavlink(
+                ms(t),
+                &PX4,
+                &heartbeat(
+                    mode,
+                    armed,
+                    if armed {
+                        MavState::MAV_STATE_ACTIVE
+                    } else {
+                        MavState::MAV_STATE_STANDBY
+                    },
+                ),
+            ));
         }
         out.extend(b.on_mavlink(ms(t), &PX4, &position(z)));
         out.extend(b.tick(ms(t)));
@@ -81,8 +109,14 @@ fn waits_for_px4_and_never_streams_without_it() {
     assert_eq!(b.phase(), &Phase::WaitPx4);
     assert!(setpoints(&out).is_empty());
     assert!(commands(&out).is_empty());
-    let heartbeats = out.iter().filter(|o| matches!(o, Output::Mavlink(MavMessage::HEARTBEAT(_)))).count();
-    assert_eq!(heartbeats, 5, "own heartbeat at 1 Hz even while PX4 is silent");
+    let heartbeats = out
+        .iter()
+        .filter(|o| matches!(o, Output::Mavlink(MavMessage::HEARTBEAT(_))))
+        .count();
+    assert_eq!(
+        heartbeats, 5,
+        "own heartbeat at 1 Hz even while PX4 is silent"
+    );
 }
 
 #[test]
@@ -91,23 +125,54 @@ fn primes_then_arms_then_offboard_then_climbs() {
     let out = run(&mut b, 0, 1500, Px4Mode::LOITER, false, 0.0);
     assert!(matches!(b.phase(), Phase::Arming), "{:?}", b.phase());
     let sps = setpoints(&out);
-    assert!(sps.len() >= 55, "≥ 1 s of ≥ 20 Hz setpoints before arming: {}", sps.len());
+    assert!(
+        sps.len() >= 55,
+        "≥ 1 s of ≥ 20 Hz setpoints before arming: {}",
+        sps.len()
+    );
     for s in &sps {
         assert_eq!(s.type_mask.bits(), VELOCITY_ONLY_MASK);
         assert_eq!(s.coordinate_frame, MavFrame::MAV_FRAME_LOCAL_NED);
         assert_eq!(s.target_system, 1);
     }
-    assert_eq!(commands(&out), vec![(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)]);
-    let out = b.on_mavlink(ms(1500), &PX4, &ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, MavResult::MAV_RESULT_ACCEPTED));
-    assert_eq!(commands(&out), vec![(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 6.0)]);
+    assert_eq!(
+        commands(&out),
+        vec![(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)]
+    );
+    let out = b.on_mavlink(
+        ms(1500),
+        &PX4,
+        &ack(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            MavResult::MAV_RESULT_ACCEPTED,
+        ),
+    );
+    assert_eq!(
+        commands(&out),
+        vec![(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 6.0)]
+    );
     // PX4 acks DO_SET_MODE twice; the second is a harmless duplicate.
-    b.on_mavlink(ms(1510), &PX4, &ack(MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_ACCEPTED));
-    b.on_mavlink(ms(1515), &PX4, &ack(MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_ACCEPTED));
+    b.on_mavlink(
+        ms(1510),
+        &PX4,
+        &ack(MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_ACCEPTED),
+    );
+    b.on_mavlink(
+        ms(1515),
+        &PX4,
+        &ack(MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_ACCEPTED),
+    );
     let out = run(&mut b, 2000, 2600, Px4Mode::OFFBOARD, true, 0.0);
     assert_eq!(b.phase(), &Phase::Climbing);
     let sp = setpoints(&out);
-    assert!(sp.last().expect("climb setpoints").vz < -1.0, "climbing (NED down negative)");
-    assert!(commands(&out).is_empty(), "no more commands once in OFFBOARD");
+    assert!(
+        sp.last().expect("climb setpoints").vz < -1.0,
+        "climbing (NED down negative)"
+    );
+    assert!(
+        commands(&out).is_empty(),
+        "no more commands once in OFFBOARD"
+    );
     run(&mut b, 2600, 3000, Px4Mode::OFFBOARD, true, -5.0);
     assert_eq!(b.phase(), &Phase::Mission);
 }
@@ -116,17 +181,42 @@ fn primes_then_arms_then_offboard_then_climbs() {
 fn arm_rejection_is_reported_and_retried() {
     let mut b = bridge();
     run(&mut b, 0, 1500, Px4Mode::LOITER, false, 0.0);
-    let out = b.on_mavlink(ms(1500), &PX4, &ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
+    let out = b.on_mavlink(
+        ms(1500),
+        &PX4,
+        &ack(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+        ),
+    );
     assert!(out.iter().any(|o| matches!(o, Output::Event(Event::CommandRejected { result, .. }) if result == "TEMPORARILY_REJECTED")));
     let out = run(&mut b, 1520, 4000, Px4Mode::LOITER, false, 0.0);
-    assert!(setpoints(&out).len() > 100, "keeps streaming while waiting to retry");
-    assert_eq!(commands(&out), vec![(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)], "one retry after the back-off");
+    assert!(
+        setpoints(&out).len() > 100,
+        "keeps streaming while waiting to retry"
+    );
+    assert_eq!(
+        commands(&out),
+        vec![(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)],
+        "one retry after the back-off"
+    );
 }
 
 fn into_mission(b: &mut Bridge) -> u64 {
     run(b, 0, 1500, Px4Mode::LOITER, false, 0.0);
-    b.on_mavlink(ms(1500), &PX4, &ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, MavResult::MAV_RESULT_ACCEPTED));
-    b.on_mavlink(ms(1510), &PX4, &ack(MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_ACCEPTED));
+    b.on_mavlink(
+        ms(1500),
+        &PX4,
+        &ack(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            MavResult::MAV_RESULT_ACCEPTED,
+        ),
+    );
+    b.on_mavlink(
+        ms(1510),
+        &PX4,
+        &ack(MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_ACCEPTED),
+    );
     run(b, 2000, 3000, Px4Mode::OFFBOARD, true, -5.0);
     assert_eq!(b.phase(), &Phase::Mission);
     3000
@@ -137,7 +227,11 @@ fn failsafe_mode_change_makes_it_yield_and_stop_commanding() {
     let mut b = bridge();
     let t = into_mission(&mut b);
     let out = run(&mut b, t, t + 2000, Px4Mode::RTL, true, -5.0);
-    assert!(matches!(b.phase(), Phase::Yielded { reason } if reason.contains("failsafe")), "{:?}", b.phase());
+    assert!(
+        matches!(b.phase(), Phase::Yielded { reason } if reason.contains("failsafe")),
+        "{:?}",
+        b.phase()
+    );
     assert!(setpoints(&out).len() <= 1, "stops streaming at once");
     assert!(commands(&out).is_empty(), "does not fight for control");
     let out = run(&mut b, t + 2000, t + 10_000, Px4Mode::POSCTL, true, -5.0);
@@ -149,7 +243,11 @@ fn pilot_mode_change_is_reported_as_such() {
     let mut b = bridge();
     let t = into_mission(&mut b);
     run(&mut b, t, t + 1100, Px4Mode::POSCTL, true, -5.0);
-    assert!(matches!(b.phase(), Phase::Yielded { reason } if reason.contains("POSCTL") && reason.contains("pilot")), "{:?}", b.phase());
+    assert!(
+        matches!(b.phase(), Phase::Yielded { reason } if reason.contains("POSCTL") && reason.contains("pilot")),
+        "{:?}",
+        b.phase()
+    );
 }
 
 #[test]
@@ -160,15 +258,22 @@ fn stale_position_stops_the_setpoint_stream() {
     let mut last_setpoint = None;
     for k in 0..150u64 {
         let now = t + k * 20;
-        if now % 1000 == 0 {
-            b.on_mavlink(ms(now), &PX4, &heartbeat(Px4Mode::OFFBOARD, true, MavState::MAV_STATE_ACTIVE));
+        if now.is_multiple_of(1000) {
+            b.on_mavlink(
+                ms(now),
+                &PX4,
+                &heartbeat(Px4Mode::OFFBOARD, true, MavState::MAV_STATE_ACTIVE),
+            );
         }
         if !setpoints(&b.tick(ms(now))).is_empty() {
             last_setpoint = Some(now - t);
         }
     }
     let last = last_setpoint.expect("streams at first");
-    assert!(last <= 1100, "stream stops within position_timeout_s + stall_s; last setpoint {last} ms after the last position");
+    assert!(
+        last <= 1100,
+        "stream stops within position_timeout_s + stall_s; last setpoint {last} ms after the last position"
+    );
 }
 
 #[test]
@@ -181,17 +286,32 @@ fn link_loss_before_arming_returns_to_waiting() {
         out.extend(b.tick(ms(t)));
     }
     assert_eq!(b.phase(), &Phase::WaitPx4);
-    assert!(out.iter().any(|o| matches!(o, Output::Event(Event::Px4Link(LinkEvent::Lost { .. })))));
+    assert!(
+        out.iter()
+            .any(|o| matches!(o, Output::Event(Event::Px4Link(LinkEvent::Lost { .. }))))
+    );
     // …and recovers without a restart.
     run(&mut b, 5000, 5400, Px4Mode::LOITER, false, 0.0);
-    assert!(matches!(b.phase(), Phase::Priming { .. }), "{:?}", b.phase());
+    assert!(
+        matches!(b.phase(), Phase::Priming { .. }),
+        "{:?}",
+        b.phase()
+    );
 }
 
 #[test]
 fn messages_from_other_systems_are_ignored() {
     let mut b = bridge();
-    let gcs = MavHeader { system_id: 255, component_id: 190, sequence: 0 };
-    b.on_mavlink(ms(0), &gcs, &heartbeat(Px4Mode::OFFBOARD, true, MavState::MAV_STATE_ACTIVE));
+    let gcs = MavHeader {
+        system_id: 255,
+        component_id: 190,
+        sequence: 0,
+    };
+    b.on_mavlink(
+        ms(0),
+        &gcs,
+        &heartbeat(Px4Mode::OFFBOARD, true, MavState::MAV_STATE_ACTIVE),
+    );
     b.tick(ms(20));
     assert_eq!(b.phase(), &Phase::WaitPx4);
     assert_eq!(b.counters().foreign_messages, 1);
@@ -200,7 +320,14 @@ fn messages_from_other_systems_are_ignored() {
 #[test]
 fn an_already_flying_vehicle_is_left_alone() {
     let mut b = bridge();
-    b.on_mavlink(ms(0), &PX4, &MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA { landed_state: MavLandedState::MAV_LANDED_STATE_IN_AIR, ..Default::default() }));
+    b.on_mavlink(
+        ms(0),
+        &PX4,
+        &MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+            landed_state: MavLandedState::MAV_LANDED_STATE_IN_AIR,
+            ..Default::default()
+        }),
+    );
     let out = run(&mut b, 0, 3000, Px4Mode::POSCTL, true, -5.0);
     assert!(matches!(b.phase(), Phase::Yielded { .. }));
     assert!(commands(&out).is_empty());

@@ -25,7 +25,14 @@ fn encode_then_decode_round_trips() {
     let mut f = Framer::new();
     let got = f.push(&[a.clone(), b].concat());
     assert_eq!(got.len(), 2);
-    assert_eq!(got[0].header, MavHeader { system_id: 1, component_id: 191, sequence: 0 });
+    assert_eq!(
+        got[0].header,
+        MavHeader {
+            system_id: 1,
+            component_id: 191,
+            sequence: 0
+        }
+    );
     assert_eq!(got[1].header.sequence, 1);
     assert_eq!(got[0].msg, heartbeat());
     assert_eq!(got[0].raw, a);
@@ -71,8 +78,16 @@ fn real_px4_sitl_traffic_decodes_without_errors() {
 fn reencoding_real_frames_reproduces_their_bytes() {
     let (frames, _) = read_tlog(TLOG);
     let mut checked = 0;
-    for (_, f) in frames.iter().filter(|(_, f)| f.version == MavlinkVersion::V2 && f.raw[2] == 0).take(3000) {
-        let mut enc = Encoder { system_id: f.header.system_id as u8, component_id: f.header.component_id, sequence: f.header.sequence };
+    for (_, f) in frames
+        .iter()
+        .filter(|(_, f)| f.version == MavlinkVersion::V2 && f.raw[2] == 0)
+        .take(3000)
+    {
+        let mut enc = Encoder {
+            system_id: f.header.system_id as u8,
+            component_id: f.header.component_id,
+            sequence: f.header.sequence,
+        };
         assert_eq!(enc.encode(&f.msg), f.raw, "{:?}", f.msg);
         checked += 1;
     }
@@ -114,7 +129,9 @@ fn truncated_datagram_and_unknown_message_are_counted() {
     assert!(f.push_datagram(&frame[..frame.len() - 3]).is_empty());
     assert_eq!(f.stats().truncated, 1);
     // A well-formed frame with a message id no dialect here knows (msgid 0xABCDE).
-    let mut unknown = vec![0xFD, 0x01, 0x00, 0x00, 0x00, 0x01, 0x01, 0xDE, 0xBC, 0x0A, 0x00];
+    let mut unknown = vec![
+        0xFD, 0x01, 0x00, 0x00, 0x00, 0x01, 0x01, 0xDE, 0xBC, 0x0A, 0x00,
+    ];
     unknown.extend_from_slice(&[0x00, 0x00]);
     let got = f.push_datagram(&[unknown, frame.clone()].concat());
     assert_eq!(got.len(), 1);

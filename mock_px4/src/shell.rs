@@ -1,0 +1,492 @@
+//! The tokio shell: one UDP socket per vehicle (like PX4 SITL instance i), one timer loop that
+//! steps the [`World`] on the real monotonic clock and emits the streams, fault injection, `.tlog`
+//! recording, and a newline-delimited JSON control socket.
+
+use crate::MockError;
+use crate::control::{self, Effect};
+use crate::vehicle::VehicleParams;
+use crate::world::{World, WorldReport};
+use laei_link::frame::{Encoder, Framer};
+use laei_link::tlog::TlogWriter;
+use mavlink::dialects::common::MavMessage;
+use options::check_options;
+pub use options::{Faults, MockOptions};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+use std::net::{IpAddr, SocketAddr};
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
+use tokio::net::{TcpListener, TcpStream, UdpSocket};
+use tokio::sync::{mpsc, oneshot};
+use tokio::task::JoinHandle;
+use tokio::time::{Instant, MissedTickBehavior};
+
+/// Where everything is, sent once all sockets are bound.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Ready {
+    pub vehicles: Vec<ReadyVehicle>,
+    pub control: SocketAddr,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReadyVehicle {
+    pub id: u32,
+    pub sysid: u8,
+    pub listen: SocketAddr,
+    /// Where it streams from boot (port 0: nowhere until a client talks).
+    pub remote: SocketAddr,
+}
+
+/// One vehicle's side of the wire.
+#[derive(Debug)]
+pub(crate) struct VLink {
+    sock: Arc<UdpSocket>,
+    remote: Option<SocketAddr>,
+    peer: Option<SocketAddr>,
+    framer: Framer,
+    enc: Encoder,
+    tlog: Option<TlogWriter>,
+    pub tx_frames: u64,
+    pub lost: u64,
+}
+
+impl VLink {
+    pub fn rx_stats(&self) -> laei_link::FramerStats {
+        self.framer.stats()
+    }
+}
+
+#[derive(Debug)]
+struct Datagram {
+    at: Duration,
+    index: usize,
+    bytes: Vec<u8>,
+    from: SocketAddr,
+}
+
+#[derive(Debug)]
+struct Outgoing {
+    at: Duration,
+    index: usize,
+    bytes: Vec<u8>,
+    to: Vec<SocketAddr>,
+}
+
+/// A control request: the line, and where the response goes. For `shutdown` the connection
+/// confirms on the second channel once the response is written.
+#[derive(Debug)]
+pub(crate) struct ControlReq {
+    line: String,
+    reply: oneshot::Sender<(String, Option<oneshot::Sender<()>>)>,
+}
+
+/// Aborts the helper tasks when `run` ends or is dropped.
+struct Tasks(Vec<JoinHandle<()>>);
+
+impl Drop for Tasks {
+    fn drop(&mut self) {
+        for t in &self.0 {
+            t.abort();
+        }
+    }
+}
+
+/// The mutable state of the main loop (what the control socket inspects and changes).
+#[derive(Debug)]
+pub(crate) struct Shell {
+    pub world: World,
+    pub links: Vec<VLink>,
+    pub cuts: Vec<(usize, Duration, Duration)>,
+    pub loss_pct: f64,
+    pub latency: Duration,
+    rng: ChaCha8Rng,
+    inbound: VecDeque<Datagram>,
+    outbound: VecDeque<Outgoing>,
+    start: Instant,
+}
+
+fn io_err(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> MockError {
+    let what = what.into();
+    move |source| MockError::Io { what, source }
+}
+
+async fn resolve(host: &str) -> Result<IpAddr, MockError> {
+    if let Ok(ip) = host.parse::<IpAddr>() {
+        return Ok(ip);
+    }
+    let mut addrs = tokio::net::lookup_host((host, 0))
+        .await
+        .map_err(io_err(format!("resolve {host}")))?;
+    addrs
+        .next()
+        .map(|a| a.ip())
+        .ok_or_else(|| MockError::Invalid(format!("{host} has no address")))
+}
+
+/// Runs the mock until a `shutdown` request or `opts.duration`; returns the ground truth.
+pub async fn run(
+    opts: MockOptions,
+    ready: oneshot::Sender<Ready>,
+) -> Result<WorldReport, MockError> {
+    check_options(&opts)?;
+    opts.fleet.validate()?;
+    let world = World::from_fleet(&opts.fleet, &VehicleParams::default())?;
+    let remote_ip = resolve(&opts.remote_host).await?;
+    let (in_tx, mut in_rx) = mpsc::channel::<Datagram>(4096);
+    let mut tasks = Tasks(Vec::new());
+    let mut links = Vec::new();
+    let mut ready_vehicles = Vec::new();
+    let start = Instant::now();
+    for (i, uav) in opts.fleet.uavs.iter().enumerate() {
+        let port = |base: u16| {
+            if base == 0 {
+                Ok(0)
+            } else {
+                u16::try_from(i)
+                    .ok()
+                    .and_then(|i| base.checked_add(i))
+                    .ok_or_else(|| MockError::Invalid(format!("port {base} + {i} overflows")))
+            }
+        };
+        let listen = SocketAddr::from(([127, 0, 0, 1], port(opts.listen_base)?));
+        let sock = Arc::new(
+            UdpSocket::bind(listen)
+                .await
+                .map_err(io_err(format!("bind UDP {listen}")))?,
+        );
+        let local = sock.local_addr().map_err(io_err("local address"))?;
+        let remote_port = port(opts.remote_base)?;
+        let remote = SocketAddr::new(remote_ip, remote_port);
+        let tlog = match &opts.tlog_dir {
+            Some(dir) => {
+                std::fs::create_dir_all(dir)
+                    .map_err(io_err(format!("create {}", dir.display())))?;
+                Some(TlogWriter::create(
+                    &dir.join(format!("vehicle-{}.tlog", uav.id)),
+                )?)
+            }
+            None => None,
+        };
+        tasks.0.push(tokio::spawn(reader(
+            i,
+            Arc::clone(&sock),
+            in_tx.clone(),
+            start,
+        )));
+        links.push(VLink {
+            sock,
+            remote: (remote_port != 0).then_some(remote),
+            peer: None,
+            framer: Framer::new(),
+            enc: Encoder::new(uav.sysid(), 1),
+            tlog,
+            tx_frames: 0,
+            lost: 0,
+        });
+        ready_vehicles.push(ReadyVehicle {
+            id: uav.id,
+            sysid: uav.sysid(),
+            listen: local,
+            remote,
+        });
+    }
+    let listener = TcpListener::bind(&opts.control)
+        .await
+        .map_err(io_err(format!("bind control {}", opts.control)))?;
+    let control_addr = listener.local_addr().map_err(io_err("control address"))?;
+    let (ctl_tx, mut ctl_rx) = mpsc::channel::<ControlReq>(64);
+    tasks.0.push(tokio::spawn(accept_control(listener, ctl_tx)));
+    let _ = ready.send(Ready {
+        vehicles: ready_vehicles,
+        control: control_addr,
+    });
+
+    let f = &opts.faults;
+    let mut shell = Shell {
+        world,
+        links,
+        cuts: f
+            .cut
+            .iter()
+            .map(|&(i, at, d)| {
+                (
+                    i,
+                    Duration::from_secs_f64(at),
+                    Duration::from_secs_f64(at + d),
+                )
+            })
+            .collect(),
+        loss_pct: f.loss_pct,
+        latency: Duration::from_secs_f64(f.latency_ms / 1000.0),
+        rng: ChaCha8Rng::seed_from_u64(f.seed),
+        inbound: VecDeque::new(),
+        outbound: VecDeque::new(),
+        start,
+    };
+    let mut kills: Vec<(usize, Duration)> = f
+        .kill
+        .iter()
+        .map(|&(i, at)| (i, Duration::from_secs_f64(at)))
+        .collect();
+    let period = Duration::from_secs_f64(1.0 / opts.physics_hz);
+    let mut tick = tokio::time::interval(period);
+    tick.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {
+                let now = start.elapsed();
+                kills.retain(|&(i, at)| {
+                    if now >= at {
+                        shell.world.kill(i);
+                    }
+                    now < at
+                });
+                shell.advance(now, period);
+                if opts.duration.is_some_and(|d| now >= d) {
+                    break;
+                }
+            }
+            Some(d) = in_rx.recv() => shell.arrive(d),
+            Some(req) = ctl_rx.recv() => {
+                let now = start.elapsed();
+                shell.world.set_real_elapsed(now);
+                let (response, effect) = control::handle(&mut shell, now, &req.line);
+                if effect == Effect::Shutdown {
+                    let (done_tx, done_rx) = oneshot::channel();
+                    if req.reply.send((response, Some(done_tx))).is_ok() {
+                        let _ = tokio::time::timeout(Duration::from_secs(1), done_rx).await;
+                    }
+                    break;
+                }
+                let _ = req.reply.send((response, None));
+            }
+        }
+    }
+    for l in &mut shell.links {
+        if let Some(t) = &mut l.tlog {
+            t.flush()?;
+        }
+    }
+    shell.world.set_real_elapsed(start.elapsed());
+    drop(tasks);
+    Ok(shell.world.report())
+}
+
+async fn reader(index: usize, sock: Arc<UdpSocket>, tx: mpsc::Sender<Datagram>, start: Instant) {
+    let mut buf = vec![0u8; 65_536];
+    loop {
+        match sock.recv_from(&mut buf).await {
+            Ok((n, from)) => {
+                let d = Datagram {
+                    at: start.elapsed(),
+                    index,
+                    bytes: buf[..n].to_vec(),
+                    from,
+                };
+                if tx.send(d).await.is_err() {
+                    return;
+                }
+            }
+            Err(e) => {
+                // ICMP errors surface here on some platforms; the socket stays usable.
+                tracing::debug!(index, "UDP receive: {e}");
+                tokio::time::sleep(Duration::from_millis(1)).await;
+            }
+        }
+    }
+}
+
+async fn accept_control(listener: TcpListener, tx: mpsc::Sender<ControlReq>) {
+    loop {
+        match listener.accept().await {
+            Ok((stream, _)) => {
+                tokio::spawn(serve_control(stream, tx.clone()));
+            }
+            Err(e) => {
+                tracing::warn!("control accept: {e}");
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+        }
+    }
+}
+
+async fn serve_control(stream: TcpStream, tx: mpsc::Sender<ControlReq>) {
+    let (rd, mut wr) = stream.into_split();
+    let mut lines = BufReader::new(rd).lines();
+    while let Ok(Some(line)) = lines.next_line().await {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let (reply, rx) = oneshot::channel();
+        if tx.send(ControlReq { line, reply }).await.is_err() {
+            return;
+        }
+        let Ok((response, done)) = rx.await else {
+            return;
+        };
+        let ok = wr.write_all(response.as_bytes()).await.is_ok()
+            && wr.write_all(b"\n").await.is_ok()
+            && wr.flush().await.is_ok();
+        if let Some(done) = done {
+            let _ = done.send(());
+        }
+        if !ok {
+            return;
+        }
+    }
+}
+
+impl Shell {
+    fn is_cut(&self, index: usize, now: Duration) -> bool {
+        self.cuts
+            .iter()
+            .any(|&(i, from, to)| i == index && now >= from && now < to)
+    }
+
+    fn lose(&mut self) -> bool {
+        self.loss_pct > 0.0 && self.rng.gen_range(0.0..100.0) < self.loss_pct
+    }
+
+    pub(crate) fn now(&self) -> Duration {
+        self.start.elapsed()
+    }
+
+    /// A datagram came off a socket: loss, then (after the latency) delivery.
+    fn arrive(&mut self, mut d: Datagram) {
+        if self.world.is_killed(d.index) || self.is_cut(d.index, d.at) || self.lose() {
+            if let Some(l) = self.links.get_mut(d.index) {
+                l.lost += 1;
+            }
+            return;
+        }
+        if self.latency.is_zero() {
+            let now = self.now();
+            self.deliver(now, d);
+        } else {
+            d.at += self.latency;
+            self.inbound.push_back(d);
+        }
+    }
+
+    fn deliver(&mut self, now: Duration, d: Datagram) {
+        if self.world.is_killed(d.index) || self.is_cut(d.index, now) {
+            return;
+        }
+        let Some(link) = self.links.get_mut(d.index) else {
+            return;
+        };
+        let frames = link.framer.push_datagram(&d.bytes);
+        let mut replies = Vec::new();
+        for f in frames {
+            link.peer = Some(d.from);
+            if let Some(t) = &mut link.tlog
+                && let Err(e) = t.write_frame(&f.raw)
+            {
+                tracing::warn!("tlog: {e}");
+            }
+            if let Some(v) = self.world.vehicle_mut(d.index) {
+                replies.extend(v.handle(now, f.header, &f.msg));
+            }
+        }
+        for m in replies {
+            self.transmit(now, d.index, &m);
+        }
+    }
+
+    /// Encodes `msg` from vehicle `index` and sends it (or queues it behind the latency).
+    fn transmit(&mut self, now: Duration, index: usize, msg: &MavMessage) {
+        let Some(link) = self.links.get(index) else {
+            return;
+        };
+        let mut to: Vec<SocketAddr> = link.remote.into_iter().collect();
+        if let Some(p) = link.peer.filter(|p| Some(*p) != link.remote) {
+            to.push(p);
+        }
+        if to.is_empty() || self.is_cut(index, now) {
+            return;
+        }
+        let lost = self.lose();
+        let Some(link) = self.links.get_mut(index) else {
+            return;
+        };
+        let bytes = link.enc.encode(msg);
+        if lost {
+            link.lost += 1;
+            return;
+        }
+        let out = Outgoing {
+            at: now + self.latency,
+            index,
+            bytes,
+            to,
+        };
+        if self.latency.is_zero() {
+            self.send(out);
+        } else {
+            self.outbound.push_back(out);
+        }
+    }
+
+    fn send(&mut self, o: Outgoing) {
+        let Some(link) = self.links.get_mut(o.index) else {
+            return;
+        };
+        for dest in &o.to {
+            if let Err(e) = link.sock.try_send_to(&o.bytes, *dest) {
+                tracing::trace!("UDP send to {dest}: {e}");
+            }
+        }
+        link.tx_frames += 1;
+        if let Some(t) = &mut link.tlog
+            && let Err(e) = t.write_frame(&o.bytes)
+        {
+            tracing::warn!("tlog: {e}");
+        }
+    }
+
+    /// One timer tick: delayed arrivals, physics up to `now`, the streams, delayed departures.
+    fn advance(&mut self, now: Duration, period: Duration) {
+        while self.inbound.front().is_some_and(|d| d.at <= now) {
+            if let Some(d) = self.inbound.pop_front() {
+                self.deliver(now, d);
+            }
+        }
+        let behind = now.saturating_sub(self.world.time());
+        let steps = (behind.as_secs_f64() / period.as_secs_f64())
+            .ceil()
+            .clamp(1.0, 100.0) as u32;
+        let dt = behind / steps;
+        let t0 = self.world.time();
+        for k in 1..=steps {
+            self.world.step(t0 + dt * k, dt);
+        }
+        for i in 0..self.world.len() {
+            if self.world.is_killed(i) {
+                continue;
+            }
+            let msgs = self
+                .world
+                .vehicle_mut(i)
+                .map(|v| v.streams(now))
+                .unwrap_or_default();
+            for m in &msgs {
+                self.transmit(now, i, m);
+            }
+        }
+        while self.outbound.front().is_some_and(|o| o.at <= now) {
+            if let Some(o) = self.outbound.pop_front()
+                && !self.is_cut(o.index, now)
+            {
+                self.send(o);
+            }
+        }
+        self.cuts.retain(|&(_, _, to)| to > now);
+    }
+}
+
+mod options;
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,512 @@
+//! One PX4 multicopter, sans-IO: its commander (modes, arming, offboard checks, failsafe, land
+//! detector) and a point-mass model of its position controller and airframe.
+//!
+//! Time is always an input: [`Vehicle::handle`] takes what arrived, [`Vehicle::step`] advances the
+//! physics and the state machines, [`Vehicle::streams`] says what is due on the onboard link.
+//!
+//! Frame: the vehicle's PX4 local NED frame, origin where it booted, ground at `down = 0` (PX4 SITL
+//! reads about −0.56 m on the ground: its EKF origin is not the ground; this model does not copy
+//! that offset).
+
+mod commander;
+mod dynamics;
+mod streams;
+#[cfg(test)]
+mod tests;
+
+use dynamics::{Kinematics, Reference};
+use laei_link::px4::Px4Mode;
+use laei_transforms::{NedPos, NedVel};
+use mavlink::dialects::common::{MavLandedState, MavMessage, MavModeFlag, MavSeverity, MavState};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::time::Duration;
+
+pub use streams::{DEFAULT_STREAMS, stream_ids};
+
+/// PX4 parameters and the model's constants. Defaults are PX4's defaults (parameter names given)
+/// or what the SITL recording showed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehicleParams {
+    /// Geodetic position of the local origin (where the vehicle booted).
+    pub origin_lat_deg: f64,
+    pub origin_lon_deg: f64,
+    /// AMSL altitude of the local origin, metres.
+    pub origin_alt_m: f64,
+    /// ATTITUDE stream rate (PX4 onboard link: 100 Hz).
+    pub attitude_hz: f64,
+    /// `COM_OF_LOSS_T`: offboard signal lost after this long without a setpoint (s).
+    pub of_loss_t_s: f64,
+    /// Setpoints must arrive faster than this to count as a stream (Hz).
+    pub offboard_min_rate_hz: f64,
+    /// ...and have done so for this long before OFFBOARD may be entered armed or armed into (s).
+    pub offboard_prime_s: f64,
+    /// `COM_DISARM_LAND`: disarm this long after landing (s).
+    pub disarm_land_s: f64,
+    /// `COM_DISARM_PRELAND`: disarm when armed this long on the ground without taking off (s).
+    pub disarm_preland_s: f64,
+    /// `MPC_SPOOLUP_TIME`: no motion this long after arming (s).
+    pub spoolup_s: f64,
+    /// `MPC_TKO_RAMP_T`: the upward speed limit ramps from 0 over this long at take-off (s).
+    pub takeoff_ramp_s: f64,
+    /// `MIS_TAKEOFF_ALT` (m above the take-off point).
+    pub takeoff_alt_m: f64,
+    /// `MPC_TKO_SPEED` (m/s).
+    pub takeoff_speed: f64,
+    /// `RTL_RETURN_ALT`: RTL climbs to at least this height above home first (m).
+    pub rtl_alt_m: f64,
+    /// RTL horizontal speed (`MPC_XY_CRUISE`, m/s).
+    pub rtl_speed: f64,
+    /// `MPC_LAND_SPEED` (m/s).
+    pub land_speed: f64,
+    /// Final descent speed below `land_crawl_alt_m` (m/s).
+    pub land_crawl_speed: f64,
+    pub land_crawl_alt_m: f64,
+    /// Landed → in air above this height (m).
+    pub takeoff_detect_alt_m: f64,
+    /// Acceleration limits (`MPC_ACC_HOR`, vertical), m/s².
+    pub acc_xy: f64,
+    pub acc_z: f64,
+    /// `MPC_XY_VEL_MAX`, `MPC_Z_VEL_MAX_UP`, `MPC_Z_VEL_MAX_DN` (m/s).
+    pub vel_xy_max: f64,
+    pub vel_up_max: f64,
+    pub vel_down_max: f64,
+    /// Position P gain (1/s) and velocity-tracking gain (1/s) of the controller model.
+    pub pos_gain: f64,
+    pub vel_gain: f64,
+    /// Battery drain while armed, fraction of capacity per second.
+    pub battery_drain_per_s: f64,
+    /// Standard deviation of the (uniform, seeded) noise on reported positions, m; 0 = none.
+    pub noise_m: f64,
+    pub seed: u64,
+}
+
+impl Default for VehicleParams {
+    fn default() -> Self {
+        Self {
+            origin_lat_deg: 47.397745,
+            origin_lon_deg: 8.545593,
+            origin_alt_m: 488.0,
+            attitude_hz: 100.0,
+            of_loss_t_s: 1.0,
+            offboard_min_rate_hz: 2.0,
+            offboard_prime_s: 1.0,
+            disarm_land_s: 2.0,
+            disarm_preland_s: 10.0,
+            spoolup_s: 1.0,
+            takeoff_ramp_s: 3.0,
+            takeoff_alt_m: 2.5,
+            takeoff_speed: 1.5,
+            rtl_alt_m: 5.0,
+            rtl_speed: 5.0,
+            land_speed: 0.7,
+            land_crawl_speed: 0.25,
+            land_crawl_alt_m: 1.0,
+            takeoff_detect_alt_m: 0.5,
+            acc_xy: 3.0,
+            acc_z: 2.0,
+            vel_xy_max: 12.0,
+            vel_up_max: 3.0,
+            vel_down_max: 1.5,
+            pos_gain: 1.0,
+            vel_gain: 2.5,
+            battery_drain_per_s: 0.001,
+            noise_m: 0.0,
+            seed: 0,
+        }
+    }
+}
+
+/// What the vehicle is doing inside its current mode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Task {
+    /// Holding `hold` (or idle on the ground when `None`).
+    Hold(Option<NedPos>),
+    Takeoff(Option<NedPos>),
+    /// Descending at (north, east).
+    Land(f64, f64),
+    RtlClimb {
+        north: f64,
+        east: f64,
+        down: f64,
+    },
+    RtlReturn {
+        down: f64,
+    },
+    /// Following the offboard setpoint.
+    Offboard,
+}
+
+/// The last accepted offboard setpoint: per axis (north, east, down), what is not ignored.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(crate) struct Setpoint {
+    pub pos: [Option<f64>; 3],
+    pub vel: [Option<f64>; 3],
+    pub acc: [Option<f64>; 3],
+}
+
+/// One simulated PX4 vehicle.
+#[derive(Debug, Clone)]
+pub struct Vehicle {
+    sysid: u8,
+    compid: u8,
+    p: VehicleParams,
+    k: Kinematics,
+    mode: Px4Mode,
+    task: Task,
+    armed: bool,
+    armed_at: Duration,
+    took_off: bool,
+    landed: MavLandedState,
+    failsafe: bool,
+    home: NedPos,
+    takeoff_alt: f64,
+    touchdown_at: Option<Duration>,
+    ramp_start: Option<Duration>,
+    sp: Option<Setpoint>,
+    sp_last: Option<Duration>,
+    sp_stream_start: Option<Duration>,
+    sp_accepted: u64,
+    sp_rejected: u64,
+    battery: f64,
+    sched: streams::Scheduler,
+    outbox: Vec<MavMessage>,
+    text_id: u16,
+    rng: ChaCha8Rng,
+}
+
+impl Vehicle {
+    /// A vehicle booted at its local origin, on the ground, disarmed, in AUTO.LOITER.
+    pub fn new(sysid: u8, params: VehicleParams) -> Self {
+        Self {
+            sysid,
+            compid: 1,
+            sched: streams::Scheduler::new(params.attitude_hz),
+            rng: ChaCha8Rng::seed_from_u64(params.seed ^ u64::from(sysid)),
+            takeoff_alt: params.takeoff_alt_m,
+            p: params,
+            k: Kinematics::default(),
+            mode: Px4Mode::LOITER,
+            task: Task::Hold(None),
+            armed: false,
+            armed_at: Duration::ZERO,
+            took_off: false,
+            landed: MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+            failsafe: false,
+            home: NedPos::default(),
+            touchdown_at: None,
+            ramp_start: None,
+            sp: None,
+            sp_last: None,
+            sp_stream_start: None,
+            sp_accepted: 0,
+            sp_rejected: 0,
+            battery: 1.0,
+            outbox: Vec::new(),
+            text_id: 0,
+        }
+    }
+
+    pub fn sysid(&self) -> u8 {
+        self.sysid
+    }
+    pub fn compid(&self) -> u8 {
+        self.compid
+    }
+    pub fn params(&self) -> &VehicleParams {
+        &self.p
+    }
+    /// True local NED position (no noise).
+    pub fn position(&self) -> NedPos {
+        self.k.pos
+    }
+    pub fn velocity(&self) -> NedVel {
+        self.k.vel
+    }
+    pub fn mode(&self) -> Px4Mode {
+        self.mode
+    }
+    pub fn armed(&self) -> bool {
+        self.armed
+    }
+    pub fn landed_state(&self) -> MavLandedState {
+        self.landed
+    }
+    /// Whether an offboard-loss failsafe is active (cleared by a mode change or disarming).
+    pub fn in_failsafe(&self) -> bool {
+        self.failsafe
+    }
+    pub fn home(&self) -> NedPos {
+        self.home
+    }
+    /// Battery remaining, 0..1.
+    pub fn battery(&self) -> f64 {
+        self.battery
+    }
+    /// Offboard setpoints accepted and rejected so far.
+    pub fn setpoint_counts(&self) -> (u64, u64) {
+        (self.sp_accepted, self.sp_rejected)
+    }
+
+    /// STANDBY disarmed, ACTIVE armed, CRITICAL during a failsafe.
+    pub fn system_status(&self) -> MavState {
+        if !self.armed {
+            MavState::MAV_STATE_STANDBY
+        } else if self.failsafe {
+            MavState::MAV_STATE_CRITICAL
+        } else {
+            MavState::MAV_STATE_ACTIVE
+        }
+    }
+
+    /// HEARTBEAT `base_mode`: CUSTOM_MODE_ENABLED | STABILIZE always, AUTO | GUIDED in AUTO modes,
+    /// SAFETY_ARMED when armed. So AUTO: 0x1d / 0x9d, OFFBOARD: 0x11 / 0x91 (0x11 is not in the
+    /// recording, no heartbeat fell in that window; it is 0x91 without the armed bit).
+    pub fn base_mode(&self) -> MavModeFlag {
+        let mut m = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED;
+        if self.mode.main == laei_link::px4::main_mode::AUTO {
+            m |=
+                MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
+        }
+        if self.armed {
+            m |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+        }
+        m
+    }
+
+    /// Setpoints arrive above `offboard_min_rate_hz` and have for `offboard_prime_s`.
+    pub fn offboard_signal_present(&self, now: Duration) -> bool {
+        match (self.sp_last, self.sp_stream_start) {
+            (Some(last), Some(start)) => {
+                now.saturating_sub(last).as_secs_f64() <= self.max_gap()
+                    && now.saturating_sub(start).as_secs_f64() >= self.p.offboard_prime_s
+            }
+            _ => false,
+        }
+    }
+
+    /// No setpoint for `COM_OF_LOSS_T`.
+    pub fn offboard_signal_lost(&self, now: Duration) -> bool {
+        self.sp_last
+            .is_none_or(|t| now.saturating_sub(t).as_secs_f64() > self.p.of_loss_t_s)
+    }
+
+    fn max_gap(&self) -> f64 {
+        1.0 / self.p.offboard_min_rate_hz.max(1e-3)
+    }
+
+    fn altitude_above_ground(&self) -> f64 {
+        -self.k.pos.down
+    }
+
+    /// Queues a STATUSTEXT for the next [`Vehicle::streams`].
+    fn announce(&mut self, severity: MavSeverity, text: &str) {
+        let msgs = self.statustext(severity, text);
+        self.outbox.extend(msgs);
+    }
+
+    pub(crate) fn arm(&mut self, now: Duration) {
+        self.armed = true;
+        self.armed_at = now;
+        self.took_off = false;
+        self.touchdown_at = None;
+        self.ramp_start = None;
+        self.failsafe = false;
+        // PX4 resets home when it arms.
+        self.home = self.k.pos;
+        self.task = match self.task {
+            Task::Takeoff(_) => Task::Takeoff(None),
+            Task::Hold(_) => Task::Hold(None),
+            t => t,
+        };
+    }
+
+    pub(crate) fn disarm(&mut self) {
+        self.armed = false;
+        self.failsafe = false;
+        self.ramp_start = None;
+        self.touchdown_at = None;
+    }
+
+    /// Switches mode and sets up what the mode does from here.
+    pub(crate) fn set_mode(&mut self, mode: Px4Mode) {
+        use laei_link::px4::auto_sub;
+        let in_air = self.landed != MavLandedState::MAV_LANDED_STATE_ON_GROUND;
+        let pos = self.k.pos;
+        self.mode = mode;
+        self.task = if mode.is_offboard() {
+            Task::Offboard
+        } else {
+            match mode.sub {
+                auto_sub::TAKEOFF => Task::Takeoff(None),
+                auto_sub::LAND => Task::Land(pos.north, pos.east),
+                auto_sub::RTL => self.rtl_start(),
+                _ => Task::Hold(in_air.then_some(pos)),
+            }
+        };
+    }
+
+    fn rtl_start(&mut self) -> Task {
+        let pos = self.k.pos;
+        if self.landed == MavLandedState::MAV_LANDED_STATE_ON_GROUND {
+            return Task::Land(pos.north, pos.east);
+        }
+        let rtl_down = self.home.down - self.p.rtl_alt_m;
+        let down = pos.down.min(rtl_down);
+        let above = self.home.down - down;
+        let amsl = self.p.origin_alt_m - down;
+        self.announce(
+            MavSeverity::MAV_SEVERITY_INFO,
+            &format!("RTL: start return at {amsl:.0} m ({above:.0} m above destination)"),
+        );
+        if pos.down > rtl_down + 0.3 {
+            Task::RtlClimb {
+                north: pos.north,
+                east: pos.east,
+                down,
+            }
+        } else {
+            Task::RtlReturn { down }
+        }
+    }
+
+    /// Advances the vehicle to `now` by `dt`: failsafes, the mode's guidance, the physics, the
+    /// land detector and auto-disarm.
+    pub fn step(&mut self, now: Duration, dt: Duration) {
+        let dt_s = dt.as_secs_f64();
+        if !self.armed {
+            dynamics::unpowered(&mut self.k, dt_s);
+            if self.landed != MavLandedState::MAV_LANDED_STATE_ON_GROUND && self.k.pos.down >= -0.02
+            {
+                self.landed = MavLandedState::MAV_LANDED_STATE_ON_GROUND;
+            }
+            return;
+        }
+        if self.mode.is_offboard() && self.offboard_signal_lost(now) {
+            self.announce(MavSeverity::MAV_SEVERITY_CRITICAL, "Failsafe activated");
+            self.set_mode(Px4Mode::RTL);
+            self.failsafe = true;
+        }
+        let on_ground = self.landed == MavLandedState::MAV_LANDED_STATE_ON_GROUND;
+        let spooling = now.saturating_sub(self.armed_at).as_secs_f64() < self.p.spoolup_s;
+        let mut r = if spooling && on_ground {
+            Reference::idle(&self.p)
+        } else {
+            self.guidance()
+        };
+        if on_ground && !spooling && self.ramp_start.is_none() && r.wants_climb(self.k.pos) {
+            self.ramp_start = Some(now);
+        }
+        if let Some(start) = self.ramp_start {
+            let f = if self.p.takeoff_ramp_s > 0.0 {
+                (now.saturating_sub(start).as_secs_f64() / self.p.takeoff_ramp_s).min(1.0)
+            } else {
+                1.0
+            };
+            r.max_up *= f;
+        }
+        dynamics::integrate(&mut self.k, &r, &self.p, dt_s);
+        self.land_detector(now);
+        self.auto_disarm(now);
+        self.battery = (self.battery - self.p.battery_drain_per_s * dt_s).max(0.0);
+    }
+
+    /// The reference the mode asks of the position controller; moves between task phases.
+    fn guidance(&mut self) -> Reference {
+        let p = self.p.clone();
+        let pos = self.k.pos;
+        let in_air = self.landed != MavLandedState::MAV_LANDED_STATE_ON_GROUND;
+        match self.task {
+            Task::Offboard => match self.sp {
+                Some(sp) => Reference::from_setpoint(&sp, &p),
+                None => Reference::hold(pos, &p),
+            },
+            Task::Hold(None) if !in_air => Reference::idle(&p),
+            Task::Hold(None) => {
+                self.task = Task::Hold(Some(pos));
+                Reference::hold(pos, &p)
+            }
+            Task::Hold(Some(h)) => Reference::hold(h, &p),
+            Task::Takeoff(None) => {
+                let target = NedPos::new(pos.north, pos.east, pos.down - self.takeoff_alt);
+                self.task = Task::Takeoff(Some(target));
+                Reference::hold(target, &p).limit_up(p.takeoff_speed)
+            }
+            Task::Takeoff(Some(t)) => {
+                if in_air && pos.down <= t.down + 0.2 {
+                    self.mode = Px4Mode::LOITER;
+                    self.task = Task::Hold(Some(t));
+                }
+                Reference::hold(t, &p).limit_up(p.takeoff_speed)
+            }
+            Task::Land(n, e) => {
+                let speed = if self.altitude_above_ground() < p.land_crawl_alt_m {
+                    p.land_crawl_speed
+                } else {
+                    p.land_speed
+                };
+                Reference::descend(n, e, speed, &p)
+            }
+            Task::RtlClimb { north, east, down } => {
+                if pos.down <= down + 0.3 {
+                    self.task = Task::RtlReturn { down };
+                }
+                Reference::hold(NedPos::new(north, east, down), &p)
+            }
+            Task::RtlReturn { down } => {
+                let home = NedPos::new(self.home.north, self.home.east, down);
+                if pos.horizontal_distance(home) < 1.0 && self.k.vel.horizontal_speed() < 1.0 {
+                    self.task = Task::Land(home.north, home.east);
+                }
+                Reference::hold(home, &p).limit_xy(p.rtl_speed)
+            }
+        }
+    }
+
+    fn land_detector(&mut self, now: Duration) {
+        use MavLandedState::*;
+        let alt = self.altitude_above_ground();
+        if self.landed == MAV_LANDED_STATE_ON_GROUND {
+            if alt > self.p.takeoff_detect_alt_m {
+                self.landed = MAV_LANDED_STATE_IN_AIR;
+                self.took_off = true;
+                self.touchdown_at = None;
+                self.announce(MavSeverity::MAV_SEVERITY_INFO, "Takeoff detected");
+            }
+            return;
+        }
+        if alt <= 0.02 && self.k.vel.down.abs() < 0.3 {
+            self.landed = MAV_LANDED_STATE_ON_GROUND;
+            self.touchdown_at = Some(now);
+            self.ramp_start = None;
+            self.announce(MavSeverity::MAV_SEVERITY_INFO, "Landing detected");
+            return;
+        }
+        self.landed = if matches!(self.task, Task::Land(..)) {
+            MAV_LANDED_STATE_LANDING
+        } else {
+            MAV_LANDED_STATE_IN_AIR
+        };
+    }
+
+    fn auto_disarm(&mut self, now: Duration) {
+        if !self.armed || self.landed != MavLandedState::MAV_LANDED_STATE_ON_GROUND {
+            return;
+        }
+        let since = |t: Duration| now.saturating_sub(t).as_secs_f64();
+        let disarm = match self.touchdown_at {
+            Some(t) => since(t) >= self.p.disarm_land_s,
+            None => !self.took_off && since(self.armed_at) >= self.p.disarm_preland_s,
+        };
+        if disarm {
+            self.disarm();
+        }
+    }
+
+    /// Freezes the vehicle where it is (a killed vehicle hovering in place).
+    pub(crate) fn freeze(&mut self) {
+        self.k.vel = NedVel::ZERO;
+        self.k.acc = NedVel::ZERO;
+    }
+}

@@ -1,0 +1,208 @@
+//! In-process missions: the same sans-IO cores the daemons run — one [`Bridge`] per UAV and the
+//! mock PX4 [`World`] — wired together on a virtual clock, without sockets. A mission that takes
+//! 40 s on loopback takes well under a second here, deterministically, so tuning and many-seed
+//! evaluation use this path; the loopback demo then checks the real processes agree.
+//!
+//! The wiring mirrors the daemons: PX4 streams go to the bridge of their vehicle, the bridge's
+//! MAVLink goes to its vehicle (answers come back at once), and swarm states reach every other
+//! bridge one setpoint period later, as through the relay.
+
+use laei_bridge::offboard::{ONBOARD_COMPONENT, Output};
+use laei_bridge::swarm::SwarmState;
+use laei_bridge::{Bridge, BridgeConfig, BridgeError};
+use laei_config::Fleet;
+use laei_mock_px4::vehicle::VehicleParams;
+use laei_mock_px4::{MockError, World, WorldReport};
+use mavlink::MavHeader;
+use std::time::Duration;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error(transparent)]
+    Bridge(#[from] BridgeError),
+    #[error(transparent)]
+    Mock(#[from] MockError),
+}
+
+/// Knobs of an in-process run.
+#[derive(Debug, Clone)]
+pub struct SimOptions {
+    pub physics_hz: f64,
+    /// Give up after this much simulated time.
+    pub max_time: Duration,
+    /// Kill the vehicle with this fleet id at this simulated time.
+    pub kill: Option<(u32, Duration)>,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        Self {
+            physics_hz: 100.0,
+            max_time: Duration::from_secs(240),
+            kill: None,
+        }
+    }
+}
+
+/// What happened.
+#[derive(Debug, Clone)]
+pub struct SimOutcome {
+    pub report: WorldReport,
+    /// Per UAV (fleet order): the bridge's final phase name.
+    pub phases: Vec<String>,
+    /// Every bridge that was not killed landed.
+    pub finished: bool,
+    pub sim_time: Duration,
+}
+
+pub fn fly(fleet: &Fleet, opts: &SimOptions) -> Result<SimOutcome, SimError> {
+    let mut world = World::from_fleet(fleet, &VehicleParams::default())?;
+    let mut bridges = fleet
+        .uavs
+        .iter()
+        .map(|u| BridgeConfig::from_fleet(fleet, u.id).map(Bridge::new))
+        .collect::<Result<Vec<_>, _>>()?;
+    let dt = Duration::from_secs_f64(1.0 / opts.physics_hz);
+    let tick = Duration::from_secs_f64(1.0 / fleet.control.setpoint_rate_hz);
+    let mut next_tick = Duration::ZERO;
+    let mut now = Duration::ZERO;
+    let mut in_flight: Vec<SwarmState> = Vec::new();
+    let kill_index = opts.kill.and_then(|(id, _)| world.index_of(id));
+    while now < opts.max_time {
+        now += dt;
+        world.step(now, dt);
+        if let (Some((_, at)), Some(i)) = (opts.kill, kill_index)
+            && now >= at
+            && !world.is_killed(i)
+        {
+            world.kill(i);
+        }
+        for (i, b) in bridges.iter_mut().enumerate() {
+            if world.is_killed(i) {
+                continue;
+            }
+            let Some(v) = world.vehicle_mut(i) else {
+                continue;
+            };
+            let header = MavHeader {
+                system_id: u32::from(v.sysid()),
+                component_id: v.compid(),
+                sequence: 0,
+            };
+            for msg in v.streams(now) {
+                b.on_mavlink(now, &header, &msg);
+            }
+        }
+        if now < next_tick {
+            continue;
+        }
+        next_tick += tick;
+        let delivered = std::mem::take(&mut in_flight);
+        for (i, b) in bridges.iter_mut().enumerate() {
+            for s in &delivered {
+                b.on_swarm(now, s.clone());
+            }
+            let outputs = b.tick(now);
+            let killed = world.is_killed(i);
+            for o in outputs {
+                match o {
+                    Output::Mavlink(msg) if !killed => {
+                        let Some(v) = world.vehicle_mut(i) else {
+                            continue;
+                        };
+                        let from = MavHeader {
+                            system_id: u32::from(v.sysid()),
+                            component_id: ONBOARD_COMPONENT,
+                            sequence: 0,
+                        };
+                        let to = MavHeader {
+                            system_id: u32::from(v.sysid()),
+                            component_id: v.compid(),
+                            sequence: 0,
+                        };
+                        for reply in v.handle(now, from, &msg) {
+                            b.on_mavlink(now, &to, &reply);
+                        }
+                    }
+                    Output::Swarm(s) => in_flight.push(s),
+                    _ => {}
+                }
+            }
+        }
+        let done = bridges
+            .iter()
+            .enumerate()
+            .all(|(i, b)| b.finished() || world.is_killed(i));
+        if done {
+            break;
+        }
+    }
+    let finished = bridges
+        .iter()
+        .enumerate()
+        .all(|(i, b)| b.finished() || world.is_killed(i));
+    Ok(SimOutcome {
+        report: world.report(),
+        phases: bridges
+            .iter()
+            .map(|b| b.phase().name().to_string())
+            .collect(),
+        finished,
+        sim_time: now,
+    })
+}
+
+/// One UAV's outcome, from the world's ground truth.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct UavMetrics {
+    pub id: u32,
+    /// Came within the goal radius of its goal while airborne.
+    pub reached: bool,
+    pub collisions: u64,
+    /// Seconds from the first take-off in the fleet to reaching the goal.
+    pub time_s: Option<f64>,
+    pub path_length_m: f64,
+    pub min_separation_m: Option<f64>,
+    pub min_obstacle_clearance_m: Option<f64>,
+    pub killed: bool,
+    pub final_mode: String,
+}
+
+/// Per-UAV metrics of a mission in fleet order.
+pub fn evaluate(fleet: &Fleet, report: &WorldReport) -> Vec<UavMetrics> {
+    let airborne = |down: f64| -down > 0.5;
+    let first_takeoff = report
+        .vehicles
+        .iter()
+        .filter_map(|v| v.trajectory.iter().find(|s| airborne(s.down)).map(|s| s.t))
+        .reduce(f64::min)
+        .unwrap_or(0.0);
+    fleet
+        .uavs
+        .iter()
+        .map(|u| {
+            let v = report.vehicles.iter().find(|v| v.id == u.id);
+            let reached_at = v.and_then(|v| {
+                v.trajectory
+                    .iter()
+                    .find(|s| {
+                        laei_transforms::VmasPos::new(s.x, s.y).distance(u.goal())
+                            < fleet.mission.goal_radius
+                            && airborne(s.down)
+                    })
+                    .map(|s| s.t)
+            });
+            UavMetrics {
+                id: u.id,
+                reached: reached_at.is_some(),
+                collisions: v.map_or(0, |v| v.collisions_uav + v.collisions_obstacle),
+                time_s: reached_at.map(|t| t - first_takeoff),
+                path_length_m: v.map_or(0.0, |v| v.path_length_m),
+                min_separation_m: v.and_then(|v| v.min_separation_m),
+                min_obstacle_clearance_m: v.and_then(|v| v.min_obstacle_clearance_m),
+                killed: v.is_some_and(|v| v.killed),
+                final_mode: v.map(|v| v.final_state.mode.clone()).unwrap_or_default(),
+            }
+        })
+        .collect()
+}

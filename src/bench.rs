@@ -1,0 +1,441 @@
+//! `laei bench`: the numbers issue #2 asks for, measured on this machine, printed as one table.
+//!
+//! 1. Bridge control-loop latency, state in → setpoint out: the core handles a
+//!    `LOCAL_POSITION_NED`, runs the control step (controller + safety filter, four neighbours,
+//!    eight obstacles) and the setpoint is encoded as MAVLink bytes. In-process, many iterations.
+//! 2. Setpoint period jitter at 50 Hz: a real `laei bridge` process flies one vehicle of a real
+//!    `laei mock-px4` process for `--seconds`; the mock's tlog timestamps each setpoint on arrival.
+//!    The bridge's CPU % and peak RSS come from /proc over the same run.
+//! 3. The mock's real-time factor with 100 vehicles: `laei mock-px4 --vehicles 100` runs for
+//!    `--mock-seconds`; its report gives simulated seconds per wall second (≥ 1 keeps up).
+
+use anyhow::{Context, Result};
+use laei_bridge::controller::CircleObstacle;
+use laei_bridge::swarm::SwarmState;
+use laei_bridge::{Bridge, BridgeConfig};
+use laei_config::Fleet;
+use laei_link::Encoder;
+use laei_link::px4::Px4Mode;
+use mavlink::MavHeader;
+use mavlink::dialects::common::*;
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+use tokio::io::{AsyncBufReadExt, BufReader};
+use tokio::process::Command;
+
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// Length of the setpoint-jitter run (the issue asks for 60).
+    #[arg(long, default_value_t = 60.0)]
+    pub seconds: f64,
+    /// Length of the 100-vehicle mock run.
+    #[arg(long, default_value_t = 20.0)]
+    pub mock_seconds: f64,
+    /// Vehicles in the mock run.
+    #[arg(long, default_value_t = 100)]
+    pub vehicles: usize,
+    /// Control-loop iterations for the latency figure.
+    #[arg(long, default_value_t = 20_000)]
+    pub iterations: usize,
+    #[arg(long, default_value = "out/bench")]
+    pub out: PathBuf,
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[i.min(sorted.len() - 1)]
+}
+
+fn fleet_file() -> Result<Fleet> {
+    Fleet::load(Path::new("fleet.toml"))
+        .context("run the bench from the repository root (it reads fleet.toml)")
+}
+
+/// Drives one bridge core into its mission phase with a scripted PX4.
+fn bridge_in_mission(fleet: &Fleet) -> Result<(Bridge, Duration)> {
+    let cfg = BridgeConfig::from_fleet(fleet, 1)?;
+    let mut b = Bridge::new(cfg);
+    let px4 = MavHeader {
+        system_id: 1,
+        component_id: 1,
+        sequence: 0,
+    };
+    let hb = |mode: Px4Mode, armed: bool| {
+        let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+        if armed {
+            base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+        }
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: mode.custom_mode(),
+            base_mode: base,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+            ..Default::default()
+        })
+    };
+    let ack = |command| {
+        MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+            command,
+            result: MavResult::MAV_RESULT_ACCEPTED,
+            target_system: 1,
+            ..Default::default()
+        })
+    };
+    let mut t = Duration::ZERO;
+    let step = Duration::from_millis(20);
+    let pos = |z: f32| {
+        MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+            z,
+            ..Default::default()
+        })
+    };
+    for i in 0..400u32 {
+        let (mode, armed, z) = if i < 80 {
+            (Px4Mode::LOITER, false, 0.0)
+        } else {
+            (Px4Mode::OFFBOARD, true, -5.0)
+        };
+        if i % 50 == 0 {
+            b.on_mavlink(t, &px4, &hb(mode, armed));
+        }
+        if i == 80 {
+            b.on_mavlink(t, &px4, &ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM));
+            b.on_mavlink(t, &px4, &ack(MavCmd::MAV_CMD_DO_SET_MODE));
+            b.on_mavlink(t, &px4, &hb(Px4Mode::OFFBOARD, true));
+        }
+        b.on_mavlink(t, &px4, &pos(z));
+        b.tick(t);
+        t += step;
+    }
+    anyhow::ensure!(
+        b.phase() == &laei_bridge::Phase::Mission,
+        "bench could not bring the bridge into its mission: {:?}",
+        b.phase()
+    );
+    Ok((b, t))
+}
+
+fn loop_latency(fleet: &Fleet, iterations: usize) -> Result<(f64, f64, f64)> {
+    let (mut b, mut t) = bridge_in_mission(fleet)?;
+    let px4 = MavHeader {
+        system_id: 1,
+        component_id: 1,
+        sequence: 0,
+    };
+    let obstacles: Vec<CircleObstacle> = b.config().obstacles.clone();
+    anyhow::ensure!(
+        obstacles.len() == fleet.obstacles.len(),
+        "obstacles missing"
+    );
+    for (k, u) in fleet.uavs.iter().skip(1).enumerate() {
+        b.on_swarm(
+            t,
+            SwarmState {
+                v: 1,
+                id: u.id,
+                t: 0.0,
+                pos: [-0.6 + 0.1 * k as f64, -0.9],
+                vel: [0.1, 0.0],
+                goal: u.goal,
+                at_goal: false,
+                operational: true,
+                px4_ok: true,
+                phase: "mission".into(),
+            },
+        );
+    }
+    let mut enc = Encoder::new(1, 191);
+    let mut samples = Vec::with_capacity(iterations);
+    let control_period = Duration::from_secs_f64(1.0 / fleet.control.rate_hz);
+    let mut hb_due = t;
+    for i in 0..iterations {
+        t += control_period; // every iteration is a control step
+        if t >= hb_due {
+            hb_due = t + Duration::from_secs(1);
+            let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                custom_mode: Px4Mode::OFFBOARD.custom_mode(),
+                base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                    | MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+                ..Default::default()
+            });
+            b.on_mavlink(t, &px4, &hb);
+        }
+        let x = -1.2 + 0.3 * ((i % 100) as f32 / 100.0);
+        let msg = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+            x,
+            y: 0.5,
+            z: -5.0,
+            vx: 1.0,
+            ..Default::default()
+        });
+        let start = Instant::now();
+        b.on_mavlink(t, &px4, &msg);
+        let out = b.tick(t);
+        let mut bytes = 0;
+        for o in &out {
+            if let laei_bridge::offboard::Output::Mavlink(
+                m @ MavMessage::SET_POSITION_TARGET_LOCAL_NED(_),
+            ) = o
+            {
+                bytes += enc.encode(m).len();
+            }
+        }
+        let dt = start.elapsed().as_secs_f64() * 1e6;
+        anyhow::ensure!(
+            bytes > 0,
+            "no setpoint came out of the control step (phase {:?})",
+            b.phase()
+        );
+        samples.push(dt);
+    }
+    samples.sort_by(f64::total_cmp);
+    Ok((
+        percentile(&samples, 0.5),
+        percentile(&samples, 0.99),
+        percentile(&samples, 1.0),
+    ))
+}
+
+struct ProcStat {
+    cpu_s: f64,
+    rss_kb: u64,
+    hwm_kb: u64,
+}
+
+fn proc_stat(pid: u32) -> Option<ProcStat> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let after = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let kb = |key: &str| {
+        status
+            .lines()
+            .find(|l| l.starts_with(key))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0)
+    };
+    Some(ProcStat {
+        cpu_s: ticks / 100.0,
+        rss_kb: kb("VmRSS:"),
+        hwm_kb: kb("VmHWM:"),
+    })
+}
+
+struct JitterResult {
+    setpoints: usize,
+    rate_hz: f64,
+    period_p50_ms: f64,
+    jitter_p99_ms: f64,
+    jitter_max_ms: f64,
+    cpu_pct: f64,
+    rss_mb: f64,
+    hwm_mb: f64,
+}
+
+async fn read_ready(child: &mut tokio::process::Child) -> Result<laei_mock_px4::Ready> {
+    let stdout = child.stdout.take().context("mock stdout")?;
+    let mut lines = BufReader::new(stdout).lines();
+    loop {
+        let line = tokio::time::timeout(Duration::from_secs(30), lines.next_line())
+            .await
+            .context("mock not ready")??
+            .context("mock exited")?;
+        if let Some(json) = line.strip_prefix("READY ") {
+            return Ok(serde_json::from_str(json)?);
+        }
+    }
+}
+
+async fn jitter(seconds: f64, out: &Path) -> Result<JitterResult> {
+    let exe = std::env::current_exe()?;
+    let mut fleet = fleet_file()?;
+    fleet.uavs.truncate(1);
+    fleet.mission.hold_s = seconds; // hover at the goal, streaming, for the whole run
+    fleet.mission.timeout_s = seconds + 60.0;
+    let fleet_path = out.join("bench-fleet.toml");
+    std::fs::write(&fleet_path, fleet.to_toml())?;
+    let mut mock = Command::new(&exe)
+        .args([
+            "mock-px4",
+            "--listen-base",
+            "0",
+            "--remote-base",
+            "0",
+            "--fleet",
+        ])
+        .arg(&fleet_path)
+        .arg("--tlog-dir")
+        .arg(out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .kill_on_drop(true)
+        .spawn()?;
+    let ready = read_ready(&mut mock).await?;
+    let v = ready.vehicles.first().context("no vehicle")?;
+    let mut bridge = Command::new(&exe)
+        .args(["--log", "warn", "bridge", "--uav", "1", "--fleet"])
+        .arg(&fleet_path)
+        .args(["--px4", &format!("udpout:{}", v.listen)])
+        .args(["--swarm-bind", "127.0.0.1:0"])
+        .stderr(Stdio::null())
+        .kill_on_drop(true)
+        .spawn()?;
+    let pid = bridge.id().context("bridge pid")?;
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    let before = proc_stat(pid).context("bridge /proc")?;
+    let t0 = Instant::now();
+    let mut rss_max = 0;
+    while t0.elapsed().as_secs_f64() < seconds {
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        if let Some(s) = proc_stat(pid) {
+            rss_max = rss_max.max(s.rss_kb);
+        }
+    }
+    let after = proc_stat(pid).context("bridge /proc")?;
+    let wall = t0.elapsed().as_secs_f64();
+    let _ = bridge.start_kill();
+    let _ = bridge.wait().await;
+    let _ = mock.start_kill();
+    let _ = mock.wait().await;
+    let tlog = std::fs::read(out.join(format!("vehicle-{}.tlog", v.id))).context("mock tlog")?;
+    let (frames, _) = laei_link::tlog::read_tlog(&tlog);
+    let times: Vec<f64> = frames
+        .iter()
+        .filter(|(_, f)| matches!(f.msg, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)))
+        .map(|(t, _)| *t as f64 / 1000.0)
+        .collect();
+    anyhow::ensure!(times.len() > 100, "only {} setpoints recorded", times.len());
+    let mut periods: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
+    periods.sort_by(f64::total_cmp);
+    let nominal = 1000.0 / fleet.control.setpoint_rate_hz;
+    let mut dev: Vec<f64> = periods.iter().map(|p| (p - nominal).abs()).collect();
+    dev.sort_by(f64::total_cmp);
+    let span = (times[times.len() - 1] - times[0]) / 1000.0;
+    Ok(JitterResult {
+        setpoints: times.len(),
+        rate_hz: (times.len() - 1) as f64 / span,
+        period_p50_ms: percentile(&periods, 0.5),
+        jitter_p99_ms: percentile(&dev, 0.99),
+        jitter_max_ms: percentile(&dev, 1.0),
+        cpu_pct: 100.0 * (after.cpu_s - before.cpu_s) / wall,
+        rss_mb: rss_max as f64 / 1024.0,
+        hwm_mb: after.hwm_kb as f64 / 1024.0,
+    })
+}
+
+async fn mock_rtf(vehicles: usize, seconds: f64, out: &Path) -> Result<(f64, f64)> {
+    let exe = std::env::current_exe()?;
+    let report = out.join("mock-100.json");
+    let mut mock = Command::new(&exe)
+        .args([
+            "mock-px4",
+            "--listen-base",
+            "0",
+            "--remote-base",
+            "0",
+            "--vehicles",
+            &vehicles.to_string(),
+            "--duration",
+            &seconds.to_string(),
+            "--report",
+        ])
+        .arg(&report)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .kill_on_drop(true)
+        .spawn()?;
+    let _ = read_ready(&mut mock).await?;
+    let pid = mock.id().context("mock pid")?;
+    let before = proc_stat(pid).context("mock /proc")?;
+    let t0 = Instant::now();
+    tokio::time::sleep(Duration::from_secs_f64(seconds * 0.9)).await;
+    let after = proc_stat(pid).context("mock /proc")?;
+    let cpu = 100.0 * (after.cpu_s - before.cpu_s) / t0.elapsed().as_secs_f64();
+    let status = mock.wait().await?;
+    anyhow::ensure!(status.success(), "mock exited with {status}");
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report)?)?;
+    Ok((r["real_time_factor"].as_f64().unwrap_or(f64::NAN), cpu))
+}
+
+pub async fn run(a: BenchArgs) -> Result<()> {
+    std::fs::create_dir_all(&a.out)?;
+    let fleet = fleet_file()?;
+    eprintln!("1/3 control-loop latency ({} iterations)…", a.iterations);
+    let (p50, p99, max) = loop_latency(&fleet, a.iterations)?;
+    eprintln!(
+        "2/3 setpoint jitter: one bridge + mock for {:.0} s…",
+        a.seconds
+    );
+    let j = jitter(a.seconds, &a.out).await?;
+    eprintln!(
+        "3/3 mock with {} vehicles for {:.0} s…",
+        a.vehicles, a.mock_seconds
+    );
+    let (rtf, mock_cpu) = mock_rtf(a.vehicles, a.mock_seconds, &a.out).await?;
+    let rows = [
+        (
+            "bridge loop latency p50 (state in → setpoint bytes)",
+            format!("{p50:.1} µs"),
+            "—",
+        ),
+        (
+            "bridge loop latency p99",
+            format!("{p99:.1} µs"),
+            "< 1000 µs",
+        ),
+        ("bridge loop latency max", format!("{max:.1} µs"), "—"),
+        (
+            "setpoints received by the mock",
+            format!("{} at {:.2} Hz", j.setpoints, j.rate_hz),
+            "50 Hz",
+        ),
+        (
+            "setpoint period p50",
+            format!("{:.2} ms", j.period_p50_ms),
+            "20 ms",
+        ),
+        (
+            "setpoint period jitter p99 |Δ − 20 ms|",
+            format!("{:.2} ms", j.jitter_p99_ms),
+            "< 2 ms",
+        ),
+        (
+            "setpoint period jitter max",
+            format!("{:.2} ms", j.jitter_max_ms),
+            "—",
+        ),
+        ("bridge CPU", format!("{:.2} %", j.cpu_pct), "—"),
+        (
+            "bridge RSS (max sampled / VmHWM)",
+            format!("{:.1} / {:.1} MB", j.rss_mb, j.hwm_mb),
+            "< 30 MB",
+        ),
+        (
+            "mock real-time factor",
+            format!(
+                "{rtf:.2}× with {} vehicles ({mock_cpu:.0} % CPU)",
+                a.vehicles
+            ),
+            "≥ 1×",
+        ),
+    ];
+    println!("\n| measure | value | target |\n| --- | --- | --- |");
+    for (k, v, t) in rows {
+        println!("| {k} | {v} | {t} |");
+    }
+    println!(
+        "\n({} s jitter run, {} s mock run, on {} cores)",
+        a.seconds,
+        a.mock_seconds,
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(0)
+    );
+    Ok(())
+}

@@ -1,0 +1,401 @@
+//! `laei demo`: the whole mission on loopback. One `laei mock-px4` process flies the world, one
+//! `laei bridge` process flies each UAV, a relay passes swarm state between the bridges; the demo
+//! watches the mock's ground truth, then writes the table, the picture, the tlogs and
+//! `summary.json`.
+
+use anyhow::{Context, Result, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use laei_config::Fleet;
+use laei_mock_px4::WorldReport;
+use serde::Serialize;
+use std::collections::HashSet;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
+use tokio::net::{TcpStream, UdpSocket};
+use tokio::process::{Child, Command};
+
+#[derive(clap::Args, Debug)]
+pub struct DemoArgs {
+    /// The fleet file to fly.
+    #[arg(long, default_value = "fleet.toml")]
+    pub fleet: PathBuf,
+    /// Where the picture, the tlogs, the logs and summary.json go.
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    /// Where to write summary.json (default: OUT/summary.json).
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Give up after this many seconds.
+    #[arg(long, default_value_t = 240.0)]
+    pub timeout: f64,
+    /// Kill this UAV (its autopilot goes silent and it stays where it is) …
+    #[arg(long, requires = "at")]
+    pub kill_uav: Option<u32>,
+    /// … this many seconds after the start.
+    #[arg(long)]
+    pub at: Option<f64>,
+}
+
+/// One row of the results table and of `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct UavResult {
+    pub id: u32,
+    pub reached: bool,
+    pub collisions: u64,
+    /// Seconds from the first take-off in the fleet to reaching the goal.
+    pub time_s: Option<f64>,
+    pub path_length_m: f64,
+    pub min_separation_m: Option<f64>,
+    pub min_obstacle_clearance_m: Option<f64>,
+    pub killed: bool,
+    pub final_mode: String,
+    pub bridge_exit: Option<i32>,
+}
+
+#[derive(Debug, Serialize)]
+struct Summary {
+    fleet: String,
+    ok: bool,
+    wall_time_s: f64,
+    collisions: u64,
+    min_separation_m: Option<f64>,
+    uavs: Vec<UavResult>,
+    killed: Vec<u32>,
+}
+
+/// Passes each swarm datagram to every other bridge that has spoken.
+async fn relay(sock: UdpSocket) {
+    let mut peers: Vec<SocketAddr> = Vec::new();
+    let mut buf = vec![0u8; 4096];
+    while let Ok((n, from)) = sock.recv_from(&mut buf).await {
+        if !peers.contains(&from) {
+            peers.push(from);
+        }
+        for p in peers.iter().filter(|p| **p != from) {
+            let _ = sock.send_to(&buf[..n], p).await;
+        }
+    }
+}
+
+async fn control(addr: SocketAddr, request: &serde_json::Value) -> Result<serde_json::Value> {
+    let stream = TcpStream::connect(addr)
+        .await
+        .context("mock control socket")?;
+    let (rd, mut wr) = stream.into_split();
+    wr.write_all(format!("{request}\n").as_bytes()).await?;
+    let mut line = String::new();
+    BufReader::new(rd).read_line(&mut line).await?;
+    serde_json::from_str(&line).with_context(|| format!("mock answered {line:?}"))
+}
+
+fn spawn_logged(cmd: &mut Command, log: &Path) -> Result<Child> {
+    let file = std::fs::File::create(log).with_context(|| format!("create {}", log.display()))?;
+    cmd.stderr(Stdio::from(file))
+        .stdin(Stdio::null())
+        .kill_on_drop(true);
+    cmd.spawn().context("spawn")
+}
+
+pub async fn run(a: DemoArgs) -> Result<()> {
+    let fleet = Fleet::load(&a.fleet)?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
+    let exe = std::env::current_exe().context("own executable")?;
+    let started = Instant::now();
+
+    // The mock world, on free ports so the demo never collides with a running PX4 SITL.
+    let mut mock_cmd = Command::new(&exe);
+    mock_cmd
+        .args(["mock-px4", "--fleet"])
+        .arg(&a.fleet)
+        .args([
+            "--listen-base",
+            "0",
+            "--remote-base",
+            "0",
+            "--control",
+            "127.0.0.1:0",
+            "--tlog-dir",
+        ])
+        .arg(&a.out)
+        .arg("--report")
+        .arg(a.out.join("world.json"))
+        .stdout(Stdio::piped());
+    if let (Some(id), Some(at)) = (a.kill_uav, a.at) {
+        fleet
+            .uav(id)
+            .with_context(|| format!("--kill-uav {id}: no such UAV in the fleet"))?;
+        mock_cmd.arg("--kill").arg(format!("{id}@{at}"));
+    }
+    let mut mock = spawn_logged(&mut mock_cmd, &a.out.join("mock-px4.log"))?;
+    let stdout = mock.stdout.take().context("mock stdout")?;
+    let mut lines = BufReader::new(stdout).lines();
+    let ready: laei_mock_px4::Ready = loop {
+        let line = tokio::time::timeout(Duration::from_secs(20), lines.next_line())
+            .await
+            .context("mock-px4 did not get ready within 20 s (see mock-px4.log)")??
+            .context("mock-px4 exited before it was ready (see mock-px4.log)")?;
+        if let Some(json) = line.strip_prefix("READY ") {
+            break serde_json::from_str(json).context("mock READY line")?;
+        }
+    };
+
+    let relay_sock = UdpSocket::bind("127.0.0.1:0")
+        .await
+        .context("swarm relay")?;
+    let relay_addr = relay_sock.local_addr()?;
+    tokio::spawn(relay(relay_sock));
+
+    let mut bridges = Vec::new();
+    for v in &ready.vehicles {
+        let mut cmd = Command::new(&exe);
+        cmd.arg("bridge")
+            .arg("--fleet")
+            .arg(&a.fleet)
+            .args([
+                "--uav",
+                &v.id.to_string(),
+                "--px4",
+                &format!("udpout:{}", v.listen),
+            ])
+            .args([
+                "--swarm-bind",
+                "127.0.0.1:0",
+                "--swarm-endpoint",
+                &relay_addr.to_string(),
+                "--exit-after-landing",
+            ])
+            .arg("--summary")
+            .arg(a.out.join(format!("bridge-{}.json", v.id)));
+        bridges.push((
+            v.id,
+            spawn_logged(&mut cmd, &a.out.join(format!("bridge-{}.log", v.id)))?,
+        ));
+    }
+
+    let pb = ProgressBar::new_spinner();
+    pb.set_style(
+        ProgressStyle::with_template("{spinner} {elapsed:>4} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+    );
+    let killed: HashSet<u32> = a.kill_uav.into_iter().collect();
+    let mut flown: HashSet<u32> = HashSet::new();
+    let mut exits: Vec<Option<i32>> = vec![None; bridges.len()];
+    let deadline = Instant::now() + Duration::from_secs_f64(a.timeout);
+    let mut last_log = Instant::now();
+    let mut timed_out = false;
+    loop {
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        for (i, (_, child)) in bridges.iter_mut().enumerate() {
+            if exits[i].is_none()
+                && let Ok(Some(status)) = child.try_wait()
+            {
+                exits[i] = Some(status.code().unwrap_or(-1));
+            }
+        }
+        let status = control(ready.control, &serde_json::json!({"cmd": "status"})).await?;
+        let vehicles = status["vehicles"].as_array().cloned().unwrap_or_default();
+        let mut done = 0;
+        let mut counts = std::collections::BTreeMap::<String, usize>::new();
+        for v in &vehicles {
+            let id = v["id"].as_u64().unwrap_or(0) as u32;
+            let armed = v["armed"].as_bool().unwrap_or(false);
+            let dead = v["killed"].as_bool().unwrap_or(false);
+            if armed {
+                flown.insert(id);
+            }
+            let mode = v["mode"].as_str().unwrap_or("?").to_string();
+            *counts
+                .entry(if dead {
+                    "killed".into()
+                } else if armed {
+                    mode
+                } else {
+                    "disarmed".into()
+                })
+                .or_default() += 1;
+            if dead || (flown.contains(&id) && !armed) {
+                done += 1;
+            }
+        }
+        let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
+        let msg = format!(
+            "{} | collisions {} | {done}/{} done",
+            summary.join(", "),
+            status["collisions"],
+            vehicles.len()
+        );
+        pb.set_message(msg.clone());
+        pb.tick();
+        if pb.is_hidden() && last_log.elapsed() > Duration::from_secs(5) {
+            eprintln!("[{:5.1} s] {msg}", started.elapsed().as_secs_f64());
+            last_log = Instant::now();
+        }
+        let all_exited = exits
+            .iter()
+            .enumerate()
+            .all(|(i, e)| e.is_some() || killed.contains(&bridges[i].0));
+        if (done == vehicles.len() && !vehicles.is_empty()) || all_exited {
+            break;
+        }
+        if Instant::now() > deadline {
+            timed_out = true;
+            break;
+        }
+    }
+    pb.finish_and_clear();
+    // The mock sees the disarm first; give each bridge a few seconds to notice and exit itself.
+    let grace = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < grace && !timed_out {
+        for (i, (_, child)) in bridges.iter_mut().enumerate() {
+            if exits[i].is_none()
+                && let Ok(Some(status)) = child.try_wait()
+            {
+                exits[i] = Some(status.code().unwrap_or(-1));
+            }
+        }
+        if exits
+            .iter()
+            .enumerate()
+            .all(|(i, e)| e.is_some() || killed.contains(&bridges[i].0))
+        {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+
+    let report_json = control(ready.control, &serde_json::json!({"cmd": "report"})).await?;
+    let report: WorldReport = serde_json::from_value(report_json).context("mock report")?;
+    let _ = control(ready.control, &serde_json::json!({"cmd": "shutdown"})).await;
+    let _ = tokio::time::timeout(Duration::from_secs(5), mock.wait()).await;
+    for (i, (_, child)) in bridges.iter_mut().enumerate() {
+        if exits[i].is_none() {
+            let _ = child.start_kill();
+            let _ = child.wait().await;
+        }
+    }
+
+    let results = evaluate(&fleet, &report, &killed, &exits);
+    let ok = !timed_out
+        && results.iter().all(|r| {
+            r.collisions == 0 && (r.reached || r.killed) && (r.killed || r.bridge_exit == Some(0))
+        });
+    print_table(&fleet, &results);
+    if timed_out {
+        println!("timed out after {:.0} s", a.timeout);
+    }
+    crate::plot::trajectories(
+        &fleet,
+        &report,
+        &a.out.join("trajectories.svg"),
+        &a.out.join("trajectories.png"),
+    )?;
+    let summary = Summary {
+        fleet: a.fleet.display().to_string(),
+        ok,
+        wall_time_s: started.elapsed().as_secs_f64(),
+        collisions: results.iter().map(|r| r.collisions).sum(),
+        min_separation_m: results
+            .iter()
+            .filter_map(|r| r.min_separation_m)
+            .reduce(f64::min),
+        uavs: results,
+        killed: killed.iter().copied().collect(),
+    };
+    let json_path = a.json.clone().unwrap_or_else(|| a.out.join("summary.json"));
+    std::fs::write(&json_path, serde_json::to_vec_pretty(&summary)?)
+        .with_context(|| format!("write {}", json_path.display()))?;
+    println!(
+        "wrote {} (summary.json, trajectories.svg/.png, vehicle-N.tlog, logs) in {:.1} s",
+        a.out.display(),
+        summary.wall_time_s
+    );
+    if !ok {
+        bail!(
+            "mission failed: see the table above and {}",
+            a.out.display()
+        );
+    }
+    Ok(())
+}
+
+fn evaluate(
+    fleet: &Fleet,
+    report: &WorldReport,
+    killed: &HashSet<u32>,
+    exits: &[Option<i32>],
+) -> Vec<UavResult> {
+    let first_takeoff = report
+        .vehicles
+        .iter()
+        .filter_map(|v| v.trajectory.iter().find(|s| -s.down > 0.5).map(|s| s.t))
+        .reduce(f64::min)
+        .unwrap_or(0.0);
+    fleet
+        .uavs
+        .iter()
+        .enumerate()
+        .map(|(i, u)| {
+            let v = report.vehicles.iter().find(|v| v.id == u.id);
+            let reached_at = v.and_then(|v| {
+                v.trajectory
+                    .iter()
+                    .find(|s| {
+                        laei_transforms::VmasPos::new(s.x, s.y).distance(u.goal())
+                            < fleet.mission.goal_radius
+                            && -s.down > 0.5
+                    })
+                    .map(|s| s.t)
+            });
+            UavResult {
+                id: u.id,
+                reached: reached_at.is_some(),
+                collisions: v
+                    .map(|v| v.collisions_uav + v.collisions_obstacle)
+                    .unwrap_or(0),
+                time_s: reached_at.map(|t| t - first_takeoff),
+                path_length_m: v.map(|v| v.path_length_m).unwrap_or(0.0),
+                min_separation_m: v.and_then(|v| v.min_separation_m),
+                min_obstacle_clearance_m: v.and_then(|v| v.min_obstacle_clearance_m),
+                killed: killed.contains(&u.id),
+                final_mode: v.map(|v| v.final_state.mode.clone()).unwrap_or_default(),
+                bridge_exit: exits.get(i).copied().flatten(),
+            }
+        })
+        .collect()
+}
+
+fn print_table(fleet: &Fleet, rows: &[UavResult]) {
+    let opt = |x: Option<f64>, p: usize| x.map_or("-".to_string(), |v| format!("{v:.p$}"));
+    println!(
+        "\n{} — {} UAVs, {} obstacles",
+        fleet.mission.name,
+        fleet.uavs.len(),
+        fleet.obstacles.len()
+    );
+    println!(
+        "{:>4} {:>8} {:>8} {:>10} {:>10} {:>12} {:>10}  note",
+        "uav", "reached", "time_s", "path_m", "min_sep_m", "min_clear_m", "collisions"
+    );
+    for r in rows {
+        let note = if r.killed {
+            "killed by fault injection".to_string()
+        } else {
+            r.final_mode.clone()
+        };
+        println!(
+            "{:>4} {:>8} {:>8} {:>10.1} {:>10} {:>12} {:>10}  {}",
+            r.id,
+            if r.reached { "yes" } else { "NO" },
+            opt(r.time_s, 1),
+            r.path_length_m,
+            opt(r.min_separation_m, 2),
+            opt(r.min_obstacle_clearance_m, 2),
+            r.collisions,
+            note
+        );
+    }
+    println!();
+}

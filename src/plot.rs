@@ -1,0 +1,171 @@
+//! The trajectory picture: obstacles, starts, goals and flown paths, seen from above in the VMAS
+//! frame (x east to the right, y north up). SVG with labels, and PNG of the same drawing.
+
+use anyhow::{Context, Result};
+use laei_config::Fleet;
+use laei_mock_px4::WorldReport;
+use plotters::prelude::*;
+use std::fmt::Write as _;
+use std::path::Path;
+
+const SIZE: u32 = 800;
+const MARGIN: f64 = 40.0;
+const COLORS: [(u8, u8, u8); 8] = [
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (23, 190, 207),
+];
+
+struct View {
+    b: [f64; 4],
+    scale: f64,
+}
+
+impl View {
+    fn new(fleet: &Fleet) -> Self {
+        let b = fleet.mission.bounds;
+        let scale = (f64::from(SIZE) - 2.0 * MARGIN) / (b[2] - b[0]).max(b[3] - b[1]);
+        Self { b, scale }
+    }
+    fn px(&self, x: f64, y: f64) -> (f64, f64) {
+        (
+            MARGIN + (x - self.b[0]) * self.scale,
+            MARGIN + (self.b[3] - y) * self.scale,
+        )
+    }
+}
+
+pub fn trajectories(fleet: &Fleet, report: &WorldReport, svg: &Path, png: &Path) -> Result<()> {
+    let view = View::new(fleet);
+    std::fs::write(svg, render_svg(fleet, report, &view))
+        .with_context(|| format!("write {}", svg.display()))?;
+    render_png(fleet, report, &view, png).with_context(|| format!("write {}", png.display()))?;
+    Ok(())
+}
+
+fn render_svg(fleet: &Fleet, report: &WorldReport, v: &View) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{SIZE}" height="{SIZE}" font-family="sans-serif" font-size="13">"#
+    );
+    let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
+    let (x0, y0) = v.px(v.b[0], v.b[3]);
+    let (x1, y1) = v.px(v.b[2], v.b[1]);
+    let _ = writeln!(
+        s,
+        r##"<rect x="{x0:.1}" y="{y0:.1}" width="{:.1}" height="{:.1}" fill="none" stroke="#999" stroke-dasharray="4 4"/>"##,
+        x1 - x0,
+        y1 - y0
+    );
+    let _ = writeln!(
+        s,
+        r#"<text x="{MARGIN}" y="24" font-size="15">{} — trajectories (VMAS frame, x east, y north; {} m per unit)</text>"#,
+        fleet.mission.name, fleet.transform.scale_m
+    );
+    for o in &fleet.obstacles {
+        let (cx, cy) = v.px(o.center[0], o.center[1]);
+        let _ = writeln!(
+            s,
+            r##"<circle cx="{cx:.1}" cy="{cy:.1}" r="{:.1}" fill="#777" fill-opacity="0.6"/>"##,
+            o.radius * v.scale
+        );
+    }
+    for (i, u) in fleet.uavs.iter().enumerate() {
+        let (r, g, b) = COLORS[i % COLORS.len()];
+        let color = format!("rgb({r},{g},{b})");
+        if let Some(veh) = report.vehicles.iter().find(|x| x.id == u.id) {
+            let pts: Vec<String> = veh
+                .trajectory
+                .iter()
+                .map(|p| {
+                    let (x, y) = v.px(p.x, p.y);
+                    format!("{x:.1},{y:.1}")
+                })
+                .collect();
+            let _ = writeln!(
+                s,
+                r#"<polyline points="{}" fill="none" stroke="{color}" stroke-width="2"/>"#,
+                pts.join(" ")
+            );
+            if veh.killed
+                && let Some(last) = veh.trajectory.last()
+            {
+                let (x, y) = v.px(last.x, last.y);
+                let _ = writeln!(
+                    s,
+                    r#"<text x="{:.1}" y="{:.1}" fill="{color}" font-weight="bold">✕ killed</text>"#,
+                    x + 6.0,
+                    y - 6.0
+                );
+            }
+        }
+        let (sx, sy) = v.px(u.start[0], u.start[1]);
+        let (gx, gy) = v.px(u.goal[0], u.goal[1]);
+        let _ = writeln!(
+            s,
+            r#"<circle cx="{sx:.1}" cy="{sy:.1}" r="5" fill="{color}"/><text x="{:.1}" y="{:.1}">UAV {}</text>"#,
+            sx - 18.0,
+            sy - 9.0,
+            u.id
+        );
+        let _ = writeln!(
+            s,
+            r#"<circle cx="{gx:.1}" cy="{gy:.1}" r="{:.1}" fill="none" stroke="{color}" stroke-width="2"/><text x="{:.1}" y="{:.1}" fill="{color}">goal {}</text>"#,
+            (fleet.mission.goal_radius * v.scale).max(5.0),
+            gx + 8.0,
+            gy + 4.0,
+            u.id
+        );
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+fn render_png(fleet: &Fleet, report: &WorldReport, v: &View, path: &Path) -> Result<()> {
+    let root = BitMapBackend::new(path, (SIZE, SIZE)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let p = |x: f64, y: f64| {
+        let (a, b) = v.px(x, y);
+        (a as i32, b as i32)
+    };
+    let (x0, y0) = p(v.b[0], v.b[3]);
+    let (x1, y1) = p(v.b[2], v.b[1]);
+    root.draw(&Rectangle::new(
+        [(x0, y0), (x1, y1)],
+        RGBColor(160, 160, 160).stroke_width(1),
+    ))?;
+    for o in &fleet.obstacles {
+        root.draw(&Circle::new(
+            p(o.center[0], o.center[1]),
+            (o.radius * v.scale) as i32,
+            RGBColor(120, 120, 120).filled(),
+        ))?;
+    }
+    for (i, u) in fleet.uavs.iter().enumerate() {
+        let (r, g, b) = COLORS[i % COLORS.len()];
+        let c = RGBColor(r, g, b);
+        if let Some(veh) = report.vehicles.iter().find(|x| x.id == u.id) {
+            root.draw(&PathElement::new(
+                veh.trajectory
+                    .iter()
+                    .map(|s| p(s.x, s.y))
+                    .collect::<Vec<_>>(),
+                c.stroke_width(2),
+            ))?;
+        }
+        root.draw(&Circle::new(p(u.start[0], u.start[1]), 5, c.filled()))?;
+        root.draw(&Circle::new(
+            p(u.goal[0], u.goal[1]),
+            ((fleet.mission.goal_radius * v.scale) as i32).max(5),
+            c.stroke_width(2),
+        ))?;
+    }
+    root.present()?;
+    Ok(())
+}

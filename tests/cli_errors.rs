@@ -1,0 +1,126 @@
+//! Bad input and faults at the process level: clear errors, no panics, nothing lost.
+
+use std::io::Read;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn laei() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_laei"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+#[test]
+fn invalid_fleet_files_exit_non_zero_naming_the_field() {
+    for (file, field) in [
+        (
+            "config/tests/fixtures/invalid-unknown-field.toml",
+            "goal_raduis",
+        ),
+        ("config/tests/fixtures/invalid-nan.toml", "guidance.v_max"),
+        (
+            "config/tests/fixtures/invalid-duplicate-id.toml",
+            "uav[1].id",
+        ),
+        (
+            "config/tests/fixtures/invalid-duplicate-port.toml",
+            "uav[1].px4",
+        ),
+    ] {
+        for sub in [
+            &["bridge", "--uav", "1", "--fleet", file][..],
+            &["mock-px4", "--fleet", file][..],
+            &["demo", "--fleet", file][..],
+        ] {
+            let out = laei().args(sub).output().expect("run");
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert!(!out.status.success(), "{sub:?} accepted {file}");
+            assert!(err.contains(field), "{sub:?}: {err}");
+            assert!(!err.contains("panicked"), "{err}");
+        }
+    }
+}
+
+#[test]
+fn unknown_uav_and_bad_link_are_clear_errors() {
+    let out = laei().args(["bridge", "--uav", "9"]).output().expect("run");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no [[uav]] with id 9"));
+    let out = laei()
+        .args(["bridge", "--uav", "1", "--px4", "udp-in:1.2.3.4"])
+        .output()
+        .expect("run");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("bad connection string"));
+}
+
+fn interrupt(child: &std::process::Child) {
+    let _ = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
+}
+
+/// A PX4 that never answers: the bridge says so, keeps trying, and does not panic. Garbage on its
+/// PX4 socket is dropped and counted.
+#[test]
+fn silent_px4_and_garbage_bytes() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let summary = dir.path().join("summary.json");
+    // A UDP port that swallows everything and never answers.
+    let sink = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let mut child = laei()
+        .args([
+            "bridge",
+            "--uav",
+            "1",
+            "--px4",
+            &format!("udpout:{}", sink.local_addr().expect("addr")),
+            "--swarm-bind",
+            "127.0.0.1:0",
+            "--summary",
+        ])
+        .arg(&summary)
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    // The bridge talks first (heartbeat): learn its address from that and throw garbage back.
+    sink.set_read_timeout(Some(Duration::from_secs(5)))
+        .expect("timeout");
+    let mut buf = [0u8; 512];
+    let (_, bridge_addr) = sink
+        .recv_from(&mut buf)
+        .expect("the bridge sends its heartbeat");
+    assert_eq!(buf[0], 0xFD, "MAVLink 2");
+    for i in 0..50u8 {
+        let junk: Vec<u8> = (0..40).map(|k| k ^ i.wrapping_mul(31)).collect();
+        sink.send_to(&junk, bridge_addr).expect("send");
+        sink.send_to(&[0xFD, 0x09, 0x00], bridge_addr)
+            .expect("send truncated");
+    }
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(6) {
+        assert!(
+            child.try_wait().expect("wait").is_none(),
+            "the bridge must keep running"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    interrupt(&child);
+    let status = child.wait().expect("wait");
+    let mut err = String::new();
+    child
+        .stderr
+        .take()
+        .expect("stderr")
+        .read_to_string(&mut err)
+        .expect("read");
+    assert!(status.success(), "{err}");
+    assert!(err.contains("no heartbeat from PX4"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let s: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&summary).expect("summary")).expect("json");
+    assert_eq!(s["final_phase"], "wait_px4");
+    assert_eq!(s["setpoints_sent"], 0, "never streams without PX4");
+    assert!(s["px4_garbage_bytes"].as_u64().expect("garbage") > 0, "{s}");
+    assert!(s["px4_bad_frames"].as_u64().expect("bad frames") > 0, "{s}");
+}
