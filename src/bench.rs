@@ -119,6 +119,9 @@ fn bridge_in_mission(fleet: &Fleet) -> Result<(Bridge, Duration)> {
 }
 
 fn loop_latency(fleet: &Fleet, iterations: usize) -> Result<(f64, f64, f64)> {
+    let mut fleet = fleet.clone();
+    fleet.mission.timeout_s = 1e9; // the run is longer than any mission
+    let fleet = &fleet;
     let (mut b, mut t) = bridge_in_mission(fleet)?;
     let px4 = MavHeader {
         system_id: 1,
@@ -130,13 +133,12 @@ fn loop_latency(fleet: &Fleet, iterations: usize) -> Result<(f64, f64, f64)> {
         obstacles.len() == fleet.obstacles.len(),
         "obstacles missing"
     );
-    for (k, u) in fleet.uavs.iter().skip(1).enumerate() {
-        b.on_swarm(
-            t,
-            SwarmState {
+    let neighbours = |b: &mut Bridge, t: Duration| {
+        for (k, u) in fleet.uavs.iter().skip(1).enumerate() {
+            let state = SwarmState {
                 v: 1,
                 id: u.id,
-                t: 0.0,
+                t: t.as_secs_f64(),
                 pos: [-0.6 + 0.1 * k as f64, -0.9],
                 vel: [0.1, 0.0],
                 goal: u.goal,
@@ -144,9 +146,10 @@ fn loop_latency(fleet: &Fleet, iterations: usize) -> Result<(f64, f64, f64)> {
                 operational: true,
                 px4_ok: true,
                 phase: "mission".into(),
-            },
-        );
-    }
+            };
+            b.on_swarm(t, state);
+        }
+    };
     let mut enc = Encoder::new(1, 191);
     let mut samples = Vec::with_capacity(iterations);
     let control_period = Duration::from_secs_f64(1.0 / fleet.control.rate_hz);
@@ -164,6 +167,7 @@ fn loop_latency(fleet: &Fleet, iterations: usize) -> Result<(f64, f64, f64)> {
             });
             b.on_mavlink(t, &px4, &hb);
         }
+        neighbours(&mut b, t); // fresh neighbour states, as the swarm link delivers them
         let x = -1.2 + 0.3 * ((i % 100) as f32 / 100.0);
         let msg = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
             x,
@@ -233,6 +237,8 @@ struct JitterResult {
     period_p50_ms: f64,
     jitter_p99_ms: f64,
     jitter_max_ms: f64,
+    baseline_p99_ms: f64,
+    baseline_max_ms: f64,
     cpu_pct: f64,
     rss_mb: f64,
     hwm_mb: f64,
@@ -287,6 +293,19 @@ async fn jitter(seconds: f64, out: &Path) -> Result<JitterResult> {
         .kill_on_drop(true)
         .spawn()?;
     let pid = bridge.id().context("bridge pid")?;
+    // The machine's own timer jitter over the same minute: a plain thread sleeping 20 ms.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let stop2 = stop.clone();
+    let baseline = std::thread::spawn(move || {
+        let mut over = Vec::new();
+        while !stop2.load(std::sync::atomic::Ordering::Relaxed) {
+            let t = Instant::now();
+            std::thread::sleep(Duration::from_millis(20));
+            over.push((t.elapsed().as_secs_f64() * 1000.0 - 20.0).max(0.0));
+        }
+        over.sort_by(f64::total_cmp);
+        over
+    });
     tokio::time::sleep(Duration::from_secs(1)).await;
     let before = proc_stat(pid).context("bridge /proc")?;
     let t0 = Instant::now();
@@ -299,6 +318,8 @@ async fn jitter(seconds: f64, out: &Path) -> Result<JitterResult> {
     }
     let after = proc_stat(pid).context("bridge /proc")?;
     let wall = t0.elapsed().as_secs_f64();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let over = baseline.join().unwrap_or_default();
     let _ = bridge.start_kill();
     let _ = bridge.wait().await;
     let _ = mock.start_kill();
@@ -323,6 +344,8 @@ async fn jitter(seconds: f64, out: &Path) -> Result<JitterResult> {
         period_p50_ms: percentile(&periods, 0.5),
         jitter_p99_ms: percentile(&dev, 0.99),
         jitter_max_ms: percentile(&dev, 1.0),
+        baseline_p99_ms: percentile(&over, 0.99),
+        baseline_max_ms: percentile(&over, 1.0),
         cpu_pct: 100.0 * (after.cpu_s - before.cpu_s) / wall,
         rss_mb: rss_max as f64 / 1024.0,
         hwm_mb: after.hwm_kb as f64 / 1024.0,
@@ -338,7 +361,7 @@ async fn mock_rtf(vehicles: usize, seconds: f64, out: &Path) -> Result<(f64, f64
             "--listen-base",
             "0",
             "--remote-base",
-            "0",
+            "47000", // closed loopback ports: the send path runs, nothing listens
             "--vehicles",
             &vehicles.to_string(),
             "--duration",
@@ -363,6 +386,35 @@ async fn mock_rtf(vehicles: usize, seconds: f64, out: &Path) -> Result<(f64, f64
     Ok((r["real_time_factor"].as_f64().unwrap_or(f64::NAN), cpu))
 }
 
+/// How much faster than real time the mock's core can fly `n` vehicles: the world stepped at
+/// 100 Hz, every due stream generated and encoded, for 10 simulated seconds.
+fn world_flat_out(n: usize) -> Result<f64> {
+    let fleet = laei_mock_px4::MockOptions::for_vehicles(n).fleet;
+    let mut world =
+        laei_mock_px4::World::from_fleet(&fleet, &laei_mock_px4::VehicleParams::default())?;
+    let mut encoders: Vec<Encoder> = (0..world.len())
+        .map(|i| Encoder::new(i as u8 + 1, 1))
+        .collect();
+    let dt = Duration::from_millis(10);
+    let sim = Duration::from_secs(10);
+    let mut now = Duration::ZERO;
+    let mut bytes = 0usize;
+    let start = Instant::now();
+    while now < sim {
+        now += dt;
+        world.step(now, dt);
+        for (i, enc) in encoders.iter_mut().enumerate() {
+            if let Some(v) = world.vehicle_mut(i) {
+                for m in v.streams(now) {
+                    bytes += enc.encode(&m).len();
+                }
+            }
+        }
+    }
+    anyhow::ensure!(bytes > 0, "the world streamed nothing");
+    Ok(sim.as_secs_f64() / start.elapsed().as_secs_f64())
+}
+
 pub async fn run(a: BenchArgs) -> Result<()> {
     std::fs::create_dir_all(&a.out)?;
     let fleet = fleet_file()?;
@@ -378,6 +430,7 @@ pub async fn run(a: BenchArgs) -> Result<()> {
         a.vehicles, a.mock_seconds
     );
     let (rtf, mock_cpu) = mock_rtf(a.vehicles, a.mock_seconds, &a.out).await?;
+    let flat_rtf = world_flat_out(a.vehicles)?;
     let rows = [
         (
             "bridge loop latency p50 (state in → setpoint bytes)",
@@ -410,6 +463,11 @@ pub async fn run(a: BenchArgs) -> Result<()> {
             format!("{:.2} ms", j.jitter_max_ms),
             "—",
         ),
+        (
+            "machine baseline: sleep(20 ms) oversleep p99 / max",
+            format!("{:.2} / {:.2} ms", j.baseline_p99_ms, j.baseline_max_ms),
+            "(what any process here sees)",
+        ),
         ("bridge CPU", format!("{:.2} %", j.cpu_pct), "—"),
         (
             "bridge RSS (max sampled / VmHWM)",
@@ -422,6 +480,11 @@ pub async fn run(a: BenchArgs) -> Result<()> {
                 "{rtf:.2}× with {} vehicles ({mock_cpu:.0} % CPU)",
                 a.vehicles
             ),
+            "≥ 1×",
+        ),
+        (
+            "mock world step, flat out (physics + streams + encoding)",
+            format!("{flat_rtf:.1}× real time with {} vehicles", a.vehicles),
             "≥ 1×",
         ),
     ];

@@ -39,19 +39,12 @@ pub struct DemoArgs {
     pub at: Option<f64>,
 }
 
-/// One row of the results table and of `summary.json`.
+/// One row of the results table and of `summary.json`: the world's ground truth for the UAV and
+/// how its bridge process ended.
 #[derive(Debug, Clone, Serialize)]
 pub struct UavResult {
-    pub id: u32,
-    pub reached: bool,
-    pub collisions: u64,
-    /// Seconds from the first take-off in the fleet to reaching the goal.
-    pub time_s: Option<f64>,
-    pub path_length_m: f64,
-    pub min_separation_m: Option<f64>,
-    pub min_obstacle_clearance_m: Option<f64>,
-    pub killed: bool,
-    pub final_mode: String,
+    #[serde(flatten)]
+    pub metrics: laei_sim::UavMetrics,
     pub bridge_exit: Option<i32>,
 }
 
@@ -277,10 +270,11 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         }
     }
 
-    let results = evaluate(&fleet, &report, &killed, &exits);
+    let results = evaluate(&fleet, &report, &exits);
     let ok = !timed_out
         && results.iter().all(|r| {
-            r.collisions == 0 && (r.reached || r.killed) && (r.killed || r.bridge_exit == Some(0))
+            let m = &r.metrics;
+            m.collisions == 0 && (m.reached || m.killed) && (m.killed || r.bridge_exit == Some(0))
         });
     print_table(&fleet, &results);
     if timed_out {
@@ -296,10 +290,10 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         fleet: a.fleet.display().to_string(),
         ok,
         wall_time_s: started.elapsed().as_secs_f64(),
-        collisions: results.iter().map(|r| r.collisions).sum(),
+        collisions: results.iter().map(|r| r.metrics.collisions).sum(),
         min_separation_m: results
             .iter()
-            .filter_map(|r| r.min_separation_m)
+            .filter_map(|r| r.metrics.min_separation_m)
             .reduce(f64::min),
         uavs: results,
         killed: killed.iter().copied().collect(),
@@ -321,48 +315,13 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     Ok(())
 }
 
-fn evaluate(
-    fleet: &Fleet,
-    report: &WorldReport,
-    killed: &HashSet<u32>,
-    exits: &[Option<i32>],
-) -> Vec<UavResult> {
-    let first_takeoff = report
-        .vehicles
-        .iter()
-        .filter_map(|v| v.trajectory.iter().find(|s| -s.down > 0.5).map(|s| s.t))
-        .reduce(f64::min)
-        .unwrap_or(0.0);
-    fleet
-        .uavs
-        .iter()
+fn evaluate(fleet: &Fleet, report: &WorldReport, exits: &[Option<i32>]) -> Vec<UavResult> {
+    laei_sim::evaluate(fleet, report)
+        .into_iter()
         .enumerate()
-        .map(|(i, u)| {
-            let v = report.vehicles.iter().find(|v| v.id == u.id);
-            let reached_at = v.and_then(|v| {
-                v.trajectory
-                    .iter()
-                    .find(|s| {
-                        laei_transforms::VmasPos::new(s.x, s.y).distance(u.goal())
-                            < fleet.mission.goal_radius
-                            && -s.down > 0.5
-                    })
-                    .map(|s| s.t)
-            });
-            UavResult {
-                id: u.id,
-                reached: reached_at.is_some(),
-                collisions: v
-                    .map(|v| v.collisions_uav + v.collisions_obstacle)
-                    .unwrap_or(0),
-                time_s: reached_at.map(|t| t - first_takeoff),
-                path_length_m: v.map(|v| v.path_length_m).unwrap_or(0.0),
-                min_separation_m: v.and_then(|v| v.min_separation_m),
-                min_obstacle_clearance_m: v.and_then(|v| v.min_obstacle_clearance_m),
-                killed: killed.contains(&u.id),
-                final_mode: v.map(|v| v.final_state.mode.clone()).unwrap_or_default(),
-                bridge_exit: exits.get(i).copied().flatten(),
-            }
+        .map(|(i, metrics)| UavResult {
+            metrics,
+            bridge_exit: exits.get(i).copied().flatten(),
         })
         .collect()
 }
@@ -379,7 +338,7 @@ fn print_table(fleet: &Fleet, rows: &[UavResult]) {
         "{:>4} {:>8} {:>8} {:>10} {:>10} {:>12} {:>10}  note",
         "uav", "reached", "time_s", "path_m", "min_sep_m", "min_clear_m", "collisions"
     );
-    for r in rows {
+    for r in rows.iter().map(|r| &r.metrics) {
         let note = if r.killed {
             "killed by fault injection".to_string()
         } else {

@@ -1,6 +1,6 @@
 //! Bad input and faults at the process level: clear errors, no panics, nothing lost.
 
-use std::io::Read;
+use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -97,6 +97,40 @@ fn silent_px4_and_garbage_bytes() {
         sink.send_to(&[0xFD, 0x09, 0x00], bridge_addr)
             .expect("send truncated");
     }
+    // Garbage on the swarm socket too: the bridge logs where it listens.
+    let stderr = child.stderr.take().expect("stderr");
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    let reader = std::thread::spawn(move || {
+        let mut all = String::new();
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = tx.send(line.clone());
+            all.push_str(&line);
+            all.push('\n');
+        }
+        all
+    });
+    let swarm_port: u16 = loop {
+        let line = rx
+            .recv_timeout(Duration::from_secs(5))
+            .expect("the bridge logs its sockets");
+        if let Some(rest) = line.split("swarm=Some(").nth(1) {
+            let addr = rest.split(')').next().expect("address");
+            break addr
+                .rsplit(':')
+                .next()
+                .and_then(|p| p.parse().ok())
+                .expect("port");
+        }
+    };
+    for junk in [
+        &b"not json"[..],
+        b"{\"v\":1}",
+        b"{\"v\":99,\"id\":2}",
+        &[0xFF; 64],
+    ] {
+        sink.send_to(junk, ("127.0.0.1", swarm_port))
+            .expect("send swarm junk");
+    }
     let start = Instant::now();
     while start.elapsed() < Duration::from_secs(6) {
         assert!(
@@ -107,13 +141,7 @@ fn silent_px4_and_garbage_bytes() {
     }
     interrupt(&child);
     let status = child.wait().expect("wait");
-    let mut err = String::new();
-    child
-        .stderr
-        .take()
-        .expect("stderr")
-        .read_to_string(&mut err)
-        .expect("read");
+    let err = reader.join().expect("stderr reader");
     assert!(status.success(), "{err}");
     assert!(err.contains("no heartbeat from PX4"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
@@ -123,4 +151,5 @@ fn silent_px4_and_garbage_bytes() {
     assert_eq!(s["setpoints_sent"], 0, "never streams without PX4");
     assert!(s["px4_garbage_bytes"].as_u64().expect("garbage") > 0, "{s}");
     assert!(s["px4_bad_frames"].as_u64().expect("bad frames") > 0, "{s}");
+    assert_eq!(s["swarm_rejected"], 4, "{s}");
 }
