@@ -25,4 +25,4 @@ echo "== cargo clippy --all-targets -- -D warnings =="
 cargo clippy --workspace --all-targets --quiet -- -D warnings
 echo "== cargo test =="
 mkdir -p target
-cargo test --workspace 2>&1 | tee target/test-output.txt
+cargo test --workspace --no-fail-fast 2>&1 | tee target/test-output.txt

@@ -161,7 +161,8 @@ pub async fn run(a: DemoArgs) -> Result<()> {
                 "--exit-after-landing",
             ])
             .arg("--summary")
-            .arg(a.out.join(format!("bridge-{}.json", v.id)));
+            .arg(a.out.join(format!("bridge-{}.json", v.id)))
+            .stdout(Stdio::null());
         bridges.push((
             v.id,
             spawn_logged(&mut cmd, &a.out.join(format!("bridge-{}.log", v.id)))?,

@@ -54,6 +54,16 @@ fn unknown_uav_and_bad_link_are_clear_errors() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("bad connection string"));
 }
 
+/// Kills the process when the test ends, passing or panicking, so nothing outlives it.
+struct Guard(std::process::Child);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 fn interrupt(child: &std::process::Child) {
     let _ = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
@@ -68,7 +78,7 @@ fn silent_px4_and_garbage_bytes() {
     let summary = dir.path().join("summary.json");
     // A UDP port that swallows everything and never answers.
     let sink = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
-    let mut child = laei()
+    let child = laei()
         .args([
             "bridge",
             "--uav",
@@ -80,9 +90,11 @@ fn silent_px4_and_garbage_bytes() {
             "--summary",
         ])
         .arg(&summary)
+        .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawn");
+    let mut child = Guard(child);
     // The bridge talks first (heartbeat): learn its address from that and throw garbage back.
     sink.set_read_timeout(Some(Duration::from_secs(5)))
         .expect("timeout");
@@ -98,7 +110,7 @@ fn silent_px4_and_garbage_bytes() {
             .expect("send truncated");
     }
     // Garbage on the swarm socket too: the bridge logs where it listens.
-    let stderr = child.stderr.take().expect("stderr");
+    let stderr = child.0.stderr.take().expect("stderr");
     let (tx, rx) = std::sync::mpsc::channel::<String>();
     let reader = std::thread::spawn(move || {
         let mut all = String::new();
@@ -134,13 +146,13 @@ fn silent_px4_and_garbage_bytes() {
     let start = Instant::now();
     while start.elapsed() < Duration::from_secs(6) {
         assert!(
-            child.try_wait().expect("wait").is_none(),
+            child.0.try_wait().expect("wait").is_none(),
             "the bridge must keep running"
         );
         std::thread::sleep(Duration::from_millis(200));
     }
-    interrupt(&child);
-    let status = child.wait().expect("wait");
+    interrupt(&child.0);
+    let status = child.0.wait().expect("wait");
     let err = reader.join().expect("stderr reader");
     assert!(status.success(), "{err}");
     assert!(err.contains("no heartbeat from PX4"), "{err}");

@@ -447,7 +447,8 @@ class Stub:
         last, tail_until = self.now(), None
         while last < self.args.duration_max and (tail_until is None or last < tail_until):
             if self.done_reason is not None:
-                tail_until = tail_until or last + 0.5  # catch the bridge's last frames
+                # Keep streaming like a real PX4 for a few heartbeats, so the bridge sees the disarm.
+                tail_until = tail_until or last + 3.0
             readable = select.select([self.sock], [], [], 0.005)[0]
             t = self.now()
             while readable:

@@ -21,6 +21,16 @@ fn python() -> PathBuf {
     venv
 }
 
+/// Kills the process when the test ends, passing or panicking, so nothing outlives it.
+struct Guard(Child);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 fn wait_for_file(path: &Path, child: &mut Child, timeout: Duration) -> String {
     let start = Instant::now();
     loop {
@@ -45,50 +55,52 @@ fn fly(extra: &[&str], bridge_exits: bool) -> serde_json::Value {
     let dir = tempfile::tempdir().expect("tempdir");
     let (port_file, verdict) = (dir.path().join("port"), dir.path().join("verdict.json"));
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut stub = Command::new(python())
-        .arg(root.join("tests/sitl_stub.py"))
-        .arg("--port-file")
-        .arg(&port_file)
-        .arg("--verdict")
-        .arg(&verdict)
-        .args(extra)
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("start the pymavlink stub");
-    let port = wait_for_file(&port_file, &mut stub, Duration::from_secs(30));
-    let mut bridge = Command::new(env!("CARGO_BIN_EXE_laei"))
-        .current_dir(root)
-        .args([
-            "bridge",
-            "--uav",
-            "1",
-            "--px4",
-            &format!("udpout:127.0.0.1:{}", port.trim()),
-            "--swarm-bind",
-            "127.0.0.1:0",
-        ])
-        .args(if bridge_exits {
-            &["--exit-after-landing"][..]
-        } else {
-            &[][..]
-        })
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start the bridge");
-    let verdict_text = wait_for_file(&verdict, &mut stub, Duration::from_secs(150));
-    let _ = stub.wait();
+    let mut stub = Guard(
+        Command::new(python())
+            .arg(root.join("tests/sitl_stub.py"))
+            .arg("--port-file")
+            .arg(&port_file)
+            .arg("--verdict")
+            .arg(&verdict)
+            .args(extra)
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("start the pymavlink stub"),
+    );
+    let port = wait_for_file(&port_file, &mut stub.0, Duration::from_secs(30));
+    let mut bridge = Guard(
+        Command::new(env!("CARGO_BIN_EXE_laei"))
+            .current_dir(root)
+            .args([
+                "bridge",
+                "--uav",
+                "1",
+                "--px4",
+                &format!("udpout:127.0.0.1:{}", port.trim()),
+                "--swarm-bind",
+                "127.0.0.1:0",
+            ])
+            .args(if bridge_exits {
+                &["--exit-after-landing"][..]
+            } else {
+                &[][..]
+            })
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start the bridge"),
+    );
+    let verdict_text = wait_for_file(&verdict, &mut stub.0, Duration::from_secs(150));
+    let _ = stub.0.wait();
     if bridge_exits {
         let start = Instant::now();
-        while bridge.try_wait().expect("wait").is_none() {
+        while bridge.0.try_wait().expect("wait").is_none() {
             assert!(
                 start.elapsed() < Duration::from_secs(15),
                 "the bridge did not exit after landing"
             );
             std::thread::sleep(Duration::from_millis(100));
         }
-    } else {
-        let _ = bridge.kill();
-        let _ = bridge.wait();
     }
     serde_json::from_str(&verdict_text).expect("verdict JSON")
 }

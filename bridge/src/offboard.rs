@@ -336,6 +336,18 @@ impl Bridge {
         out.push(Output::Mavlink(MavMessage::COMMAND_LONG(cmd)));
     }
 
+    fn request_offboard(&mut self, now: Duration, out: &mut Vec<Output>) {
+        let params = set_mode_params(Px4Mode::OFFBOARD);
+        self.send_command(now, MavCmd::MAV_CMD_DO_SET_MODE, params, out);
+        self.set_phase(Phase::EnteringOffboard { since: now }, out);
+    }
+
+    /// NAV_LAND at the current position (PX4 reads NaN as "here").
+    fn request_land(&mut self, now: Duration, out: &mut Vec<Output>) {
+        let params = [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN];
+        self.send_command(now, MavCmd::MAV_CMD_NAV_LAND, params, out);
+    }
+
     /// Someone else changed the mode or disarmed while we were flying: step back.
     fn check_control_taken(&mut self, out: &mut Vec<Output>) {
         let Some(mode) = self.px4.mode else { return };
@@ -380,13 +392,7 @@ impl Bridge {
                 }
                 match (&self.phase, command, accepted) {
                     (Phase::Arming, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, true) => {
-                        self.send_command(
-                            now,
-                            MavCmd::MAV_CMD_DO_SET_MODE,
-                            set_mode_params(Px4Mode::OFFBOARD),
-                            out,
-                        );
-                        self.set_phase(Phase::EnteringOffboard { since: now }, out);
+                        self.request_offboard(now, out);
                     }
                     (Phase::Arming, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, false)
                     | (Phase::EnteringOffboard { .. }, MavCmd::MAV_CMD_DO_SET_MODE, false) => {
@@ -469,13 +475,7 @@ impl Bridge {
                         && self.commands.pending().is_none())
                 {
                     self.retry_at = None;
-                    self.send_command(
-                        now,
-                        MavCmd::MAV_CMD_DO_SET_MODE,
-                        set_mode_params(Px4Mode::OFFBOARD),
-                        out,
-                    );
-                    self.set_phase(Phase::EnteringOffboard { since: now }, out);
+                    self.request_offboard(now, out);
                 }
             }
             Phase::Climbing => {
@@ -489,24 +489,14 @@ impl Bridge {
                 if let Some(reason) = self.mission_over(now) {
                     out.push(Output::Event(Event::MissionComplete { reason }));
                     self.command = None;
-                    self.send_command(
-                        now,
-                        MavCmd::MAV_CMD_NAV_LAND,
-                        [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN],
-                        out,
-                    );
+                    self.request_land(now, out);
                     self.set_phase(Phase::Landing, out);
                 }
             }
             Phase::Landing => {
                 if retry_due && self.commands.pending().is_none() {
                     self.retry_at = None;
-                    self.send_command(
-                        now,
-                        MavCmd::MAV_CMD_NAV_LAND,
-                        [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN],
-                        out,
-                    );
+                    self.request_land(now, out);
                 }
                 if !self.px4.armed
                     && self.px4.landed == Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND)
