@@ -220,12 +220,17 @@ async fn example_fleet_over_udp_arm_offboard_control_and_garbage() {
     // Prime, arm, OFFBOARD, climb.
     let streaming = c.stream(vel_sp(-1.0));
     tokio::time::sleep(Duration::from_millis(1500)).await;
-    c.send(&long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0]))
-        .await;
-    assert_eq!(
-        c.acks(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1).await,
-        [MavResult::MAV_RESULT_ACCEPTED]
-    );
+    // Resend like a GCS would if the ACK is lost on a loaded machine.
+    let mut arm = Vec::new();
+    for _ in 0..3 {
+        c.send(&long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0]))
+            .await;
+        arm = c.acks(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1).await;
+        if !arm.is_empty() {
+            break;
+        }
+    }
+    assert_eq!(arm, [MavResult::MAV_RESULT_ACCEPTED]);
     c.send(&long(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 6.0, 0.0]))
         .await;
     assert_eq!(

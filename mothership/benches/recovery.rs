@@ -1,0 +1,59 @@
+//! The recovery pipeline and one pairwise-exchange round for N = 5, 100, 1000 UAVs.
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use laei_mothership::{
+    RecoveryParams, VmasPos, optimal_assignment, pairwise_exchange_round, recover,
+};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::hint::black_box;
+use std::time::Duration;
+
+fn layout(rng: &mut ChaCha8Rng, n: usize, half: f64) -> Vec<VmasPos> {
+    (0..n)
+        .map(|_| VmasPos::new(rng.gen_range(-half..half), rng.gen_range(-half..half)))
+        .collect()
+}
+
+fn benches(c: &mut Criterion) {
+    let mut g = c.benchmark_group("mothership");
+    g.sample_size(10)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(2));
+    for n in [5usize, 100, 1000] {
+        let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
+        // Region grows with N so the goal density stays that of the 5-UAV scenario.
+        let half = (n as f64 / 5.0).sqrt();
+        let goals = layout(&mut rng, n, half);
+        let uavs = layout(&mut rng, n, half * 1.5);
+        let ops: Vec<VmasPos> = uavs[1..].to_vec();
+        let params = RecoveryParams {
+            // 2000 candidates for the 5-UAV scenario (as in Table 1), 10 per UAV beyond that.
+            sampling: laei_mothership::CandidateSampling::UniformInDiscs {
+                count: (10 * n).max(2000),
+            },
+            kmeans: laei_mothership::KMeansParams { max_iters: 20 },
+            tries_per_goal: 20,
+            ..RecoveryParams::default()
+        };
+        g.bench_with_input(BenchmarkId::new("recover", n), &n, |b, _| {
+            b.iter(|| {
+                let mut r = ChaCha8Rng::seed_from_u64(1);
+                black_box(recover(&ops, &goals, &[0], &params, &mut r))
+            })
+        });
+        let start: Vec<usize> = (0..n).collect();
+        g.bench_with_input(BenchmarkId::new("exchange_round", n), &n, |b, _| {
+            b.iter(|| {
+                let mut a = start.clone();
+                black_box(pairwise_exchange_round(&uavs, &goals, &mut a, 0.05))
+            })
+        });
+        g.bench_with_input(BenchmarkId::new("optimal_assignment", n), &n, |b, _| {
+            b.iter(|| black_box(optimal_assignment(&uavs, &goals)))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(recovery, benches);
+criterion_main!(recovery);

@@ -1,0 +1,272 @@
+//! 2-D k-means for the virtual goals `D*` of fault-aware recovery (paper §3.2.3).
+//!
+//! * Initialisation: k-means++ (first centre uniform, each next one with probability ∝ squared
+//!   distance to the nearest chosen centre; uniform among the points when all those distances are
+//!   zero), drawn from the caller's seeded rng, so a seed fixes the result.
+//! * Lloyd iterations: assign each point to its nearest centroid (ties → lowest index), move each
+//!   centroid to the mean of its points; stop when no label changes or after `max_iters`.
+//! * Empty clusters: a centroid that lost all its points is moved onto the point farthest from its
+//!   current centroid (taken from a cluster with ≥ 2 points), which keeps all `k` centroids in use.
+
+use crate::{MothershipError, Result, check_finite};
+use laei_transforms::VmasPos;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+/// k-means settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KMeansParams {
+    /// Lloyd iteration cap (≥ 1).
+    pub max_iters: usize,
+}
+
+impl Default for KMeansParams {
+    fn default() -> Self {
+        Self { max_iters: 100 }
+    }
+}
+
+/// The clustering.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KMeansResult {
+    /// `k` centroids.
+    pub centroids: Vec<VmasPos>,
+    /// For each point, the index of its centroid.
+    pub labels: Vec<usize>,
+    /// Lloyd iterations run.
+    pub iterations: usize,
+    /// Sum of squared distances of points to their centroid.
+    pub inertia: f64,
+    /// True when the labels stopped changing before the cap.
+    pub converged: bool,
+}
+
+fn d2(a: VmasPos, b: VmasPos) -> f64 {
+    let (dx, dy) = (a.x - b.x, a.y - b.y);
+    dx * dx + dy * dy
+}
+
+fn nearest(p: VmasPos, cs: &[VmasPos]) -> (usize, f64) {
+    let mut best = (0, f64::INFINITY);
+    for (j, c) in cs.iter().enumerate() {
+        let d = d2(p, *c);
+        if d < best.1 {
+            best = (j, d);
+        }
+    }
+    best
+}
+
+/// Clusters `points` into `k` clusters. Errors: `k = 0`, fewer than `k` points, non-finite
+/// points, `max_iters = 0`.
+pub fn kmeans(
+    points: &[VmasPos],
+    k: usize,
+    params: &KMeansParams,
+    rng: &mut ChaCha8Rng,
+) -> Result<KMeansResult> {
+    if k == 0 {
+        return Err(MothershipError::ZeroClusters);
+    }
+    check_finite("points", points)?;
+    if points.len() < k {
+        return Err(MothershipError::TooFewPoints {
+            k,
+            points: points.len(),
+        });
+    }
+    if params.max_iters == 0 {
+        return Err(MothershipError::InvalidParameter {
+            name: "max_iters",
+            value: 0.0,
+            reason: "must be ≥ 1",
+        });
+    }
+    let n = points.len();
+
+    // k-means++.
+    let mut centroids = Vec::with_capacity(k);
+    centroids.push(points[rng.gen_range(0..n)]);
+    let mut dist: Vec<f64> = points.iter().map(|p| d2(*p, centroids[0])).collect();
+    while centroids.len() < k {
+        let total: f64 = dist.iter().sum();
+        let pick = if total > 0.0 && total.is_finite() {
+            let mut u = rng.gen_range(0.0..total);
+            let mut pick = n - 1;
+            for (i, d) in dist.iter().enumerate() {
+                if u < *d {
+                    pick = i;
+                    break;
+                }
+                u -= d;
+            }
+            pick
+        } else {
+            rng.gen_range(0..n)
+        };
+        let c = points[pick];
+        centroids.push(c);
+        for (d, p) in dist.iter_mut().zip(points) {
+            *d = d.min(d2(*p, c));
+        }
+    }
+
+    // Lloyd.
+    let mut labels = vec![usize::MAX; n];
+    let mut iterations = 0;
+    let mut converged = false;
+    while iterations < params.max_iters {
+        iterations += 1;
+        let mut changed = false;
+        for (l, p) in labels.iter_mut().zip(points) {
+            let (j, _) = nearest(*p, &centroids);
+            if *l != j {
+                *l = j;
+                changed = true;
+            }
+        }
+        // Empty clusters take the farthest point of a cluster that can spare one.
+        let mut sizes = vec![0usize; k];
+        for l in &labels {
+            sizes[*l] += 1;
+        }
+        for j in 0..k {
+            if sizes[j] == 0 {
+                let far = (0..n).filter(|&i| sizes[labels[i]] >= 2).max_by(|&a, &b| {
+                    d2(points[a], centroids[labels[a]])
+                        .total_cmp(&d2(points[b], centroids[labels[b]]))
+                });
+                if let Some(i) = far {
+                    sizes[labels[i]] -= 1;
+                    labels[i] = j;
+                    sizes[j] = 1;
+                    changed = true;
+                }
+            }
+        }
+        let mut sum = vec![(0.0f64, 0.0f64); k];
+        for (l, p) in labels.iter().zip(points) {
+            sum[*l].0 += p.x;
+            sum[*l].1 += p.y;
+        }
+        for j in 0..k {
+            if sizes[j] > 0 {
+                let m = sizes[j] as f64;
+                centroids[j] = VmasPos::new(sum[j].0 / m, sum[j].1 / m);
+            }
+        }
+        if !changed {
+            converged = true;
+            break;
+        }
+    }
+    let inertia = labels
+        .iter()
+        .zip(points)
+        .map(|(l, p)| d2(*p, centroids[*l]))
+        .sum();
+    Ok(KMeansResult {
+        centroids,
+        labels,
+        iterations,
+        inertia,
+        converged,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn blob(rng: &mut ChaCha8Rng, c: VmasPos, n: usize, s: f64) -> Vec<VmasPos> {
+        (0..n)
+            .map(|_| VmasPos::new(c.x + rng.gen_range(-s..s), c.y + rng.gen_range(-s..s)))
+            .collect()
+    }
+
+    #[test]
+    fn three_blobs_are_recovered() {
+        let centres = [
+            VmasPos::new(-5.0, 0.0),
+            VmasPos::new(5.0, 1.0),
+            VmasPos::new(0.0, 8.0),
+        ];
+        for seed in 0..20 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let mut pts = Vec::new();
+            for c in centres {
+                pts.extend(blob(&mut rng, c, 200, 0.5));
+            }
+            let r = kmeans(&pts, 3, &KMeansParams::default(), &mut rng).expect("ok");
+            assert!(r.converged);
+            for c in centres {
+                let (_, d) = nearest(c, &r.centroids);
+                assert!(
+                    d.sqrt() < 0.1,
+                    "seed {seed}: centre {c:?} missed by {}",
+                    d.sqrt()
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn k1_is_the_mean_and_seed_is_deterministic() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let pts = blob(&mut rng, VmasPos::new(2.0, -3.0), 101, 4.0);
+        let mean = VmasPos::new(
+            pts.iter().map(|p| p.x).sum::<f64>() / 101.0,
+            pts.iter().map(|p| p.y).sum::<f64>() / 101.0,
+        );
+        let r = kmeans(&pts, 1, &KMeansParams::default(), &mut rng).expect("ok");
+        assert!(r.centroids[0].distance(mean) < 1e-12);
+        let a = kmeans(
+            &pts,
+            5,
+            &KMeansParams::default(),
+            &mut ChaCha8Rng::seed_from_u64(9),
+        );
+        let b = kmeans(
+            &pts,
+            5,
+            &KMeansParams::default(),
+            &mut ChaCha8Rng::seed_from_u64(9),
+        );
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn degenerate_inputs() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let same = vec![VmasPos::new(1.0, 1.0); 4];
+        let r = kmeans(&same, 4, &KMeansParams::default(), &mut rng).expect("ok");
+        assert_eq!(r.centroids.len(), 4);
+        assert_eq!(r.inertia, 0.0);
+        // k = n: every point its own cluster, no cluster empty.
+        let pts = [
+            VmasPos::new(0.0, 0.0),
+            VmasPos::new(1.0, 0.0),
+            VmasPos::new(0.0, 1.0),
+        ];
+        let r = kmeans(&pts, 3, &KMeansParams::default(), &mut rng).expect("ok");
+        let mut l = r.labels.clone();
+        l.sort_unstable();
+        assert_eq!(l, vec![0, 1, 2]);
+        assert_eq!(
+            kmeans(&pts, 0, &KMeansParams::default(), &mut rng),
+            Err(MothershipError::ZeroClusters)
+        );
+        assert!(kmeans(&pts, 4, &KMeansParams::default(), &mut rng).is_err());
+        assert!(
+            kmeans(
+                &[VmasPos::new(f64::NAN, 0.0)],
+                1,
+                &KMeansParams::default(),
+                &mut rng
+            )
+            .is_err()
+        );
+        assert!(kmeans(&pts, 1, &KMeansParams { max_iters: 0 }, &mut rng).is_err());
+    }
+}
