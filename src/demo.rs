@@ -37,6 +37,10 @@ pub struct DemoArgs {
     /// … this many seconds after the start.
     #[arg(long)]
     pub at: Option<f64>,
+    /// Fly a random scenario of the same kind (the fleet file's UAVs and tuning, new obstacles,
+    /// starts and goals) generated from this seed; it is written to OUT/fleet.toml.
+    #[arg(long)]
+    pub seed: Option<u64>,
 }
 
 /// One row of the results table and of `summary.json`: the world's ground truth for the UAV and
@@ -93,8 +97,21 @@ fn spawn_logged(cmd: &mut Command, log: &Path) -> Result<Child> {
 }
 
 pub async fn run(a: DemoArgs) -> Result<()> {
-    let fleet = Fleet::load(&a.fleet)?;
+    let mut fleet = Fleet::load(&a.fleet)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
+    let fleet_path = match a.seed {
+        Some(seed) => {
+            fleet = laei_sim::scenario::random_fleet(&fleet, seed);
+            fleet
+                .validate()
+                .with_context(|| format!("scenario of seed {seed}"))?;
+            let path = a.out.join("fleet.toml");
+            std::fs::write(&path, fleet.to_toml())
+                .with_context(|| format!("write {}", path.display()))?;
+            path
+        }
+        None => a.fleet.clone(),
+    };
     let exe = std::env::current_exe().context("own executable")?;
     let started = Instant::now();
 
@@ -102,7 +119,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     let mut mock_cmd = Command::new(&exe);
     mock_cmd
         .args(["mock-px4", "--fleet"])
-        .arg(&a.fleet)
+        .arg(&fleet_path)
         .args([
             "--listen-base",
             "0",
@@ -146,7 +163,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         let mut cmd = Command::new(&exe);
         cmd.arg("bridge")
             .arg("--fleet")
-            .arg(&a.fleet)
+            .arg(&fleet_path)
             .args([
                 "--uav",
                 &v.id.to_string(),
@@ -288,7 +305,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         &a.out.join("trajectories.png"),
     )?;
     let summary = Summary {
-        fleet: a.fleet.display().to_string(),
+        fleet: fleet_path.display().to_string(),
         ok,
         wall_time_s: started.elapsed().as_secs_f64(),
         collisions: results.iter().map(|r| r.metrics.collisions).sum(),

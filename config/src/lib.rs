@@ -433,6 +433,17 @@ impl Fleet {
                             format!("is inside obstacle[{i}]"),
                         ));
                     }
+                    if name == "goal"
+                        && p.distance(o.center()) - o.radius < self.guidance.alpha_safe
+                    {
+                        return Err(invalid(
+                            format!("uav[{j}].goal"),
+                            format!("{:?}", [p.x, p.y]),
+                            format!(
+                                "is within guidance.alpha_safe of obstacle[{i}]'s surface: the safety filter would never let the UAV arrive"
+                            ),
+                        ));
+                    }
                 }
             }
         }

@@ -46,6 +46,7 @@ fn every_invalid_fixture_is_refused_naming_the_field() {
         ("invalid-slow-setpoints.toml", "control.setpoint_rate_hz"),
         ("invalid-bad-link.toml", "uav[0].px4"),
         ("invalid-goal-in-obstacle.toml", "uav[0].goal"),
+        ("invalid-goal-in-margin.toml", "alpha_safe"),
         ("invalid-negative-scale.toml", "scale_m"),
         ("invalid-truncated.toml", "invalid-truncated.toml"),
     ];

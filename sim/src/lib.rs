@@ -7,6 +7,8 @@
 //! MAVLink goes to its vehicle (answers come back at once), and swarm states reach every other
 //! bridge one setpoint period later, as through the relay.
 
+pub mod scenario;
+
 use laei_bridge::offboard::{ONBOARD_COMPONENT, Output};
 use laei_bridge::swarm::SwarmState;
 use laei_bridge::{Bridge, BridgeConfig, BridgeError};

@@ -53,3 +53,27 @@ fn killed_uav_is_avoided_in_process() {
     );
     assert!(m.iter().any(|u| u.id == 3 && u.killed));
 }
+
+/// 20 random scenarios of the canonical kind (5 UAVs, 8 obstacles), flown by the fallback
+/// autonomy through the mock world: every UAV at its goal and 0 collisions in at least 19.
+#[test]
+fn random_scenarios_in_process() {
+    let base = fleet();
+    let mut good = 0;
+    for seed in 1..=20 {
+        let f = laei_sim::scenario::random_fleet(&base, seed);
+        let out = fly(&f, &SimOptions::default()).expect("fly");
+        let m = evaluate(&f, &out.report);
+        let ok = out.finished && m.iter().all(|u| u.reached && u.collisions == 0);
+        let sep = m
+            .iter()
+            .filter_map(|u| u.min_separation_m)
+            .fold(f64::INFINITY, f64::min);
+        eprintln!(
+            "seed {seed}: ok {ok} min sep {sep:.2} m, {:?}",
+            out.sim_time
+        );
+        good += usize::from(ok);
+    }
+    assert!(good >= 19, "{good}/20 random scenarios flown cleanly");
+}
