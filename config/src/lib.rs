@@ -125,6 +125,21 @@ pub struct Guidance {
     pub rho_recover: f64,
 }
 
+impl Guidance {
+    /// As the 6-vector the policy observes, in the paper's order
+    /// `[α_safe, α_avoid, v_max, τ_comm, τ_reassign, ρ_recover]`.
+    pub fn to_array(&self) -> [f64; 6] {
+        [
+            self.alpha_safe,
+            self.alpha_avoid,
+            self.v_max,
+            self.tau_comm,
+            self.tau_reassign,
+            self.rho_recover,
+        ]
+    }
+}
+
 impl Default for Guidance {
     fn default() -> Self {
         Self {

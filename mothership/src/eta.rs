@@ -3,7 +3,7 @@
 //! `η = [α_safe, α_avoid, v_max, τ_comm, τ_reassign, ρ_recover]`: safety margin (VMAS units),
 //! collision-avoidance weight, speed bound (VMAS units/s), seconds without guidance before
 //! fallback autonomy, reassignment threshold ε of the pairwise exchange (VMAS units), recovery
-//! priority in `[0, 1]`. [`Eta::default`] equals the `[guidance]` defaults of `laei-config`.
+//! priority in `[0, 1]`. [`Eta`] is `laei-config`'s `Guidance`, so its defaults are the `[guidance]` defaults.
 //!
 //! [`recommend`] starts from a base η (the mission's configured one) and applies every rule
 //! whose condition holds, in the order below, multiplicatively on the base; then it clamps each
@@ -23,43 +23,9 @@
 
 use crate::{MothershipError, Result};
 
-/// The η vector.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Eta {
-    pub alpha_safe: f64,
-    pub alpha_avoid: f64,
-    pub v_max: f64,
-    pub tau_comm: f64,
-    pub tau_reassign: f64,
-    pub rho_recover: f64,
-}
-
-impl Default for Eta {
-    fn default() -> Self {
-        Self {
-            alpha_safe: 0.15,
-            alpha_avoid: 1.0,
-            v_max: 0.3,
-            tau_comm: 2.0,
-            tau_reassign: 0.05,
-            rho_recover: 0.0,
-        }
-    }
-}
-
-impl Eta {
-    /// As the 6-vector the policy observes, in the paper's order.
-    pub fn to_array(&self) -> [f64; 6] {
-        [
-            self.alpha_safe,
-            self.alpha_avoid,
-            self.v_max,
-            self.tau_comm,
-            self.tau_reassign,
-            self.rho_recover,
-        ]
-    }
-}
+/// The η vector: the same type the fleet file's `[guidance]` holds and the bridge flies with, so
+/// the defaults, field names and order exist once.
+pub use laei_config::Guidance as Eta;
 
 /// Closed intervals each η entry is clamped to.
 #[derive(Debug, Clone, Copy, PartialEq)]
