@@ -21,6 +21,8 @@ const REPLAN_S: f64 = 1.0;
 #[derive(Debug, Clone)]
 pub struct Navigator {
     gains: Gains,
+    /// The grid of the static world the path was planned on; it changes only with the plan.
+    grid: Option<Grid>,
     path: Vec<VmasPos>,
     planned_at: Option<f64>,
     key: Vec<(i64, i64)>,
@@ -32,6 +34,7 @@ impl Navigator {
     pub fn new(gains: Gains) -> Self {
         Self {
             gains,
+            grid: None,
             path: Vec::new(),
             planned_at: None,
             key: Vec::new(),
@@ -80,11 +83,14 @@ impl Navigator {
         let stale = self.planned_at.is_none_or(|at| t - at >= REPLAN_S)
             || key != self.key
             || self.goal != Some(goal);
-        let grid = Grid::new(
-            bounds,
-            (p.alpha_safe / 4.0).max((bounds[2] - bounds[0]).max(bounds[3] - bounds[1]) / 120.0),
-            &keepouts,
-        );
+        let grid = match self.grid.take() {
+            Some(grid) if !stale => grid,
+            _ => {
+                let cell = (p.alpha_safe / 4.0)
+                    .max((bounds[2] - bounds[0]).max(bounds[3] - bounds[1]) / 120.0);
+                Grid::new(bounds, cell, &keepouts)
+            }
+        };
         if stale {
             self.path = grid.plan(pos, goal);
             self.planned_at = Some(t);
@@ -101,6 +107,7 @@ impl Navigator {
             .or_else(|| self.path.get(1))
             .copied()
             .unwrap_or(goal);
+        self.grid = Some(grid);
         let moving: Vec<Neighbor> = neighbors
             .iter()
             .map(|n| Neighbor {
