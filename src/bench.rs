@@ -21,7 +21,6 @@ use mavlink::dialects::common::*;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::time::{Duration, Instant};
-use tokio::io::{AsyncBufReadExt, BufReader};
 use tokio::process::Command;
 
 #[derive(clap::Args, Debug)]
@@ -244,20 +243,6 @@ struct JitterResult {
     hwm_mb: f64,
 }
 
-async fn read_ready(child: &mut tokio::process::Child) -> Result<laei_mock_px4::Ready> {
-    let stdout = child.stdout.take().context("mock stdout")?;
-    let mut lines = BufReader::new(stdout).lines();
-    loop {
-        let line = tokio::time::timeout(Duration::from_secs(30), lines.next_line())
-            .await
-            .context("mock not ready")??
-            .context("mock exited")?;
-        if let Some(json) = line.strip_prefix("READY ") {
-            return Ok(serde_json::from_str(json)?);
-        }
-    }
-}
-
 async fn jitter(seconds: f64, out: &Path) -> Result<JitterResult> {
     let exe = std::env::current_exe()?;
     let mut fleet = fleet_file()?;
@@ -282,7 +267,7 @@ async fn jitter(seconds: f64, out: &Path) -> Result<JitterResult> {
         .stderr(Stdio::null())
         .kill_on_drop(true)
         .spawn()?;
-    let ready = read_ready(&mut mock).await?;
+    let ready = crate::demo::read_ready(&mut mock, Duration::from_secs(30)).await?;
     let v = ready.vehicles.first().context("no vehicle")?;
     let mut bridge = Command::new(&exe)
         .args(["--log", "warn", "bridge", "--uav", "1", "--fleet"])
@@ -373,7 +358,7 @@ async fn mock_rtf(vehicles: usize, seconds: f64, out: &Path) -> Result<(f64, f64
         .stderr(Stdio::null())
         .kill_on_drop(true)
         .spawn()?;
-    let _ = read_ready(&mut mock).await?;
+    let _ = crate::demo::read_ready(&mut mock, Duration::from_secs(30)).await?;
     let pid = mock.id().context("mock pid")?;
     let before = proc_stat(pid).context("mock /proc")?;
     let t0 = Instant::now();

@@ -63,6 +63,35 @@ struct Summary {
     killed: Vec<u32>,
 }
 
+/// Waits for the `READY {json}` line a `laei mock-px4` child prints once its sockets are bound.
+pub(crate) async fn read_ready(
+    child: &mut Child,
+    within: Duration,
+) -> Result<laei_mock_px4::Ready> {
+    let stdout = child.stdout.take().context("mock stdout is not piped")?;
+    let mut lines = BufReader::new(stdout).lines();
+    loop {
+        let line = tokio::time::timeout(within, lines.next_line())
+            .await
+            .context("no READY line in time")??
+            .context("exited before it was ready")?;
+        if let Some(json) = line.strip_prefix("READY ") {
+            return serde_json::from_str(json).context("READY line");
+        }
+    }
+}
+
+/// Records the exit codes of bridges that have exited since the last look.
+fn poll_exits(bridges: &mut [(u32, Child)], exits: &mut [Option<i32>]) {
+    for ((_, child), exit) in bridges.iter_mut().zip(exits.iter_mut()) {
+        if exit.is_none()
+            && let Ok(Some(status)) = child.try_wait()
+        {
+            *exit = Some(status.code().unwrap_or(-1));
+        }
+    }
+}
+
 /// Passes each swarm datagram to every other bridge that has spoken.
 async fn relay(sock: UdpSocket) {
     let mut peers: Vec<SocketAddr> = Vec::new();
@@ -140,17 +169,9 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         mock_cmd.arg("--kill").arg(format!("{id}@{at}"));
     }
     let mut mock = spawn_logged(&mut mock_cmd, &a.out.join("mock-px4.log"))?;
-    let stdout = mock.stdout.take().context("mock stdout")?;
-    let mut lines = BufReader::new(stdout).lines();
-    let ready: laei_mock_px4::Ready = loop {
-        let line = tokio::time::timeout(Duration::from_secs(20), lines.next_line())
-            .await
-            .context("mock-px4 did not get ready within 20 s (see mock-px4.log)")??
-            .context("mock-px4 exited before it was ready (see mock-px4.log)")?;
-        if let Some(json) = line.strip_prefix("READY ") {
-            break serde_json::from_str(json).context("mock READY line")?;
-        }
-    };
+    let ready = read_ready(&mut mock, Duration::from_secs(20))
+        .await
+        .context("mock-px4 did not get ready (see mock-px4.log)")?;
 
     let relay_sock = UdpSocket::bind("127.0.0.1:0")
         .await
@@ -199,13 +220,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     let mut timed_out = false;
     loop {
         tokio::time::sleep(Duration::from_millis(500)).await;
-        for (i, (_, child)) in bridges.iter_mut().enumerate() {
-            if exits[i].is_none()
-                && let Ok(Some(status)) = child.try_wait()
-            {
-                exits[i] = Some(status.code().unwrap_or(-1));
-            }
-        }
+        poll_exits(&mut bridges, &mut exits);
         let status = control(ready.control, &serde_json::json!({"cmd": "status"})).await?;
         let vehicles = status["vehicles"].as_array().cloned().unwrap_or_default();
         let mut done = 0;
@@ -260,13 +275,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     // The mock sees the disarm first; give each bridge a few seconds to notice and exit itself.
     let grace = Instant::now() + Duration::from_secs(5);
     while Instant::now() < grace && !timed_out {
-        for (i, (_, child)) in bridges.iter_mut().enumerate() {
-            if exits[i].is_none()
-                && let Ok(Some(status)) = child.try_wait()
-            {
-                exits[i] = Some(status.code().unwrap_or(-1));
-            }
-        }
+        poll_exits(&mut bridges, &mut exits);
         if exits
             .iter()
             .enumerate()

@@ -7,18 +7,24 @@ fn fixture(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// The fixture files whose names start with `prefix`, as (name, path).
+fn fixtures(prefix: &str) -> Vec<(String, PathBuf)> {
+    let mut out: Vec<(String, PathBuf)> = std::fs::read_dir(fixture(""))
+        .expect("fixtures dir")
+        .map(|e| e.expect("entry").path())
+        .filter_map(|p| {
+            let name = p.file_name()?.to_str()?.to_string();
+            name.starts_with(prefix).then_some((name, p))
+        })
+        .collect();
+    out.sort();
+    out
+}
+
 #[test]
 fn every_valid_fixture_loads() {
-    for entry in std::fs::read_dir(fixture("")).expect("fixtures dir") {
-        let path = entry.expect("entry").path();
-        let name = path
-            .file_name()
-            .and_then(|n| n.to_str())
-            .unwrap_or_default()
-            .to_string();
-        if name.starts_with("valid-") {
-            Fleet::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
-        }
+    for (name, path) in fixtures("valid-") {
+        Fleet::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
     }
 }
 
@@ -51,16 +57,7 @@ fn every_invalid_fixture_is_refused_naming_the_field() {
         ("invalid-truncated.toml", "invalid-truncated.toml"),
     ];
     let mut seen = 0;
-    for entry in std::fs::read_dir(fixture("")).expect("fixtures dir") {
-        let path = entry.expect("entry").path();
-        let name = path
-            .file_name()
-            .and_then(|n| n.to_str())
-            .unwrap_or_default()
-            .to_string();
-        if !name.starts_with("invalid-") {
-            continue;
-        }
+    for (name, path) in fixtures("invalid-") {
         let (_, needle) = expect
             .iter()
             .find(|(n, _)| *n == name)
