@@ -11,9 +11,21 @@ if ! command -v socat >/dev/null 2>&1; then
   if [ "$(id -u)" = 0 ]; then apt-get update -qq && apt-get install -y -qq socat; else sudo apt-get update -qq && sudo apt-get install -y -qq socat; fi
 fi
 
+# The aarch64 part: a cross linker, qemu-user to run the tests, the rustup target.
+aarch64=aarch64-unknown-linux-gnu
+if ! command -v aarch64-linux-gnu-gcc >/dev/null 2>&1 || ! command -v qemu-aarch64 >/dev/null 2>&1; then
+  echo "== installing gcc-aarch64-linux-gnu and qemu-user =="
+  sudo=""; [ "$(id -u)" = 0 ] || sudo=sudo
+  $sudo apt-get update -qq && $sudo apt-get install -y -qq gcc-aarch64-linux-gnu libc6-dev-arm64-cross qemu-user
+fi
+if ! rustup target list --installed | grep -qx "$aarch64"; then
+  echo "== rustup target add $aarch64 =="
+  rustup target add "$aarch64"
+fi
+
 venv=.venv
-if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c 'import pymavlink' 2>/dev/null; then
-  echo "== setting up $venv (pymavlink) =="
+if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c 'import pymavlink, onnxruntime' 2>/dev/null; then
+  echo "== setting up $venv (pymavlink, onnxruntime) =="
   python3 -m venv "$venv"
   "$venv/bin/pip" install --quiet --disable-pip-version-check -r tests/requirements.txt
 fi
@@ -26,3 +38,6 @@ cargo clippy --workspace --all-targets --quiet -- -D warnings
 echo "== cargo test =="
 mkdir -p target
 cargo test --workspace --no-fail-fast 2>&1 | tee target/test-output.txt
+echo "== aarch64: the laei binary cross-builds; the policy tests run under qemu-aarch64 =="
+cargo build --profile cross --target "$aarch64" -p laei --quiet
+cargo test --profile cross --target "$aarch64" -p laei-policy --no-fail-fast 2>&1 | tee target/test-output-aarch64.txt

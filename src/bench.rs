@@ -8,6 +8,8 @@
 //!    The bridge's CPU % and peak RSS come from /proc over the same run.
 //! 3. The mock's real-time factor with 100 vehicles: `laei mock-px4 --vehicles 100` runs for
 //!    `--mock-seconds`; its report gives simulated seconds per wall second (≥ 1 keeps up).
+//! 4. The learned policy per control step for 1, 5 and 100 agents, tract beside onnxruntime
+//!    ([`crate::bench_policy`]).
 
 use anyhow::{Context, Result};
 use laei_bridge::controller::CircleObstacle;
@@ -39,9 +41,15 @@ pub struct BenchArgs {
     pub iterations: usize,
     #[arg(long, default_value = "out/bench")]
     pub out: PathBuf,
+    /// Only the policy part (per-step latency with tract and onnxruntime).
+    #[arg(long)]
+    pub policy_only: bool,
+    /// The model the policy part times.
+    #[arg(long, default_value = "models/laei")]
+    pub model: PathBuf,
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
+pub(crate) fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {
         return f64::NAN;
     }
@@ -403,6 +411,12 @@ fn world_flat_out(n: usize) -> Result<f64> {
 pub async fn run(a: BenchArgs) -> Result<()> {
     std::fs::create_dir_all(&a.out)?;
     let fleet = fleet_file()?;
+    eprintln!("policy per control step: 1, 5, 100 agents, tract and onnxruntime…");
+    let (policy_rows, ort_version) = crate::bench_policy::run(&a.model, a.iterations)?;
+    if a.policy_only {
+        crate::bench_policy::print(&policy_rows, ort_version.as_deref());
+        return Ok(());
+    }
     eprintln!("1/3 control-loop latency ({} iterations)…", a.iterations);
     let (p50, p99, max) = loop_latency(&fleet, a.iterations)?;
     eprintln!(
@@ -477,6 +491,7 @@ pub async fn run(a: BenchArgs) -> Result<()> {
     for (k, v, t) in rows {
         println!("| {k} | {v} | {t} |");
     }
+    crate::bench_policy::print(&policy_rows, ort_version.as_deref());
     println!(
         "\n({} s jitter run, {} s mock run, on {} cores)",
         a.seconds,

@@ -5,7 +5,7 @@
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use laei_config::Fleet;
+use laei_config::{ControllerKind, Fleet};
 use laei_mock_px4::WorldReport;
 use serde::Serialize;
 use std::collections::HashSet;
@@ -41,6 +41,12 @@ pub struct DemoArgs {
     /// starts and goals) generated from this seed; it is written to OUT/fleet.toml.
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Which controller the bridges fly (default: the fleet file's [policy] controller).
+    #[arg(long, value_enum)]
+    pub controller: Option<crate::ControllerArg>,
+    /// The model directory, overriding the fleet file's [policy] model.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
 }
 
 /// One row of the results table and of `summary.json`: the world's ground truth for the UAV and
@@ -55,6 +61,7 @@ pub struct UavResult {
 #[derive(Debug, Serialize)]
 struct Summary {
     fleet: String,
+    controller: String,
     ok: bool,
     wall_time_s: f64,
     collisions: u64,
@@ -141,6 +148,17 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         }
         None => a.fleet.clone(),
     };
+    let controller = a
+        .controller
+        .map(ControllerKind::from)
+        .unwrap_or(fleet.policy.controller);
+    // Resolved against the fleet file the user named (a seeded fleet is written elsewhere), and
+    // loaded once here so a bad model fails before anything flies.
+    let model = std::path::absolute(crate::model_dir(&a.fleet, &fleet, a.model.as_deref()))
+        .context("model path")?;
+    if controller == ControllerKind::Policy {
+        crate::load_policy(&model)?;
+    }
     let exe = std::env::current_exe().context("own executable")?;
     let started = Instant::now();
 
@@ -200,6 +218,10 @@ pub async fn run(a: DemoArgs) -> Result<()> {
             ])
             .arg("--summary")
             .arg(a.out.join(format!("bridge-{}.json", v.id)))
+            .arg("--controller")
+            .arg(controller.to_string())
+            .arg("--model")
+            .arg(&model)
             .stdout(Stdio::null());
         bridges.push((
             v.id,
@@ -315,6 +337,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     )?;
     let summary = Summary {
         fleet: fleet_path.display().to_string(),
+        controller: controller.to_string(),
         ok,
         wall_time_s: started.elapsed().as_secs_f64(),
         collisions: results.iter().map(|r| r.metrics.collisions).sum(),

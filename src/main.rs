@@ -1,14 +1,16 @@
 //! `laei`: the companion bridge, the mock PX4, and the loopback demo.
 
 mod bench;
+mod bench_policy;
 mod demo;
+mod eval;
 mod plot;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use laei_bridge::daemon::DaemonOptions;
 use laei_bridge::{Bridge, BridgeConfig};
-use laei_config::Fleet;
+use laei_config::{ControllerKind, Fleet};
 use laei_link::ConnectionSpec;
 use std::path::PathBuf;
 
@@ -34,6 +36,9 @@ enum Cmd {
     MockPx4(mock::MockArgs),
     /// Fly the whole mission of fleet.toml on loopback: the mock world, one bridge per UAV.
     Demo(demo::DemoArgs),
+    /// The learned policy and the fallback controller side by side, in process, on the canonical
+    /// scenario and on random ones.
+    Eval(eval::EvalArgs),
     /// Measure the bridge loop, setpoint jitter, CPU and memory, and the mock's real-time factor.
     Bench(bench::BenchArgs),
 }
@@ -61,6 +66,61 @@ struct BridgeArgs {
     /// Write the run summary as JSON here on exit.
     #[arg(long)]
     summary: Option<PathBuf>,
+    /// Which controller flies: the learned `policy` or the deterministic `fallback`
+    /// (default: the fleet file's [policy] controller).
+    #[arg(long, value_enum)]
+    controller: Option<ControllerArg>,
+    /// The model directory (policy.onnx + metadata.json), overriding the fleet file's.
+    #[arg(long)]
+    model: Option<PathBuf>,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum ControllerArg {
+    Policy,
+    Fallback,
+}
+
+impl From<ControllerArg> for ControllerKind {
+    fn from(c: ControllerArg) -> Self {
+        match c {
+            ControllerArg::Policy => ControllerKind::Policy,
+            ControllerArg::Fallback => ControllerKind::Fallback,
+        }
+    }
+}
+
+/// The model directory a fleet file names, relative to the file.
+fn model_dir(
+    fleet_path: &std::path::Path,
+    fleet: &Fleet,
+    over: Option<&std::path::Path>,
+) -> PathBuf {
+    match over {
+        Some(p) => p.to_path_buf(),
+        None => {
+            let m = std::path::Path::new(&fleet.policy.model);
+            if m.is_absolute() {
+                m.to_path_buf()
+            } else {
+                fleet_path
+                    .parent()
+                    .unwrap_or_else(|| std::path::Path::new("."))
+                    .join(m)
+            }
+        }
+    }
+}
+
+/// Loads the learned policy, or says clearly why it cannot fly.
+fn load_policy(dir: &std::path::Path) -> Result<laei_policy::Policy> {
+    laei_policy::Policy::load_dir(dir).with_context(|| {
+        format!(
+            "cannot load the policy from {} (train one with training/train.sh, or fly the \
+             deterministic controller with --controller fallback)",
+            dir.display()
+        )
+    })
 }
 
 mod mock {
@@ -233,7 +293,23 @@ async fn run_bridge(a: BridgeArgs) -> Result<()> {
     let stop = async {
         let _ = tokio::signal::ctrl_c().await;
     };
-    let summary = laei_bridge::daemon::run(Bridge::new(cfg), opts, stop).await?;
+    let controller = a
+        .controller
+        .map(ControllerKind::from)
+        .unwrap_or(fleet.policy.controller);
+    let bridge = match controller {
+        ControllerKind::Policy => {
+            let dir = model_dir(&a.fleet, &fleet, a.model.as_deref());
+            let policy = load_policy(&dir)?;
+            tracing::info!(uav = a.uav, "flying the learned policy {}", dir.display());
+            Bridge::with_policy(cfg, policy)
+        }
+        ControllerKind::Fallback => {
+            tracing::info!(uav = a.uav, "flying the deterministic fallback controller");
+            Bridge::new(cfg)
+        }
+    };
+    let summary = laei_bridge::daemon::run(bridge, opts, stop).await?;
     tracing::info!(uav = a.uav, "exiting in phase {}", summary.final_phase);
     if let Some(p) = a.summary {
         std::fs::write(&p, serde_json::to_vec_pretty(&summary)?)
@@ -262,6 +338,7 @@ fn main() -> std::process::ExitCode {
             Cmd::MockPx4(a) => mock::run(a).await,
             Cmd::Demo(a) => demo::run(a).await,
             Cmd::Bench(a) => bench::run(a).await,
+            Cmd::Eval(a) => eval::run(a),
         }
     });
     match result {

@@ -34,6 +34,10 @@ pub struct RunSummary {
     pub px4_garbage_bytes: u64,
     pub px4_bad_frames: u64,
     pub swarm_rejected: u64,
+    /// `policy` or `fallback`.
+    pub controller: String,
+    pub policy_steps: u64,
+    pub policy_failures: u64,
 }
 
 /// Runs the bridge until the mission is over (with `exit_after_landing`) or `stop` resolves.
@@ -142,6 +146,9 @@ pub async fn run(
         px4_garbage_bytes: laei_link::LinkStats::get(&stats.garbage_bytes),
         px4_bad_frames: laei_link::LinkStats::get(&stats.bad_frames),
         swarm_rejected: bridge.neighbors().rejected(),
+        controller: bridge.controller_name().to_string(),
+        policy_steps: c.policy_steps,
+        policy_failures: c.policy_failures,
     })
 }
 
@@ -169,6 +176,9 @@ fn log_event(id: u32, ev: &Event) {
         ),
         Event::Yielded { reason } => tracing::warn!(uav = id, "stopped commanding: {reason}"),
         Event::GoalReached => tracing::info!(uav = id, "goal reached; holding"),
+        Event::PolicyFailed { reason } => {
+            tracing::warn!(uav = id, "policy gave no usable action ({reason}); holding")
+        }
         Event::MissionComplete { reason } => {
             tracing::info!(uav = id, "mission complete ({reason}); landing")
         }

@@ -3,6 +3,7 @@
 //! * [`offboard`]: the sans-IO core — PX4 link state, the offboard state machine, the control loop.
 //! * [`controller`]: the deterministic local controller (goal seeking, Collision Avoidance
 //!   Vector, obstacle repulsion), kept as fallback autonomy.
+//! * [`learned`]: the learned policy (observation, ONNX, dynamics step to a velocity setpoint).
 //! * [`planner`] and [`navigator`]: grid A* around the static world, followed by the controller.
 //! * [`safety`]: the safety filter every command passes.
 //! * [`swarm`]: neighbour state exchange and the neighbour table.
@@ -10,6 +11,7 @@
 
 pub mod controller;
 pub mod daemon;
+pub mod learned;
 pub mod navigator;
 pub mod offboard;
 pub mod planner;

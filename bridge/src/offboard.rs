@@ -14,6 +14,7 @@
 //! In `Yielded` the bridge sends no setpoint and no command: it never fights for control.
 
 use crate::controller::{CircleObstacle, ControlParams, Gains, Neighbor};
+use crate::learned::Learned;
 use crate::navigator::{Navigator, NeighborInfo};
 use crate::safety::{self, SafetyLimits};
 use crate::swarm::{NeighborTable, SWARM_VERSION, SwarmState};
@@ -94,6 +95,10 @@ pub enum Event {
         reason: String,
     },
     GoalReached,
+    /// The policy gave no usable action this step; the bridge holds.
+    PolicyFailed {
+        reason: String,
+    },
     MissionComplete {
         reason: &'static str,
     },
@@ -141,6 +146,9 @@ pub struct Counters {
     pub control_steps: u64,
     pub safety_interventions: u64,
     pub foreign_messages: u64,
+    /// Control steps flown by the learned policy, and steps it failed (held instead).
+    pub policy_steps: u64,
+    pub policy_failures: u64,
 }
 
 #[derive(Debug)]
@@ -160,6 +168,8 @@ pub struct Bridge {
     all_done_since: Option<Duration>,
     airborne_since: Option<Duration>,
     navigator: Navigator,
+    /// The learned controller; `None` flies the fallback.
+    learned: Option<Box<Learned>>,
     counters: Counters,
 }
 
@@ -185,8 +195,31 @@ impl Bridge {
             all_done_since: None,
             airborne_since: None,
             navigator,
+            learned: None,
             counters: Counters::default(),
         }
+    }
+
+    /// A bridge flying the learned `policy` (the fallback controller stays for [`Phase`]s and
+    /// tests that ask for it).
+    pub fn with_policy(cfg: BridgeConfig, policy: laei_policy::Policy) -> Self {
+        let mut b = Self::new(cfg);
+        b.learned = Some(Box::new(Learned::new(policy)));
+        b
+    }
+
+    /// `"policy"` or `"fallback"`.
+    pub fn controller_name(&self) -> &'static str {
+        if self.learned.is_some() {
+            "policy"
+        } else {
+            "fallback"
+        }
+    }
+
+    /// The learned controller, when one flies.
+    pub fn learned(&self) -> Option<&Learned> {
+        self.learned.as_deref()
     }
 
     pub fn phase(&self) -> &Phase {
@@ -552,16 +585,39 @@ impl Bridge {
                 goal_radius: self.cfg.mission.goal_radius,
             };
             let t_vmas = now.as_secs_f64() / t.time_scale();
-            let raw = self.navigator.command(
-                t_vmas,
-                pos,
-                vel,
-                self.cfg.goal,
-                &neighbors,
-                &self.cfg.obstacles,
-                &params,
-                self.cfg.mission.bounds,
-            );
+            let raw = match self.learned.as_mut() {
+                Some(learned) => {
+                    self.counters.policy_steps += 1;
+                    match learned.command(
+                        pos,
+                        vel,
+                        self.cfg.goal,
+                        &neighbors,
+                        &self.cfg.obstacles,
+                        g.to_array(),
+                    ) {
+                        Ok(v) => v,
+                        Err(e) => {
+                            // Never a setpoint from a bad output: hold this step.
+                            self.counters.policy_failures += 1;
+                            out.push(Output::Event(Event::PolicyFailed {
+                                reason: e.to_string(),
+                            }));
+                            VmasVel::ZERO
+                        }
+                    }
+                }
+                None => self.navigator.command(
+                    t_vmas,
+                    pos,
+                    vel,
+                    self.cfg.goal,
+                    &neighbors,
+                    &self.cfg.obstacles,
+                    &params,
+                    self.cfg.mission.bounds,
+                ),
+            };
             let neighbors: Vec<Neighbor> = neighbors
                 .iter()
                 .map(|n| Neighbor {
@@ -576,6 +632,7 @@ impl Bridge {
                 bounds: self.cfg.mission.bounds,
                 uav_radius: self.cfg.mission.uav_radius,
                 brake_accel: self.cfg.control.brake_mps2 * ts * ts / t.scale(),
+                reaction: self.cfg.control.reaction_s / ts,
             };
             let (safe, iv) = safety::filter(pos, raw, &neighbors, &self.cfg.obstacles, &limits);
             if iv != safety::Interventions::default() {

@@ -3,7 +3,8 @@
 //! In order: a non-finite command becomes a hold (zero velocity); speed is clamped to `v_max`;
 //! near the geofence the outward part of the velocity is removed; toward a neighbour (centre to
 //! centre) or an obstacle surface at clearance `c`, the closing speed is limited to what the
-//! vehicle can still brake from before reaching `α_safe`, `√(2·a_brake·(c − α_safe))`, less the
+//! vehicle can still stop from before reaching `α_safe` — reacting after `t_r`, then braking at
+//! `a`: the `v` with `v·t_r + v²/(2a) = c − α_safe` — less the
 //! speed at which the other one is coming (each UAV takes the whole closing speed on itself), so
 //! within `α_safe` nothing closes at all. The filter never adds speed, so `|out| ≤ min(|in|, v_max)`
 //! always holds.
@@ -21,6 +22,19 @@ pub struct SafetyLimits {
     pub uav_radius: f64,
     /// Deceleration the vehicle can be counted on for (VMAS units/s²).
     pub brake_accel: f64,
+    /// How long a new command takes to start braking the vehicle (VMAS seconds): a control
+    /// period plus the autopilot's velocity-loop lag. The vehicle covers `v·reaction` first.
+    pub reaction: f64,
+}
+
+/// The fastest closing speed from which the vehicle still stops within `margin`, reacting after
+/// `reaction` and then braking at `accel`: the `v` with `v·reaction + v²/(2·accel) = margin`.
+pub fn brakeable_speed(margin: f64, accel: f64, reaction: f64) -> f64 {
+    if margin <= 0.0 {
+        return 0.0;
+    }
+    let at = accel * reaction.max(0.0);
+    -at + (at * at + 2.0 * accel * margin).sqrt()
 }
 
 /// Why the filter changed a command (several can apply).
@@ -89,11 +103,7 @@ pub fn filter(
         let n = away * (1.0 / d);
         let approach = other_vel.dot(n).max(0.0);
         let margin = clearance - lim.alpha_safe;
-        let max_closing = if margin > 0.0 {
-            (2.0 * lim.brake_accel * margin).sqrt()
-        } else {
-            0.0
-        };
+        let max_closing = brakeable_speed(margin, lim.brake_accel, lim.reaction);
         let allowed = (max_closing - approach).max(0.0);
         if allowed >= lim.v_max {
             return;

@@ -36,6 +36,7 @@ fn fly(
         bounds: m.bounds,
         uav_radius: m.uav_radius,
         brake_accel: fleet.control.brake_mps2 / fleet.transform.scale_m,
+        reaction: fleet.control.reaction_s,
     };
     let gains = Gains::default();
     let mut navs: Vec<Navigator> = starts.iter().map(|_| Navigator::new(gains)).collect();

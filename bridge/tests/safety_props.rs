@@ -1,7 +1,7 @@
 //! Property tests of the safety filter against its definition.
 
 use laei_bridge::controller::{CircleObstacle, Neighbor};
-use laei_bridge::safety::{SafetyLimits, filter};
+use laei_bridge::safety::{SafetyLimits, brakeable_speed, filter};
 use laei_transforms::{VmasPos, VmasVel};
 use proptest::prelude::*;
 
@@ -11,6 +11,7 @@ const LIM: SafetyLimits = SafetyLimits {
     bounds: [-1.5, -1.5, 1.5, 1.5],
     uav_radius: 0.05,
     brake_accel: 0.15,
+    reaction: 0.3,
 };
 
 fn pos() -> impl Strategy<Value = VmasPos> {
@@ -60,7 +61,7 @@ proptest! {
         prop_assert_eq!(out, v);
         prop_assert_eq!(iv, Default::default());
         // A neighbour farther than the braking distance changes nothing either.
-        let far = p.advanced(VmasVel::new(1.0, 0.0), LIM.alpha_safe + LIM.v_max * LIM.v_max / (2.0 * LIM.brake_accel) + 0.01);
+        let far = p.advanced(VmasVel::new(1.0, 0.0), LIM.alpha_safe + LIM.v_max * LIM.reaction + LIM.v_max * LIM.v_max / (2.0 * LIM.brake_accel) + 0.01);
         let (out, iv) = filter(p, v, &[Neighbor { pos: far, vel: VmasVel::ZERO }], &[], &LIM);
         prop_assert_eq!(out, v);
         prop_assert_eq!(iv, Default::default());
@@ -83,8 +84,16 @@ proptest! {
         let d = n.distance(p);
         prop_assume!(d > 1e-9);
         let closing = -(n.to(p) * (1.0 / d)).dot(out);
-        let allowed = (2.0 * LIM.brake_accel * (d - LIM.alpha_safe).max(0.0)).sqrt();
+        let allowed = brakeable_speed(d - LIM.alpha_safe, LIM.brake_accel, LIM.reaction);
         prop_assert!(closing <= allowed + 1e-9, "closing {} allowed {}", closing, allowed);
+    }
+
+    /// From the allowed closing speed, reacting then braking stops the vehicle at `α_safe`.
+    #[test]
+    fn brakeable_speed_stops_in_the_margin(margin in 0.0f64..2.0, a in 0.01f64..5.0, t in 0.0f64..1.0) {
+        let v = brakeable_speed(margin, a, t);
+        prop_assert!(v >= 0.0);
+        prop_assert!((v * t + v * v / (2.0 * a) - margin).abs() <= 1e-9 * (1.0 + margin));
     }
 }
 

@@ -70,6 +70,8 @@ pub struct Fleet {
     pub px4: Px4Link,
     #[serde(default)]
     pub swarm: Swarm,
+    #[serde(default)]
+    pub policy: PolicyConfig,
     #[serde(default, rename = "uav")]
     pub uavs: Vec<Uav>,
     #[serde(default, rename = "obstacle")]
@@ -172,6 +174,9 @@ pub struct Control {
     /// Deceleration the safety filter counts on when it limits closing speeds (m/s²); keep it
     /// below what the airframe really does (PX4's MPC_ACC_HOR default is 3).
     pub brake_mps2: f64,
+    /// Seconds from a new command to the vehicle braking (a control period plus the autopilot's
+    /// velocity-loop lag); the safety filter keeps the distance covered meanwhile in reserve.
+    pub reaction_s: f64,
 }
 
 impl Default for Control {
@@ -184,6 +189,7 @@ impl Default for Control {
             stall_s: 0.5,
             neighbor_timeout_s: 3.0,
             brake_mps2: 1.5,
+            reaction_s: 0.3,
         }
     }
 }
@@ -220,6 +226,44 @@ pub struct Swarm {
     /// Where every bridge sends its state (`HOST:PORT`); a relay, a supervisor or a broadcast
     /// address. Bridges also accept state from anyone on their own swarm port.
     pub endpoints: Vec<String>,
+}
+
+/// Which controller flies the mission.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ControllerKind {
+    /// The learned ONNX policy (`docs/policy-interface.md`).
+    #[default]
+    Policy,
+    /// The deterministic controller (A* path, Collision Avoidance Vector, repulsion).
+    Fallback,
+}
+
+impl std::fmt::Display for ControllerKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            ControllerKind::Policy => "policy",
+            ControllerKind::Fallback => "fallback",
+        })
+    }
+}
+
+/// `[policy]`: the onboard controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicyConfig {
+    pub controller: ControllerKind,
+    /// The model directory (`policy.onnx` and `metadata.json`), relative to the fleet file.
+    pub model: String,
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        Self {
+            controller: ControllerKind::Policy,
+            model: "models/laei".into(),
+        }
+    }
 }
 
 /// One `[[uav]]`.
@@ -313,6 +357,13 @@ impl Fleet {
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.transform.validate()?;
+        if self.policy.model.trim().is_empty() {
+            return Err(invalid(
+                "policy.model",
+                "\"\"",
+                "must name the model directory",
+            ));
+        }
         let m = &self.mission;
         positive("mission.goal_radius", m.goal_radius)?;
         positive("mission.uav_radius", m.uav_radius)?;
@@ -358,6 +409,10 @@ impl Fleet {
         positive("control.stall_s", c.stall_s)?;
         positive("control.neighbor_timeout_s", c.neighbor_timeout_s)?;
         positive("control.brake_mps2", c.brake_mps2)?;
+        finite("control.reaction_s", c.reaction_s)?;
+        if c.reaction_s < 0.0 {
+            return Err(invalid("control.reaction_s", c.reaction_s, "must be ≥ 0"));
+        }
         let p = &self.px4;
         positive("px4.heartbeat_timeout_s", p.heartbeat_timeout_s)?;
         positive("px4.command_timeout_s", p.command_timeout_s)?;

@@ -55,6 +55,8 @@ fn every_invalid_fixture_is_refused_naming_the_field() {
         ("invalid-goal-in-margin.toml", "alpha_safe"),
         ("invalid-negative-scale.toml", "scale_m"),
         ("invalid-truncated.toml", "invalid-truncated.toml"),
+        ("invalid-controller.toml", "magic"),
+        ("invalid-empty-model.toml", "policy.model"),
     ];
     let mut seen = 0;
     for (name, path) in fixtures("invalid-") {

@@ -7,6 +7,7 @@
 //! MAVLink goes to its vehicle (answers come back at once), and swarm states reach every other
 //! bridge one setpoint period later, as through the relay.
 
+pub mod compare;
 pub mod scenario;
 
 use laei_bridge::offboard::{ONBOARD_COMPONENT, Output};
@@ -15,6 +16,7 @@ use laei_bridge::{Bridge, BridgeConfig, BridgeError};
 use laei_config::Fleet;
 use laei_mock_px4::vehicle::VehicleParams;
 use laei_mock_px4::{MockError, World, WorldReport};
+use laei_policy::{Model, PolicyError};
 use mavlink::MavHeader;
 use std::time::Duration;
 
@@ -24,6 +26,8 @@ pub enum SimError {
     Bridge(#[from] BridgeError),
     #[error(transparent)]
     Mock(#[from] MockError),
+    #[error(transparent)]
+    Policy(#[from] PolicyError),
 }
 
 /// Knobs of an in-process run.
@@ -34,6 +38,9 @@ pub struct SimOptions {
     pub max_time: Duration,
     /// Kill the vehicle with this fleet id at this simulated time.
     pub kill: Option<(u32, Duration)>,
+    /// The learned policy every bridge flies (each with its own state); `None` flies the
+    /// fallback controller.
+    pub policy: Option<Model>,
 }
 
 impl Default for SimOptions {
@@ -42,6 +49,7 @@ impl Default for SimOptions {
             physics_hz: 100.0,
             max_time: Duration::from_secs(240),
             kill: None,
+            policy: None,
         }
     }
 }
@@ -59,11 +67,14 @@ pub struct SimOutcome {
 
 pub fn fly(fleet: &Fleet, opts: &SimOptions) -> Result<SimOutcome, SimError> {
     let mut world = World::from_fleet(fleet, &VehicleParams::default())?;
-    let mut bridges = fleet
-        .uavs
-        .iter()
-        .map(|u| BridgeConfig::from_fleet(fleet, u.id).map(Bridge::new))
-        .collect::<Result<Vec<_>, _>>()?;
+    let mut bridges = Vec::with_capacity(fleet.uavs.len());
+    for u in &fleet.uavs {
+        let cfg = BridgeConfig::from_fleet(fleet, u.id)?;
+        bridges.push(match &opts.policy {
+            Some(m) => Bridge::with_policy(cfg, m.instance()?),
+            None => Bridge::new(cfg),
+        });
+    }
     let dt = Duration::from_secs_f64(1.0 / opts.physics_hz);
     let tick = Duration::from_secs_f64(1.0 / fleet.control.setpoint_rate_hz);
     let mut next_tick = Duration::ZERO;

@@ -96,6 +96,7 @@ fn synthetic_fleet(n: usize) -> Fleet {
         control: Default::default(),
         px4: Default::default(),
         swarm: Default::default(),
+        policy: Default::default(),
         uavs,
         obstacles: Vec::new(),
     }

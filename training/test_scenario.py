@@ -1,0 +1,137 @@
+"""The VMAS scenario's torch observation equals the numpy float64 reference (obs_ref.py), and the
+scenario's physics is VMAS's as documented in README.md.
+
+Run: training/.venv/bin/python training/test_scenario.py   (or pytest training/test_scenario.py)
+"""
+import os
+import sys
+
+import numpy as np
+import torch
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from laei_scenario import PHYSICS, LaeiNavScenario, compute_obs, make_env  # noqa: E402
+from obs_ref import observation_np, observations_np  # noqa: E402
+
+torch.set_num_threads(1)
+TOL = 2e-5   # float32 scenario vs float64 reference on the same (float32) state
+
+
+def _compare(sc, nb):
+    pos = sc.positions().double().numpy()
+    vel = sc.velocities().double().numpy()
+    goals = sc.goals().double().numpy()
+    obst = sc.obstacles().double().numpy()
+    eta = sc.eta.double().numpy()
+    got = sc.all_obs().double().numpy()
+    worst = 0.0
+    for b in range(nb):
+        ref = observations_np(pos[b], vel[b], goals[b], obst[b], eta[b])
+        scale = np.maximum(1.0, np.abs(ref))
+        err = np.abs(got[b] - ref) / scale
+        worst = max(worst, float(err.max()))
+        assert err.max() < TOL, (b, np.argwhere(err >= TOL), got[b][err >= TOL], ref[err >= TOL])
+    return worst
+
+
+def test_obs_matches_reference_along_rollouts():
+    nb = 64
+    env = make_env(nb, seed=3, reassign=True, failures=True, p_failure=1.0, fail_window=(2, 20))
+    sc = env.scenario
+    env.reset()
+    _compare(sc, nb)
+    g = torch.Generator().manual_seed(0)
+    for step in range(40):
+        acts = [torch.rand(nb, 2, generator=g) * 2 - 1 for _ in range(5)]
+        env.step(acts)
+        _compare(sc, nb)
+    # failures happened: failed agents have zero velocity and still occupy neighbour slots
+    assert (~sc.alive).any()
+    dead = ~sc.alive
+    assert torch.all(sc.velocities()[dead] == 0)
+
+
+def test_obs_special_cases():
+    rng = np.random.default_rng(1)
+    env = make_env(1, seed=0)
+    sc = env.scenario
+    env.reset()
+    for case in range(200):
+        pos = rng.uniform(-1.5, 1.5, (5, 2))
+        if case % 3 == 0:   # close encounter: agents 0..2 within a few radii, closing in
+            pos[1] = pos[0] + rng.normal(0, 0.08, 2)
+            pos[2] = pos[0] + rng.normal(0, 0.08, 2)
+        if case % 5 == 0:   # far apart, beyond r_sense
+            pos = np.array([[-1.4, -1.4], [1.4, 1.4], [-1.4, 1.4], [1.4, -1.4], [0, 0]]) \
+                + rng.normal(0, 0.05, (5, 2))
+        vel = rng.uniform(-0.4, 0.4, (5, 2))
+        if case % 4 == 0:
+            vel[rng.integers(5)] = 0.0
+        goals = rng.uniform(-1.3, 1.3, (5, 2))
+        obst = np.concatenate([rng.uniform(-1.3, 1.3, (8, 2)), rng.uniform(0.08, 0.15, (8, 1))], 1)
+        eta = rng.uniform(0, 1, 6)
+        sc.set_state(pos, vel, goals, obst, eta)
+        _compare(sc, 1)
+    # exact zero distance contributes nothing, and masks/zero padding
+    p = np.zeros((5, 2)); p[1] = [3.0, 0.0]; p[3] = [0.0, 2.0]; p[4] = [-2.0, 0.0]
+    o = observation_np(p, np.ones((5, 2)), np.zeros((5, 2)), np.zeros((8, 3)) + [5, 5, 0.1],
+                       np.zeros(6), 0)
+    assert o[42] == 0 and o[43] == 0
+    assert o[10] == 1.0 and np.all(o[11:26] == 0)          # one neighbour (agent 2) in range
+    assert np.all(o[26:42] == 0)                           # obstacles out of range
+
+
+def test_physics_is_vmas():
+    """One VMAS step equals the documented formula (README 'Dynamics as VMAS 1.5.2 implements
+    them'), including contact forces."""
+    env = make_env(1, seed=0)
+    sc = env.scenario
+    env.reset()
+    pos = np.array([[0.0, 0.0], [0.095, 0.01], [1.0, 1.0], [-1.0, 1.0], [0.5, -1.0]])
+    vel = np.array([[0.2, 0.0], [-0.2, 0.0], [0.0, 0.0], [0.1, 0.1], [0.0, 0.0]])
+    obst = np.array([[1.0, 1.14, 0.1]] + [[10.0 + 3 * k, 10.0, 0.1] for k in range(7)])
+    sc.set_state(pos, vel, np.zeros((5, 2)), obst, np.zeros(6))
+    u = np.array([[1.0, 0.5], [-0.3, 2.0], [0.0, 1.0], [0.0, 0.0], [-1.0, -1.0]])
+    env.step([torch.tensor(u[i:i + 1], dtype=torch.float32) for i in range(5)])
+    got_p = sc.positions()[0].double().numpy()
+    got_v = sc.velocities()[0].double().numpy()
+    p, v = reference_step(pos, vel, u, obst)
+    assert np.abs(got_p - p).max() < 1e-5 and np.abs(got_v - v).max() < 1e-5, (got_p - p, got_v - v)
+
+
+def reference_step(pos, vel, u, obst):
+    """The documented dynamics in float64 (what sim/ ports)."""
+    dt, sub = PHYSICS["dt"], PHYSICS["substeps"]
+    h = dt / sub
+    k, F, r = PHYSICS["contact_margin"], PHYSICS["collision_force"], PHYSICS["agent_radius"]
+    u = np.clip(u, -1, 1) * PHYSICS["u_range"] * PHYSICS["u_multiplier"]
+    pos, vel = pos.copy(), vel.copy()
+    n = pos.shape[0]
+    for s in range(sub):
+        if s == 0:
+            vel = vel * (1 - PHYSICS["drag"])
+        f = u.copy()
+        def contact(pa, pb, dmin):
+            d = np.linalg.norm(pa - pb)
+            if d > dmin or d < 1e-6:
+                return np.zeros(2)
+            pen = k * np.logaddexp(0.0, (dmin - d) / k)
+            return F * (pa - pb) / d * pen
+        for i in range(n):
+            for j in range(i + 1, n):
+                fa = contact(pos[i], pos[j], 2 * r)
+                f[i] += fa
+                f[j] -= fa
+            for o in obst:
+                f[i] += contact(pos[i], o[:2], r + o[2])
+        vel = vel + f / PHYSICS["mass"] * h
+        pos = pos + vel * h
+    return pos, vel
+
+
+if __name__ == "__main__":
+    test_obs_matches_reference_along_rollouts()
+    test_obs_special_cases()
+    test_physics_is_vmas()
+    print("ok")
