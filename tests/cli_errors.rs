@@ -54,6 +54,42 @@ fn unknown_uav_and_bad_link_are_clear_errors() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("bad connection string"));
 }
 
+#[test]
+fn a_missing_or_mismatched_model_is_a_clear_start_up_error() {
+    for sub in [
+        &["bridge", "--uav", "1", "--model", "/nonexistent/model"][..],
+        &["demo", "--model", "/nonexistent/model"][..],
+        &["eval", "--seeds", "0", "--model", "/nonexistent/model"][..],
+    ] {
+        let out = laei().args(sub).output().expect("run");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{sub:?} started without a model");
+        assert!(err.contains("/nonexistent/model"), "{sub:?}: {err}");
+        assert!(err.contains("--controller fallback"), "{sub:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    // A model whose input is not the metadata's observation: refused, naming both shapes.
+    let dir = tempfile::tempdir().expect("tempdir");
+    std::fs::copy(
+        "policy/tests/fixtures/wrong-input.onnx",
+        dir.path().join("policy.onnx"),
+    )
+    .expect("copy");
+    std::fs::copy(
+        "models/laei/metadata.json",
+        dir.path().join("metadata.json"),
+    )
+    .expect("copy");
+    let out = laei()
+        .args(["bridge", "--uav", "1", "--model"])
+        .arg(dir.path())
+        .output()
+        .expect("run");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("40") && err.contains("[batch, 50]"), "{err}");
+}
+
 /// Kills the process when the test ends, passing or panicking, so nothing outlives it.
 struct Guard(std::process::Child);
 

@@ -28,6 +28,8 @@ pub struct Model {
     path: PathBuf,
     single_plan: Plan,
     batch: Plan,
+    /// The parsed model, to make plans for a concrete batch size on demand.
+    source: Arc<InferenceModel>,
 }
 
 impl std::fmt::Debug for Model {
@@ -48,6 +50,19 @@ impl Model {
         &self.meta
     }
 
+    /// An optimised plan for exactly `n` observations.
+    fn plan_for(&self, n: usize) -> Result<Plan, PolicyError> {
+        let err = |source| PolicyError::Inference { source };
+        (*self.source)
+            .clone()
+            .with_input_fact(0, f32::fact([n, self.meta.obs_dim]).into())
+            .map_err(err)?
+            .into_optimized()
+            .map_err(err)?
+            .into_runnable()
+            .map_err(err)
+    }
+
     /// A policy with its own inference state on this model's plans.
     pub fn instance(&self) -> Result<Policy, PolicyError> {
         Ok(Policy {
@@ -57,14 +72,19 @@ impl Model {
                 .map_err(|source| PolicyError::Inference { source })?,
             model: self.clone(),
             input: vec![0.0; OBS_DIM],
+            batches: Vec::new(),
         })
     }
 }
+
+/// Concrete-batch plans kept per policy (tract optimises a fixed shape better than a symbolic one).
+const BATCH_PLANS: usize = 8;
 
 pub struct Policy {
     model: Model,
     single: TypedSimpleState,
     input: Vec<f32>,
+    batches: Vec<(usize, TypedSimpleState)>,
 }
 
 impl std::fmt::Debug for Policy {
@@ -169,9 +189,11 @@ impl Policy {
                 path: path.to_path_buf(),
                 single_plan,
                 batch,
+                source: Arc::new(model),
             },
             single,
             input: vec![0.0; OBS_DIM],
+            batches: Vec::new(),
         })
     }
 
@@ -216,7 +238,7 @@ impl Policy {
     }
 
     /// The network on `n` normalised observations, row after row; returns `n × 2` values.
-    pub fn infer_batch(&self, x: &[f32]) -> Result<Vec<f32>, PolicyError> {
+    pub fn infer_batch(&mut self, x: &[f32]) -> Result<Vec<f32>, PolicyError> {
         let dim = self.model.meta.obs_dim;
         if x.is_empty() || !x.len().is_multiple_of(dim) {
             return Err(PolicyError::ObservationLength {
@@ -225,13 +247,16 @@ impl Policy {
             });
         }
         let n = x.len() / dim;
-        let t =
-            Tensor::from_shape(&[n, dim], x).map_err(|source| PolicyError::Inference { source })?;
-        let out = self
-            .model
-            .batch
-            .run(tvec!(t.into()))
-            .map_err(|source| PolicyError::Inference { source })?;
+        let err = |source| PolicyError::Inference { source };
+        let t = Tensor::from_shape(&[n, dim], x).map_err(err)?;
+        if !self.batches.iter().any(|(m, _)| *m == n) && self.batches.len() < BATCH_PLANS {
+            let state = self.model.plan_for(n)?.spawn().map_err(err)?;
+            self.batches.push((n, state));
+        }
+        let out = match self.batches.iter_mut().find(|(m, _)| *m == n) {
+            Some((_, state)) => state.run(tvec!(t.into())).map_err(err)?,
+            None => self.model.batch.run(tvec!(t.into())).map_err(err)?,
+        };
         let view = out[0]
             .to_plain_array_view::<f32>()
             .map_err(|source| PolicyError::Inference { source })?;
