@@ -16,19 +16,12 @@
 
 use laei_transforms::{VmasPos, VmasVel};
 
-/// What the controller knows of another UAV.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Neighbor {
-    pub pos: VmasPos,
-    pub vel: VmasVel,
-}
+/// What the controller knows of another UAV: the policy's observation type, so both controllers
+/// read the same neighbour list.
+pub type Neighbor = laei_policy::observation::Body;
 
-/// A static circular obstacle.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CircleObstacle {
-    pub center: VmasPos,
-    pub radius: f64,
-}
+/// A static circular obstacle (the policy's type too).
+pub type CircleObstacle = laei_policy::observation::Disc;
 
 /// The parts of η the controller uses, and the geometry.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -73,14 +66,9 @@ pub fn collision_avoidance_vector(
     neighbors: &[Neighbor],
     epsilon: f64,
 ) -> VmasVel {
+    let me = Neighbor { pos, vel };
     neighbors.iter().fold(VmasVel::ZERO, |acc, n| {
-        let d = pos.to(n.pos); // p_j − p_i
-        let dist = d.norm();
-        if dist <= 0.0 {
-            return acc;
-        }
-        let closing = (-(n.vel - vel).dot(d)).max(0.0);
-        acc + (d * (-1.0 / dist)) * (closing / (dist.powi(3) + epsilon))
+        acc + laei_policy::observation::cav_term(me, *n, epsilon)
     })
 }
 

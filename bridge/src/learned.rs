@@ -2,9 +2,8 @@
 //! of the scenario's dynamics from the measured velocity to a velocity setpoint. The safety
 //! filter comes after it, as after the fallback.
 
-use crate::controller::CircleObstacle;
-use crate::navigator::NeighborInfo;
-use laei_policy::observation::{Body, Disc, OBS_DIM, ObservationBuilder};
+use crate::controller::{CircleObstacle, Neighbor};
+use laei_policy::observation::{Body, OBS_DIM, ObservationBuilder};
 use laei_policy::{Policy, PolicyError, dynamics};
 use laei_transforms::{VmasPos, VmasVel};
 
@@ -13,8 +12,6 @@ pub struct Learned {
     policy: Policy,
     builder: ObservationBuilder,
     obs: [f64; OBS_DIM],
-    others: Vec<Body>,
-    discs: Vec<Disc>,
 }
 
 impl Learned {
@@ -24,8 +21,6 @@ impl Learned {
             policy,
             builder,
             obs: [0.0; OBS_DIM],
-            others: Vec::new(),
-            discs: Vec::new(),
         }
     }
 
@@ -39,35 +34,20 @@ impl Learned {
     }
 
     /// The velocity setpoint (VMAS units) the policy asks for, before the safety filter.
-    #[allow(clippy::too_many_arguments)]
     pub fn command(
         &mut self,
         pos: VmasPos,
         vel: VmasVel,
         goal: VmasPos,
-        neighbors: &[NeighborInfo],
+        neighbors: &[Neighbor],
         obstacles: &[CircleObstacle],
         eta: [f64; 6],
     ) -> Result<VmasVel, PolicyError> {
-        self.others.clear();
-        self.others.extend(neighbors.iter().map(|n| Body {
-            pos: n.pos,
-            vel: n.vel,
-        }));
-        if self.discs.len() != obstacles.len() {
-            self.discs = obstacles
-                .iter()
-                .map(|o| Disc {
-                    center: o.center,
-                    radius: o.radius,
-                })
-                .collect();
-        }
         self.builder.build(
             Body { pos, vel },
             goal,
-            &self.others,
-            &self.discs,
+            neighbors,
+            obstacles,
             eta,
             &mut self.obs,
         );

@@ -585,6 +585,14 @@ impl Bridge {
                 goal_radius: self.cfg.mission.goal_radius,
             };
             let t_vmas = now.as_secs_f64() / t.time_scale();
+            // What the learned controller and the safety filter see of the others.
+            let moving: Vec<Neighbor> = neighbors
+                .iter()
+                .map(|n| Neighbor {
+                    pos: n.pos,
+                    vel: n.vel,
+                })
+                .collect();
             let raw = match self.learned.as_mut() {
                 Some(learned) => {
                     self.counters.policy_steps += 1;
@@ -592,7 +600,7 @@ impl Bridge {
                         pos,
                         vel,
                         self.cfg.goal,
-                        &neighbors,
+                        &moving,
                         &self.cfg.obstacles,
                         g.to_array(),
                     ) {
@@ -618,13 +626,6 @@ impl Bridge {
                     self.cfg.mission.bounds,
                 ),
             };
-            let neighbors: Vec<Neighbor> = neighbors
-                .iter()
-                .map(|n| Neighbor {
-                    pos: n.pos,
-                    vel: n.vel,
-                })
-                .collect();
             let ts = t.time_scale();
             let limits = SafetyLimits {
                 v_max: g.v_max,
@@ -634,7 +635,7 @@ impl Bridge {
                 brake_accel: self.cfg.control.brake_mps2 * ts * ts / t.scale(),
                 reaction: self.cfg.control.reaction_s / ts,
             };
-            let (safe, iv) = safety::filter(pos, raw, &neighbors, &self.cfg.obstacles, &limits);
+            let (safe, iv) = safety::filter(pos, raw, &moving, &self.cfg.obstacles, &limits);
             if iv != safety::Interventions::default() {
                 self.counters.safety_interventions += 1;
             }

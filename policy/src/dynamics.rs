@@ -38,6 +38,12 @@ pub fn contact_force(physics: &Physics, a: VmasPos, b: VmasPos, dist_min: f64) -
     delta * (physics.collision_force * penetration / d)
 }
 
+/// The force VMAS applies for an action: clamped to `±u_range`, times `u_multiplier`.
+fn applied_force(p: &Physics, u: [f64; 2]) -> VmasVel {
+    let clamp = |x: f64| x.clamp(-p.u_range, p.u_range) * p.u_multiplier;
+    VmasVel::new(clamp(u[0]), clamp(u[1]))
+}
+
 /// A world of moving agents and static obstacles.
 #[derive(Debug, Clone, PartialEq)]
 pub struct World {
@@ -69,9 +75,7 @@ impl World {
         }
         for _ in 0..p.substeps {
             for (i, f) in self.forces.iter_mut().enumerate() {
-                let u = actions.get(i).copied().unwrap_or([0.0, 0.0]);
-                let clamp = |x: f64| x.clamp(-p.u_range, p.u_range) * p.u_multiplier;
-                *f = VmasVel::new(clamp(u[0]), clamp(u[1]));
+                *f = applied_force(&p, actions.get(i).copied().unwrap_or([0.0, 0.0]));
             }
             let n = self.agents.len();
             for i in 0..n {
@@ -96,7 +100,5 @@ impl World {
 /// The velocity a force leads to after one step from `vel`, contacts aside:
 /// `v·(1 − drag) + u·dt/m`. This is the setpoint the bridge sends for a policy action.
 pub fn velocity_after_step(physics: &Physics, vel: VmasVel, force: [f64; 2]) -> VmasVel {
-    let clamp = |x: f64| x.clamp(-physics.u_range, physics.u_range) * physics.u_multiplier;
-    vel * (1.0 - physics.drag)
-        + VmasVel::new(clamp(force[0]), clamp(force[1])) * (physics.dt / physics.mass)
+    vel * (1.0 - physics.drag) + applied_force(physics, force) * (physics.dt / physics.mass)
 }

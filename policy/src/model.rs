@@ -52,15 +52,9 @@ impl Model {
 
     /// An optimised plan for exactly `n` observations.
     fn plan_for(&self, n: usize) -> Result<Plan, PolicyError> {
-        let err = |source| PolicyError::Inference { source };
-        (*self.source)
-            .clone()
-            .with_input_fact(0, f32::fact([n, self.meta.obs_dim]).into())
-            .map_err(err)?
-            .into_optimized()
-            .map_err(err)?
-            .into_runnable()
-            .map_err(err)
+        optimised(&self.source, n.to_dim(), self.meta.obs_dim)
+            .and_then(|m| m.into_runnable())
+            .map_err(|source| PolicyError::Inference { source })
     }
 
     /// A policy with its own inference state on this model's plans.
@@ -94,6 +88,14 @@ impl std::fmt::Debug for Policy {
             .field("path", &self.model.path)
             .finish_non_exhaustive()
     }
+}
+
+/// The parsed model with its input fixed at `[batch, obs_dim]`, optimised.
+fn optimised(source: &InferenceModel, batch: TDim, obs_dim: usize) -> TractResult<TypedModel> {
+    source
+        .clone()
+        .with_input_fact(0, f32::fact([batch, obs_dim.to_dim()]).into())?
+        .into_optimized()
 }
 
 fn onnx_err(path: &Path) -> impl FnOnce(TractError) -> PolicyError + '_ {
@@ -161,13 +163,7 @@ impl Policy {
                 meta.obs_dim
             )));
         }
-        let typed = |batch: TDim| -> Result<TypedModel, PolicyError> {
-            let m = model
-                .clone()
-                .with_input_fact(0, f32::fact([batch, meta.obs_dim.to_dim()]).into())
-                .map_err(onnx_err(path))?;
-            m.into_optimized().map_err(onnx_err(path))
-        };
+        let typed = |batch: TDim| optimised(&model, batch, meta.obs_dim).map_err(onnx_err(path));
         let one = typed(1.to_dim())?;
         let out = one.output_fact(0).map_err(onnx_err(path))?;
         let out_shape: Vec<String> = out.shape.iter().map(|d| d.to_string()).collect();
