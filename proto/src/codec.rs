@@ -1,0 +1,368 @@
+//! Framing and MAVLink 2 signing for the swarm link (sans-IO: the caller passes the clock).
+//!
+//! One datagram carries one or more MAVLink 2 frames. [`Codec::decode`] checks, in order: start
+//! marker and length, incompatibility flags (only `SIGNED` is known), CRC with the message's
+//! CRC_EXTRA, the message id and payload, and — when a key is configured — the signature and its
+//! timestamp. Signing follows <https://mavlink.io/en/guide/message_signing.html>: SHA-256 over
+//! key ‖ frame ‖ link id ‖ timestamp, the first 48 bits; timestamps in 10 µs units since
+//! 2015-01-01 UTC must grow per (link id, system, component) stream, and a stream first heard more
+//! than a minute behind the newest timestamp seen is refused. Every refusal is counted by reason.
+
+use crate::dialect::MavMessage;
+use mavlink_core::{MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message};
+use std::collections::HashMap;
+use std::time::{Duration, SystemTime};
+
+use crate::SigningKey;
+
+const STX_V2: u8 = 0xFD;
+const STX_V1: u8 = 0xFE;
+const HEADER: usize = 10;
+const CHECKSUM: usize = 2;
+const SIGNATURE: usize = 13;
+const IFLAG_SIGNED: u8 = 0x01;
+/// A new stream may start at most this far (10 µs units: one minute) behind the newest timestamp.
+pub const NEW_STREAM_WINDOW: u64 = 60 * 100_000;
+/// 2015-01-01T00:00:00Z as a Unix time.
+const SIGNING_EPOCH_UNIX_S: u64 = 1_420_070_400;
+
+/// The signing timestamp (10 µs units since 2015-01-01 UTC) of a wall-clock time.
+pub fn signing_timestamp(unix: Duration) -> u64 {
+    (unix.as_micros() as u64).saturating_sub(SIGNING_EPOCH_UNIX_S * 1_000_000) / 10
+}
+
+/// The signing timestamp of now.
+pub fn signing_timestamp_now() -> u64 {
+    let unix = SystemTime::now()
+        .duration_since(SystemTime::UNIX_EPOCH)
+        .unwrap_or_default();
+    signing_timestamp(unix)
+}
+
+/// Why a frame was refused.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Rejected {
+    /// Bytes that do not start a MAVLink 2 frame.
+    Garbage,
+    /// A MAVLink 1 frame: the swarm link is MAVLink 2 only (signing needs it).
+    Mavlink1,
+    /// The datagram ended inside a frame.
+    Truncated,
+    /// An incompatibility flag this implementation does not know.
+    UnknownFlags(u8),
+    BadCrc {
+        msgid: u32,
+    },
+    UnknownMessage {
+        msgid: u32,
+    },
+    /// The payload did not decode (e.g. an enum value out of range).
+    Malformed {
+        msgid: u32,
+        reason: String,
+    },
+    /// Signing is required and the frame is not signed.
+    Unsigned {
+        msgid: u32,
+    },
+    /// The signature does not match the key.
+    BadSignature {
+        msgid: u32,
+    },
+    /// The timestamp is not newer than the last one of its stream (a replay or a reordered copy).
+    Replayed {
+        msgid: u32,
+    },
+    /// A new stream whose timestamp is too far behind.
+    StaleStream {
+        msgid: u32,
+    },
+}
+
+impl Rejected {
+    pub fn reason(&self) -> &'static str {
+        match self {
+            Rejected::Garbage => "garbage",
+            Rejected::Mavlink1 => "mavlink1",
+            Rejected::Truncated => "truncated",
+            Rejected::UnknownFlags(_) => "unknown_flags",
+            Rejected::BadCrc { .. } => "bad_crc",
+            Rejected::UnknownMessage { .. } => "unknown_message",
+            Rejected::Malformed { .. } => "malformed",
+            Rejected::Unsigned { .. } => "unsigned",
+            Rejected::BadSignature { .. } => "bad_signature",
+            Rejected::Replayed { .. } => "replayed",
+            Rejected::StaleStream { .. } => "stale_stream",
+        }
+    }
+
+    /// A signing refusal (as opposed to a damaged frame).
+    pub fn is_auth(&self) -> bool {
+        matches!(
+            self,
+            Rejected::Unsigned { .. }
+                | Rejected::BadSignature { .. }
+                | Rejected::Replayed { .. }
+                | Rejected::StaleStream { .. }
+        )
+    }
+}
+
+impl std::fmt::Display for Rejected {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Rejected::UnknownFlags(x) => write!(f, "unknown incompatibility flags {x:#04x}"),
+            Rejected::BadCrc { msgid } => write!(f, "bad CRC (message {msgid})"),
+            Rejected::UnknownMessage { msgid } => write!(f, "unknown message id {msgid}"),
+            Rejected::Malformed { msgid, reason } => write!(f, "message {msgid}: {reason}"),
+            Rejected::Unsigned { msgid } => {
+                write!(f, "unsigned message {msgid} (signing is required)")
+            }
+            Rejected::BadSignature { msgid } => write!(f, "bad signature on message {msgid}"),
+            Rejected::Replayed { msgid } => write!(f, "replayed message {msgid} (old timestamp)"),
+            Rejected::StaleStream { msgid } => {
+                write!(f, "message {msgid} opens a stream over a minute old")
+            }
+            other => f.write_str(other.reason()),
+        }
+    }
+}
+
+/// A frame that passed every check.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    pub header: MavHeader,
+    pub msg: MavMessage,
+    /// Carried a valid signature.
+    pub signed: bool,
+}
+
+/// Counts of what [`Codec::decode`] accepted and refused.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct CodecStats {
+    pub accepted: u64,
+    pub sent: u64,
+    /// Refusals by [`Rejected::reason`].
+    pub rejected: std::collections::BTreeMap<&'static str, u64>,
+}
+
+impl CodecStats {
+    pub fn rejected_total(&self) -> u64 {
+        self.rejected.values().sum()
+    }
+    /// Refusals for signing reasons (unsigned, forged, replayed, stale).
+    pub fn auth_rejected(&self) -> u64 {
+        ["unsigned", "bad_signature", "replayed", "stale_stream"]
+            .iter()
+            .map(|r| self.rejected.get(r).copied().unwrap_or(0))
+            .sum()
+    }
+}
+
+/// Encoder and decoder for one endpoint of the swarm link.
+#[derive(Debug)]
+pub struct Codec {
+    system_id: u8,
+    component_id: u8,
+    sequence: u8,
+    signing: Option<Signing>,
+    stats: CodecStats,
+}
+
+#[derive(Debug)]
+struct Signing {
+    key: SigningKey,
+    link_id: u8,
+    last_sent: u64,
+    /// Newest timestamp seen or sent.
+    newest: u64,
+    streams: HashMap<(u8, u8, u8), u64>,
+}
+
+impl Codec {
+    /// A codec sending as `system_id`/`component_id`; with a key it signs everything it sends
+    /// and refuses every frame that is not validly signed.
+    pub fn new(system_id: u8, component_id: u8, key: Option<SigningKey>) -> Self {
+        Self {
+            system_id,
+            component_id,
+            sequence: 0,
+            signing: key.map(|key| Signing {
+                key,
+                link_id: 0,
+                last_sent: 0,
+                newest: 0,
+                streams: HashMap::new(),
+            }),
+            stats: CodecStats::default(),
+        }
+    }
+
+    /// The link id written into outgoing signatures (default 0).
+    pub fn with_link_id(mut self, link_id: u8) -> Self {
+        if let Some(s) = &mut self.signing {
+            s.link_id = link_id;
+        }
+        self
+    }
+
+    pub fn signing(&self) -> bool {
+        self.signing.is_some()
+    }
+
+    pub fn system_id(&self) -> u8 {
+        self.system_id
+    }
+
+    pub fn stats(&self) -> &CodecStats {
+        &self.stats
+    }
+
+    /// One frame for `msg`, signed with timestamp ≥ `now_ts` (10 µs units, see
+    /// [`signing_timestamp`]) when a key is configured.
+    pub fn encode(&mut self, msg: &MavMessage, now_ts: u64) -> Vec<u8> {
+        let header = MavHeader {
+            system_id: u32::from(self.system_id),
+            component_id: self.component_id,
+            sequence: self.sequence,
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        self.stats.sent += 1;
+        let mut raw = MAVLinkV2MessageRaw::new();
+        match &mut self.signing {
+            None => {
+                raw.serialize_message(header, msg);
+            }
+            Some(s) => {
+                raw.serialize_message_for_signing(header, msg);
+                let ts = now_ts.max(s.last_sent + 1).max(s.newest);
+                s.last_sent = ts;
+                s.newest = s.newest.max(ts);
+                let len = usize::from(raw.payload_length());
+                let sig_at = HEADER + len + CHECKSUM;
+                let buf = raw.as_mut_slice();
+                buf[sig_at] = s.link_id;
+                buf[sig_at + 1..sig_at + 7].copy_from_slice(&ts.to_le_bytes()[..6]);
+                let mut value = [0u8; 6];
+                raw.calculate_signature(s.key.bytes(), &mut value);
+                raw.as_mut_slice()[sig_at + 7..sig_at + 13].copy_from_slice(&value);
+            }
+        }
+        raw.raw_bytes().to_vec()
+    }
+
+    /// Every frame in `datagram`, each accepted or refused with its reason. `now_ts` is the local
+    /// signing clock (see [`signing_timestamp_now`]).
+    pub fn decode(&mut self, datagram: &[u8], now_ts: u64) -> Vec<Result<Frame, Rejected>> {
+        let mut out = Vec::new();
+        let mut at = 0;
+        while at < datagram.len() {
+            let (used, result) = self.decode_one(&datagram[at..], now_ts);
+            match &result {
+                Ok(_) => self.stats.accepted += 1,
+                Err(e) => *self.stats.rejected.entry(e.reason()).or_default() += 1,
+            }
+            out.push(result);
+            at += used.max(1);
+        }
+        out
+    }
+
+    fn decode_one(&mut self, bytes: &[u8], now_ts: u64) -> (usize, Result<Frame, Rejected>) {
+        match bytes[0] {
+            STX_V2 => {}
+            STX_V1 => {
+                // Skip the whole v1 frame when it is all there.
+                let len = bytes.get(1).map(|l| 6 + usize::from(*l) + CHECKSUM);
+                return (
+                    len.filter(|l| *l <= bytes.len()).unwrap_or(bytes.len()),
+                    Err(Rejected::Mavlink1),
+                );
+            }
+            _ => {
+                let skip = bytes
+                    .iter()
+                    .position(|b| *b == STX_V2 || *b == STX_V1)
+                    .unwrap_or(bytes.len());
+                return (skip, Err(Rejected::Garbage));
+            }
+        }
+        if bytes.len() < HEADER + CHECKSUM {
+            return (bytes.len(), Err(Rejected::Truncated));
+        }
+        let len = usize::from(bytes[1]);
+        let incompat = bytes[2];
+        if incompat & !IFLAG_SIGNED != 0 {
+            return (1, Err(Rejected::UnknownFlags(incompat)));
+        }
+        let signed = incompat & IFLAG_SIGNED != 0;
+        let total = HEADER + len + CHECKSUM + if signed { SIGNATURE } else { 0 };
+        if bytes.len() < total {
+            return (bytes.len(), Err(Rejected::Truncated));
+        }
+        let mut raw = MAVLinkV2MessageRaw::new();
+        raw.as_mut_slice()[..total].copy_from_slice(&bytes[..total]);
+        let msgid = raw.message_id();
+        // An unknown id has no CRC_EXTRA: tell it apart from a damaged frame.
+        let Some(extra) = crc_extra(msgid) else {
+            return (total, Err(Rejected::UnknownMessage { msgid }));
+        };
+        if !raw.has_valid_crc_with_extra_crc(extra) {
+            // A damaged frame: resynchronise after its start marker.
+            return (1, Err(Rejected::BadCrc { msgid }));
+        }
+        if let Some(s) = &mut self.signing {
+            if !signed {
+                return (total, Err(Rejected::Unsigned { msgid }));
+            }
+            let mut value = [0u8; 6];
+            raw.calculate_signature(s.key.bytes(), &mut value);
+            if value != raw.signature_value() {
+                return (total, Err(Rejected::BadSignature { msgid }));
+            }
+            let ts = raw.signature_timestamp();
+            let stream = (raw.signature_link_id(), bytes[5], bytes[6]);
+            s.newest = s.newest.max(now_ts);
+            match s.streams.get(&stream) {
+                Some(last) if ts <= *last => return (total, Err(Rejected::Replayed { msgid })),
+                Some(_) => {}
+                None if ts + NEW_STREAM_WINDOW < s.newest => {
+                    return (total, Err(Rejected::StaleStream { msgid }));
+                }
+                None => {}
+            }
+            s.streams.insert(stream, ts);
+            s.newest = s.newest.max(ts);
+        }
+        let msg = match MavMessage::parse(MavlinkVersion::V2, msgid, raw.payload()) {
+            Ok(m) => m,
+            Err(e) => {
+                return (
+                    total,
+                    Err(Rejected::Malformed {
+                        msgid,
+                        reason: e.to_string(),
+                    }),
+                );
+            }
+        };
+        let header = MavHeader {
+            system_id: u32::from(bytes[5]),
+            component_id: bytes[6],
+            sequence: bytes[4],
+        };
+        (
+            total,
+            Ok(Frame {
+                header,
+                msg,
+                signed,
+            }),
+        )
+    }
+}
+
+/// CRC_EXTRA of a message id of the dialect, `None` when the id is not in it.
+pub fn crc_extra(msgid: u32) -> Option<u8> {
+    MavMessage::default_message_from_id(msgid).map(|_| MavMessage::extra_crc(msgid))
+}

@@ -1,0 +1,70 @@
+//! The swarm link's shared secret: 32 bytes, stored as 64 hex digits in the file `fleet.toml`
+//! names (`[swarm] key_file`). The key is never printed: its `Debug` shows only a fingerprint.
+
+use crate::ProtoError;
+use std::path::Path;
+
+/// A MAVLink 2 signing key.
+#[derive(Clone, PartialEq, Eq)]
+pub struct SigningKey([u8; 32]);
+
+impl std::fmt::Debug for SigningKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "SigningKey(fingerprint {})", self.fingerprint())
+    }
+}
+
+impl SigningKey {
+    pub fn from_bytes(bytes: [u8; 32]) -> Self {
+        Self(bytes)
+    }
+
+    pub(crate) fn bytes(&self) -> &[u8; 32] {
+        &self.0
+    }
+
+    /// Parses 64 hex digits (surrounding whitespace allowed).
+    pub fn from_hex(text: &str) -> Result<Self, ProtoError> {
+        let t = text.trim();
+        if t.len() != 64 {
+            return Err(ProtoError::BadKey(format!(
+                "expected 64 hex digits (32 bytes), found {} characters",
+                t.len()
+            )));
+        }
+        let mut out = [0u8; 32];
+        for (i, chunk) in t.as_bytes().chunks(2).enumerate() {
+            let hex =
+                std::str::from_utf8(chunk).map_err(|_| ProtoError::BadKey("not hex".into()))?;
+            out[i] = u8::from_str_radix(hex, 16).map_err(|_| {
+                ProtoError::BadKey(format!("not a hex digit pair at offset {}", 2 * i))
+            })?;
+        }
+        Ok(Self(out))
+    }
+
+    /// Reads a key file.
+    pub fn load(path: &Path) -> Result<Self, ProtoError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ProtoError::KeyFile {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_hex(&text).map_err(|e| match e {
+            ProtoError::BadKey(why) => ProtoError::BadKey(format!("{}: {why}", path.display())),
+            other => other,
+        })
+    }
+
+    /// The key as 64 hex digits (for writing a new key file).
+    pub fn to_hex(&self) -> String {
+        self.0.iter().map(|b| format!("{b:02x}")).collect()
+    }
+
+    /// A short, non-secret identifier: the first 4 bytes of a SHA-256 over the key, the way
+    /// operators compare keys without showing them.
+    pub fn fingerprint(&self) -> String {
+        use sha2::Digest;
+        let d = sha2::Sha256::digest(self.0);
+        d[..4].iter().map(|b| format!("{b:02x}")).collect()
+    }
+}
