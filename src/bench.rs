@@ -13,7 +13,6 @@
 
 use anyhow::{Context, Result};
 use laei_bridge::controller::CircleObstacle;
-use laei_bridge::swarm::SwarmState;
 use laei_bridge::{Bridge, BridgeConfig};
 use laei_config::Fleet;
 use laei_link::Encoder;
@@ -142,19 +141,28 @@ fn loop_latency(fleet: &Fleet, iterations: usize) -> Result<(f64, f64, f64)> {
     );
     let neighbours = |b: &mut Bridge, t: Duration| {
         for (k, u) in fleet.uavs.iter().skip(1).enumerate() {
-            let state = SwarmState {
-                v: 1,
-                id: u.id,
-                t: t.as_secs_f64(),
-                pos: [-0.6 + 0.1 * k as f64, -0.9],
-                vel: [0.1, 0.0],
-                goal: u.goal,
-                at_goal: false,
-                operational: true,
-                px4_ok: true,
-                phase: "mission".into(),
-            };
-            b.on_swarm(t, state);
+            use laei_proto::dialect as ld;
+            let id = u8::try_from(u.id).unwrap_or(0);
+            let state = ld::MavMessage::LAEI_UAV_STATE(ld::LAEI_UAV_STATE_DATA {
+                time_boot_ms: t.as_millis() as u32,
+                x: (-0.6 + 0.1 * k as f64) as f32,
+                y: -0.9,
+                vx: 0.1,
+                vy: 0.0,
+                goal_x: u.goal[0] as f32,
+                goal_y: u.goal[1] as f32,
+                term: 0,
+                epoch: 0,
+                flags: ld::LaeiUavFlags::LAEI_UAV_FLAGS_OPERATIONAL
+                    | ld::LaeiUavFlags::LAEI_UAV_FLAGS_PX4_LINK_OK,
+                guidance_age_ds: u16::MAX,
+                uav_id: id,
+                goal_id: 255,
+                phase: ld::LaeiPhase::LAEI_PHASE_MISSION,
+                battery_remaining: -1,
+                link_quality: 100,
+            });
+            b.on_swarm(t, id, &state);
         }
     };
     let mut enc = Encoder::new(1, 191);

@@ -12,7 +12,7 @@ use laei_bridge::daemon::DaemonOptions;
 use laei_bridge::{Bridge, BridgeConfig};
 use laei_config::{ControllerKind, Fleet};
 use laei_link::ConnectionSpec;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -259,6 +259,32 @@ mod mock {
     }
 }
 
+/// The swarm link's key named by `[swarm] key_file` (relative to the fleet file), if any.
+pub fn swarm_key(fleet_path: &Path, fleet: &Fleet) -> Result<Option<laei_proto::SigningKey>> {
+    if fleet.swarm.key_file.trim().is_empty() {
+        return Ok(None);
+    }
+    let path = relative_to(fleet_path, &fleet.swarm.key_file);
+    let key = laei_proto::SigningKey::load(&path)
+        .with_context(|| format!("[swarm] key_file in {}", fleet_path.display()))?;
+    tracing::info!(
+        "swarm key {} (fingerprint {})",
+        path.display(),
+        key.fingerprint()
+    );
+    Ok(Some(key))
+}
+
+/// `file` relative to the directory of `fleet_path` (absolute paths stay as they are).
+pub fn relative_to(fleet_path: &Path, file: &str) -> PathBuf {
+    let p = Path::new(file);
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        fleet_path.parent().unwrap_or(Path::new(".")).join(p)
+    }
+}
+
 fn init_logging(filter: &str) {
     let filter = tracing_subscriber::EnvFilter::try_new(filter)
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
@@ -289,6 +315,7 @@ async fn run_bridge(a: BridgeArgs) -> Result<()> {
         swarm_bind,
         swarm_endpoints,
         exit_after_landing: a.exit_after_landing,
+        swarm_key: swarm_key(&a.fleet, &fleet)?,
     };
     let stop = async {
         let _ = tokio::signal::ctrl_c().await;

@@ -1,9 +1,10 @@
 //! The tokio shell around [`Bridge`]: owns the PX4 link, the swarm socket and the loop timer.
 
 use crate::BridgeError;
+use crate::offboard::GuidanceEvent;
 use crate::offboard::{Bridge, Event, ONBOARD_COMPONENT, Output};
-use crate::swarm::SwarmState;
 use laei_link::{ConnectionSpec, Encoder, Link};
+use laei_proto::{BRIDGE_COMPONENT, Codec, SigningKey, signing_timestamp_now};
 use std::net::SocketAddr;
 use std::time::Duration;
 use tokio::net::UdpSocket;
@@ -20,6 +21,8 @@ pub struct DaemonOptions {
     /// Exit once the vehicle has landed and disarmed at the end of the mission. Without it the
     /// daemon stays up (and does not fly again until restarted).
     pub exit_after_landing: bool,
+    /// The swarm link's signing key (`[swarm] key_file`); `None`: unsigned.
+    pub swarm_key: Option<SigningKey>,
 }
 
 /// What the daemon did, returned when it exits.
@@ -33,7 +36,15 @@ pub struct RunSummary {
     pub px4_frames_in: u64,
     pub px4_garbage_bytes: u64,
     pub px4_bad_frames: u64,
+    /// Swarm-link frames refused (damaged, or failing signature checks) and peer states refused.
     pub swarm_rejected: u64,
+    /// Of those, refused for signing reasons (unsigned, forged, replayed).
+    pub swarm_auth_rejected: u64,
+    pub guidance: crate::guidance::GuidanceStats,
+    /// The assignment flown at the end: term, epoch, goal.
+    pub final_term: u32,
+    pub final_epoch: u32,
+    pub final_goal: [f64; 2],
     /// `policy` or `fallback`.
     pub controller: String,
     pub policy_steps: u64,
@@ -80,6 +91,18 @@ pub async fn run(
         "bridge up; waiting for PX4 (system {})", bridge.config().px4_sysid
     );
     let mut enc = Encoder::new(bridge.config().px4_sysid, ONBOARD_COMPONENT);
+    let signing = opts.swarm_key.is_some();
+    let mut codec = Codec::new(
+        u8::try_from(id).unwrap_or(0),
+        BRIDGE_COMPONENT,
+        opts.swarm_key.clone(),
+    );
+    if signing {
+        tracing::info!(
+            uav = id,
+            "swarm link signed; unsigned, forged and replayed messages are refused"
+        );
+    }
     let start = Instant::now();
     let period = Duration::from_secs_f64(1.0 / bridge.config().control.setpoint_rate_hz);
     let mut timer = tokio::time::interval(period);
@@ -103,23 +126,29 @@ pub async fn run(
                 bridge.on_mavlink(start.elapsed(), &frame.header, &frame.msg)
             }
             r = swarm.recv_from(&mut buf) => {
-                if let Ok((n, _)) = r {
-                    match SwarmState::decode(&buf[..n]) {
-                        Ok(s) => bridge.on_swarm(start.elapsed(), s),
-                        Err(e) => {
-                            tracing::debug!(uav = id, "dropped swarm datagram: {e}");
-                            bridge.on_swarm_garbage();
+                let mut outs = Vec::new();
+                if let Ok((n, peer)) = r {
+                    for frame in codec.decode(&buf[..n], signing_timestamp_now()) {
+                        match frame {
+                            Ok(f) => {
+                                let from = u8::try_from(f.header.system_id).unwrap_or(0);
+                                outs.extend(bridge.on_swarm(start.elapsed(), from, &f.msg));
+                            }
+                            Err(e) if e.is_auth() => {
+                                tracing::warn!(uav = id, %peer, "refused swarm message: {e}")
+                            }
+                            Err(e) => tracing::debug!(uav = id, %peer, "dropped swarm bytes: {e}"),
                         }
                     }
                 }
-                Vec::new()
+                outs
             }
         };
         for o in outputs {
             match o {
                 Output::Mavlink(m) => link.send(enc.encode(&m)),
                 Output::Swarm(s) => {
-                    let bytes = s.encode();
+                    let bytes = codec.encode(&s, signing_timestamp_now());
                     for e in &endpoints {
                         let _ = swarm.try_send_to(&bytes, *e);
                     }
@@ -145,7 +174,12 @@ pub async fn run(
         px4_frames_in: laei_link::LinkStats::get(&stats.frames_in),
         px4_garbage_bytes: laei_link::LinkStats::get(&stats.garbage_bytes),
         px4_bad_frames: laei_link::LinkStats::get(&stats.bad_frames),
-        swarm_rejected: bridge.neighbors().rejected(),
+        swarm_rejected: bridge.neighbors().rejected() + codec.stats().rejected_total(),
+        swarm_auth_rejected: codec.stats().auth_rejected(),
+        guidance: bridge.guidance().stats(),
+        final_term: bridge.guidance().assignment().term,
+        final_epoch: bridge.guidance().assignment().epoch,
+        final_goal: [bridge.goal().x, bridge.goal().y],
         controller: bridge.controller_name().to_string(),
         policy_steps: c.policy_steps,
         policy_failures: c.policy_failures,
@@ -179,6 +213,39 @@ fn log_event(id: u32, ev: &Event) {
         Event::PolicyFailed { reason } => {
             tracing::warn!(uav = id, "policy gave no usable action ({reason}); holding")
         }
+        Event::Guidance(g) => match g {
+            GuidanceEvent::Associated {
+                term,
+                sysid,
+                previous,
+            } => tracing::info!(
+                uav = id,
+                "following supervisor {sysid} (term {term}){}",
+                previous.map(|p| format!(", was {p}")).unwrap_or_default()
+            ),
+            GuidanceEvent::Obeyed { what, detail } => tracing::info!(uav = id, "{what}: {detail}"),
+            GuidanceEvent::Refused { what, from, reason } => {
+                tracing::warn!(uav = id, "ignored {what} from {from}: {reason}")
+            }
+            GuidanceEvent::Fallback => tracing::warn!(
+                uav = id,
+                "no guidance for tau_comm: fallback autonomy with the last assignment and eta"
+            ),
+            GuidanceEvent::Guided { sysid, term } => {
+                tracing::info!(uav = id, "guided again by supervisor {sysid} (term {term})")
+            }
+            GuidanceEvent::Command { command, applied } => {
+                tracing::info!(
+                    uav = id,
+                    "operator command {command}: {}",
+                    if *applied {
+                        "applied"
+                    } else {
+                        "not possible now"
+                    }
+                )
+            }
+        },
         Event::MissionComplete { reason } => {
             tracing::info!(uav = id, "mission complete ({reason}); landing")
         }

@@ -11,6 +11,7 @@
 
 pub mod controller;
 pub mod daemon;
+pub mod guidance;
 pub mod learned;
 pub mod navigator;
 pub mod offboard;

@@ -14,10 +14,11 @@
 //! In `Yielded` the bridge sends no setpoint and no command: it never fights for control.
 
 use crate::controller::{CircleObstacle, ControlParams, Gains, Neighbor};
+use crate::guidance::GuidanceState;
 use crate::learned::Learned;
 use crate::navigator::{Navigator, NeighborInfo};
 use crate::safety::{self, SafetyLimits};
-use crate::swarm::{NeighborTable, SWARM_VERSION, SwarmState};
+use crate::swarm::NeighborTable;
 use laei_config::{Control, Guidance, Mission, Px4Link};
 use laei_link::command::{CommandOutcome, CommandTracker, command_long};
 use laei_link::monitor::{HeartbeatMonitor, LinkEvent};
@@ -26,6 +27,9 @@ use laei_transforms::{NedPos, NedVel, Transform, VmasPos, VmasVel};
 use mavlink::MavHeader;
 use mavlink::dialects::common::*;
 use std::time::Duration;
+
+mod swarm_io;
+pub use swarm_io::GuidanceEvent;
 
 /// Velocity-only `SET_POSITION_TARGET_LOCAL_NED`: position, acceleration, yaw and yaw rate ignored.
 pub const VELOCITY_ONLY_MASK: u16 = 0x0DC7;
@@ -102,13 +106,16 @@ pub enum Event {
     MissionComplete {
         reason: &'static str,
     },
+    /// Guidance from a supervisor was obeyed, refused, or the bridge changed supervisor or mode.
+    Guidance(crate::offboard::swarm_io::GuidanceEvent),
 }
 
 /// What the core asks the shell to do.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Output {
     Mavlink(MavMessage),
-    Swarm(SwarmState),
+    /// A message for the swarm link (state, acknowledgements).
+    Swarm(laei_proto::dialect::MavMessage),
     Event(Event),
 }
 
@@ -171,6 +178,12 @@ pub struct Bridge {
     /// The learned controller; `None` flies the fallback.
     learned: Option<Box<Learned>>,
     counters: Counters,
+    guidance: GuidanceState,
+    next_state: Duration,
+    /// Holding on an operator's HOLD until START.
+    holding: bool,
+    battery_pct: i8,
+    link: swarm_io::LinkQuality,
 }
 
 impl Bridge {
@@ -180,7 +193,18 @@ impl Bridge {
             CommandTracker::new(secs(cfg.px4.command_timeout_s), cfg.px4.command_attempts);
         let neighbors = NeighborTable::new(cfg.id);
         let navigator = Navigator::new(cfg.gains);
+        let guidance = GuidanceState::new(
+            u8::try_from(cfg.id).unwrap_or(0),
+            cfg.goal,
+            cfg.guidance,
+            cfg.mission.bounds,
+        );
         Self {
+            guidance,
+            next_state: Duration::ZERO,
+            holding: false,
+            battery_pct: -1,
+            link: swarm_io::LinkQuality::default(),
             cfg,
             phase: Phase::WaitPx4,
             px4: Px4State::default(),
@@ -241,16 +265,6 @@ impl Bridge {
         matches!(self.phase, Phase::Landed)
     }
 
-    /// A neighbour's state from the swarm link.
-    pub fn on_swarm(&mut self, now: Duration, state: SwarmState) {
-        self.neighbors.update(now, state);
-    }
-
-    /// A malformed swarm datagram (counted).
-    pub fn on_swarm_garbage(&mut self) {
-        self.neighbors.reject();
-    }
-
     /// A MAVLink message from the PX4 link.
     pub fn on_mavlink(
         &mut self,
@@ -280,9 +294,11 @@ impl Bridge {
                 let vel = NedVel::new(f64::from(p.vx), f64::from(p.vy), f64::from(p.vz));
                 if pos.is_finite() && vel.is_finite() {
                     self.px4.position = Some((now, pos, vel));
+                    self.link.on_position(now);
                 }
             }
             MavMessage::EXTENDED_SYS_STATE(s) => self.px4.landed = Some(s.landed_state),
+            MavMessage::SYS_STATUS(s) => self.battery_pct = s.battery_remaining,
             MavMessage::COMMAND_ACK(ack) => {
                 let for_us = ack.target_system == 0 || ack.target_system == self.cfg.px4_sysid;
                 if for_us && let Some(outcome) = self.commands.on_ack(now, ack) {
@@ -326,6 +342,7 @@ impl Bridge {
             self.next_control = now + secs(1.0 / self.cfg.control.rate_hz);
             self.control_step(now, &mut out);
         }
+        self.swarm_tick(now, &mut out);
         if let Some(sp) = self.setpoint(now) {
             self.counters.setpoints += 1;
             out.push(Output::Mavlink(MavMessage::SET_POSITION_TARGET_LOCAL_NED(
@@ -574,8 +591,11 @@ impl Bridge {
         let pos = t.to_vmas(p_ned);
         let vel = t.vel_to_vmas(v_ned);
         let neighbors = self.neighbor_list(now);
-        let g = &self.cfg.guidance;
-        let cmd_vmas = if self.phase == Phase::Mission {
+        let g = self.guidance.eta();
+        let goal = self.goal();
+        let cmd_vmas = if self.phase == Phase::Mission && self.holding {
+            VmasVel::ZERO
+        } else if self.phase == Phase::Mission {
             self.counters.control_steps += 1;
             let params = ControlParams {
                 v_max: g.v_max,
@@ -599,7 +619,7 @@ impl Bridge {
                     match learned.command(
                         pos,
                         vel,
-                        self.cfg.goal,
+                        goal,
                         &moving,
                         &self.cfg.obstacles,
                         g.to_array(),
@@ -619,7 +639,7 @@ impl Bridge {
                     t_vmas,
                     pos,
                     vel,
-                    self.cfg.goal,
+                    goal,
                     &neighbors,
                     &self.cfg.obstacles,
                     &params,
@@ -639,15 +659,13 @@ impl Bridge {
             if iv != safety::Interventions::default() {
                 self.counters.safety_interventions += 1;
             }
-            let reached = pos.distance(self.cfg.goal) < self.cfg.mission.goal_radius;
+            let reached = pos.distance(goal) < self.cfg.mission.goal_radius;
             match (reached, self.at_goal_since) {
                 (true, None) => {
                     self.at_goal_since = Some(now);
                     out.push(Output::Event(Event::GoalReached));
                 }
-                (false, Some(_))
-                    if pos.distance(self.cfg.goal) > 2.0 * self.cfg.mission.goal_radius =>
-                {
+                (false, Some(_)) if pos.distance(goal) > 2.0 * self.cfg.mission.goal_radius => {
                     self.at_goal_since = None
                 }
                 _ => {}
@@ -663,7 +681,6 @@ impl Bridge {
         } else {
             self.command = Some((now, NedVel::ZERO));
         }
-        out.push(Output::Swarm(self.swarm_state(now, pos, vel)));
     }
 
     fn vertical_speed(&self, p: NedPos) -> f64 {
@@ -684,7 +701,7 @@ impl Bridge {
             // older one stays where it was last seen, and a silent peer is kept there as a static
             // obstacle: safer to avoid a ghost than to hit a wreck.
             .map(|(s, age)| {
-                let holding = s.at_goal && s.vel().norm() < 0.2 * self.cfg.guidance.v_max;
+                let holding = s.at_goal && s.vel().norm() < 0.2 * self.guidance.eta().v_max;
                 if age > stale {
                     NeighborInfo {
                         pos: s.pos(),
@@ -707,21 +724,6 @@ impl Bridge {
                 }
             })
             .collect()
-    }
-
-    fn swarm_state(&self, now: Duration, pos: VmasPos, vel: VmasVel) -> SwarmState {
-        SwarmState {
-            v: SWARM_VERSION,
-            id: self.cfg.id,
-            t: now.as_secs_f64(),
-            pos: [pos.x, pos.y],
-            vel: [vel.x, vel.y],
-            goal: [self.cfg.goal.x, self.cfg.goal.y],
-            at_goal: self.at_goal_since.is_some(),
-            operational: self.phase.in_control() && self.monitor.alive(),
-            px4_ok: self.monitor.alive(),
-            phase: self.phase.name().to_string(),
-        }
     }
 
     /// The setpoint due now, if the bridge is streaming and its loop is healthy.

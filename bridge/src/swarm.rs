@@ -1,21 +1,14 @@
-//! The interim swarm state exchange: each bridge sends a small JSON datagram with its state (VMAS
-//! frame) to every configured endpoint; a relay, a supervisor or a broadcast address passes it on.
-//! The neighbour table keeps the last state of each peer with its age. (The LAEI MAVLink dialect
-//! replaces the wire format later; the table stays.)
+//! The neighbour table: the last state of each peer (from its `LAEI_UAV_STATE` on the swarm
+//! link, `laei-proto`) with its age.
 
+use laei_proto::dialect::{LAEI_UAV_STATE_DATA, LaeiUavFlags};
 use laei_transforms::{VmasPos, VmasVel};
-use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::time::Duration;
 
-/// Wire format version.
-pub const SWARM_VERSION: u32 = 1;
-
-/// One UAV's state as its bridge publishes it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// One peer's state as its bridge published it (VMAS frame).
+#[derive(Debug, Clone, PartialEq)]
 pub struct SwarmState {
-    pub v: u32,
     pub id: u32,
     /// The sender's clock (seconds since its start), for ordering.
     pub t: f64,
@@ -23,10 +16,10 @@ pub struct SwarmState {
     pub vel: [f64; 2],
     pub goal: [f64; 2],
     pub at_goal: bool,
-    /// Flying the mission (offboard, under this bridge's control).
+    /// Flying the mission (offboard, under its bridge's control).
     pub operational: bool,
     pub px4_ok: bool,
-    pub phase: String,
+    pub flags: LaeiUavFlags,
 }
 
 impl SwarmState {
@@ -37,27 +30,23 @@ impl SwarmState {
         VmasVel::new(self.vel[0], self.vel[1])
     }
 
-    pub fn encode(&self) -> Vec<u8> {
-        serde_json::to_vec(self).unwrap_or_default()
-    }
-
-    /// Decodes a datagram; anything malformed, of another version or with non-finite numbers is
-    /// refused.
-    pub fn decode(bytes: &[u8]) -> Result<SwarmState, String> {
-        let s: SwarmState = serde_json::from_slice(bytes).map_err(|e| e.to_string())?;
-        if s.v != SWARM_VERSION {
-            return Err(format!(
-                "swarm message version {} (expected {SWARM_VERSION})",
-                s.v
-            ));
-        }
-        let nums = [
-            s.t, s.pos[0], s.pos[1], s.vel[0], s.vel[1], s.goal[0], s.goal[1],
-        ];
+    /// From the wire; `None` when a number is not finite.
+    pub fn from_mavlink(m: &LAEI_UAV_STATE_DATA) -> Option<SwarmState> {
+        let nums = [m.x, m.y, m.vx, m.vy, m.goal_x, m.goal_y];
         if nums.iter().any(|x| !x.is_finite()) {
-            return Err("non-finite number in swarm state".into());
+            return None;
         }
-        Ok(s)
+        Some(SwarmState {
+            id: u32::from(m.uav_id),
+            t: f64::from(m.time_boot_ms) / 1000.0,
+            pos: [f64::from(m.x), f64::from(m.y)],
+            vel: [f64::from(m.vx), f64::from(m.vy)],
+            goal: [f64::from(m.goal_x), f64::from(m.goal_y)],
+            at_goal: m.flags.contains(LaeiUavFlags::LAEI_UAV_FLAGS_GOAL_REACHED),
+            operational: m.flags.contains(LaeiUavFlags::LAEI_UAV_FLAGS_OPERATIONAL),
+            px4_ok: m.flags.contains(LaeiUavFlags::LAEI_UAV_FLAGS_PX4_LINK_OK),
+            flags: m.flags,
+        })
     }
 }
 

@@ -72,6 +72,8 @@ pub struct Fleet {
     pub swarm: Swarm,
     #[serde(default)]
     pub policy: PolicyConfig,
+    #[serde(default)]
+    pub mothership: MothershipConfig,
     #[serde(default, rename = "uav")]
     pub uavs: Vec<Uav>,
     #[serde(default, rename = "obstacle")]
@@ -128,6 +130,46 @@ pub struct Guidance {
 }
 
 impl Guidance {
+    /// The smallest values guidance may take (a supervisor's η below these is refused).
+    pub const MIN: Guidance = Guidance {
+        alpha_safe: 0.05,
+        alpha_avoid: 0.0,
+        v_max: 0.05,
+        tau_comm: 0.5,
+        tau_reassign: 0.005,
+        rho_recover: 0.0,
+    };
+    /// The largest values guidance may take.
+    pub const MAX: Guidance = Guidance {
+        alpha_safe: 0.6,
+        alpha_avoid: 5.0,
+        v_max: 1.0,
+        tau_comm: 10.0,
+        tau_reassign: 0.5,
+        rho_recover: 1.0,
+    };
+    /// Names in the order of [`Guidance::to_array`].
+    pub const NAMES: [&'static str; 6] = [
+        "alpha_safe",
+        "alpha_avoid",
+        "v_max",
+        "tau_comm",
+        "tau_reassign",
+        "rho_recover",
+    ];
+
+    /// Every entry finite and within [`Guidance::MIN`] ..= [`Guidance::MAX`]; the error names
+    /// the first that is not.
+    pub fn check_bounds(&self) -> Result<(), String> {
+        for (i, v) in self.to_array().iter().enumerate() {
+            let (lo, hi) = (Self::MIN.to_array()[i], Self::MAX.to_array()[i]);
+            if !v.is_finite() || *v < lo || *v > hi {
+                return Err(format!("{} = {v} is outside [{lo}, {hi}]", Self::NAMES[i]));
+            }
+        }
+        Ok(())
+    }
+
     /// As the 6-vector the policy observes, in the paper's order
     /// `[α_safe, α_avoid, v_max, τ_comm, τ_reassign, ρ_recover]`.
     pub fn to_array(&self) -> [f64; 6] {
@@ -226,6 +268,58 @@ pub struct Swarm {
     /// Where every bridge sends its state (`HOST:PORT`); a relay, a supervisor or a broadcast
     /// address. Bridges also accept state from anyone on their own swarm port.
     pub endpoints: Vec<String>,
+    /// File with the MAVLink 2 signing key (64 hex digits), relative to the fleet file. Empty:
+    /// the swarm link is unsigned. With a key every bridge and supervisor signs what it sends
+    /// and refuses anything unsigned, forged or replayed (`docs/swarm-link.md`).
+    pub key_file: String,
+}
+
+/// `[mothership]`: the supervisors (`laei mothership`), their timing and failure detection.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MothershipConfig {
+    /// MAVLink system id of the primary on the swarm link.
+    pub primary_sysid: u8,
+    /// MAVLink system id of the backup.
+    pub backup_sysid: u8,
+    /// Supervisor heartbeat rate.
+    pub heartbeat_hz: f64,
+    /// A UAV whose state has not arrived for this long is failed.
+    pub state_timeout_s: f64,
+    /// A UAV reporting less battery than this (%) is failed.
+    pub critical_battery_pct: f64,
+    /// The backup takes over when no active supervisor has been heard for this long.
+    pub takeover_s: f64,
+    /// Period of the pairwise-exchange refinement and the η rules (the threshold ε is
+    /// `guidance.tau_reassign`).
+    pub reassign_period_s: f64,
+    /// Unacknowledged guidance is sent again after this long; all guidance is repeated at this
+    /// period anyway so that a UAV that missed it catches up.
+    pub resend_s: f64,
+    /// Sensing radius of the coverage metric used by recovery (VMAS units).
+    pub coverage_r: f64,
+    /// Where the admin API listens (HTTP + JSON). Off loopback it requires `admin_token_file`.
+    pub admin: String,
+    /// File holding the admin API's bearer token, relative to the fleet file.
+    pub admin_token_file: String,
+}
+
+impl Default for MothershipConfig {
+    fn default() -> Self {
+        Self {
+            primary_sysid: 250,
+            backup_sysid: 251,
+            heartbeat_hz: 5.0,
+            state_timeout_s: 1.0,
+            critical_battery_pct: 15.0,
+            takeover_s: 1.5,
+            reassign_period_s: 1.0,
+            resend_s: 1.0,
+            coverage_r: 0.3,
+            admin: "127.0.0.1:8750".into(),
+            admin_token_file: String::new(),
+        }
+    }
 }
 
 /// Which controller flies the mission.
@@ -412,6 +506,44 @@ impl Fleet {
         finite("control.reaction_s", c.reaction_s)?;
         if c.reaction_s < 0.0 {
             return Err(invalid("control.reaction_s", c.reaction_s, "must be ≥ 0"));
+        }
+        let ms = &self.mothership;
+        if ms.primary_sysid == 0 || ms.backup_sysid == 0 || ms.primary_sysid == ms.backup_sysid {
+            return Err(invalid(
+                "mothership.backup_sysid",
+                ms.backup_sysid,
+                "primary and backup need distinct non-zero system ids",
+            ));
+        }
+        for u in &self.uavs {
+            if u.id == u32::from(ms.primary_sysid) || u.id == u32::from(ms.backup_sysid) {
+                return Err(invalid(
+                    "mothership.primary_sysid",
+                    ms.primary_sysid,
+                    "a UAV uses the same id on the swarm link",
+                ));
+            }
+        }
+        positive("mothership.heartbeat_hz", ms.heartbeat_hz)?;
+        positive("mothership.state_timeout_s", ms.state_timeout_s)?;
+        finite("mothership.critical_battery_pct", ms.critical_battery_pct)?;
+        if !(0.0..=100.0).contains(&ms.critical_battery_pct) {
+            return Err(invalid(
+                "mothership.critical_battery_pct",
+                ms.critical_battery_pct,
+                "must be in [0, 100]",
+            ));
+        }
+        positive("mothership.takeover_s", ms.takeover_s)?;
+        positive("mothership.reassign_period_s", ms.reassign_period_s)?;
+        positive("mothership.resend_s", ms.resend_s)?;
+        positive("mothership.coverage_r", ms.coverage_r)?;
+        if ms.admin.parse::<std::net::SocketAddr>().is_err() {
+            return Err(invalid(
+                "mothership.admin",
+                format!("{:?}", ms.admin),
+                "must be IP:PORT",
+            ));
         }
         let p = &self.px4;
         positive("px4.heartbeat_timeout_s", p.heartbeat_timeout_s)?;

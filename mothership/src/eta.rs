@@ -35,24 +35,11 @@ pub struct EtaBounds {
 }
 
 impl Default for EtaBounds {
+    /// [`Eta::MIN`] ..= [`Eta::MAX`]: the range every bridge accepts.
     fn default() -> Self {
         Self {
-            min: Eta {
-                alpha_safe: 0.05,
-                alpha_avoid: 0.0,
-                v_max: 0.05,
-                tau_comm: 0.5,
-                tau_reassign: 0.005,
-                rho_recover: 0.0,
-            },
-            max: Eta {
-                alpha_safe: 0.6,
-                alpha_avoid: 5.0,
-                v_max: 1.0,
-                tau_comm: 10.0,
-                tau_reassign: 0.5,
-                rho_recover: 1.0,
-            },
+            min: Eta::MIN,
+            max: Eta::MAX,
         }
     }
 }

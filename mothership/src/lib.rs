@@ -25,6 +25,7 @@ pub mod eta;
 pub mod kmeans;
 pub mod recovery;
 pub mod scenario;
+pub mod supervisor;
 
 pub use assign::{
     ExchangeStats, MAX_EXCHANGE_ROUNDS, brute_force_assignment, optimal_assignment,

@@ -11,12 +11,13 @@ pub mod compare;
 pub mod scenario;
 
 use laei_bridge::offboard::{ONBOARD_COMPONENT, Output};
-use laei_bridge::swarm::SwarmState;
 use laei_bridge::{Bridge, BridgeConfig, BridgeError};
 use laei_config::Fleet;
 use laei_mock_px4::vehicle::VehicleParams;
 use laei_mock_px4::{MockError, World, WorldReport};
+use laei_mothership::supervisor::{self, Role, Supervisor, SupervisorConfig};
 use laei_policy::{Model, PolicyError};
+use laei_proto::dialect::MavMessage as SwarmMessage;
 use mavlink::MavHeader;
 use std::time::Duration;
 
@@ -41,6 +42,9 @@ pub struct SimOptions {
     /// The learned policy every bridge flies (each with its own state); `None` flies the
     /// fallback controller.
     pub policy: Option<Model>,
+    /// Fly with a primary supervisor in the loop (failure detection, recovery, reassignment,
+    /// η rules), its messages delivered like the bridges' states.
+    pub supervisor: bool,
 }
 
 impl Default for SimOptions {
@@ -50,6 +54,7 @@ impl Default for SimOptions {
             max_time: Duration::from_secs(240),
             kill: None,
             policy: None,
+            supervisor: false,
         }
     }
 }
@@ -63,6 +68,10 @@ pub struct SimOutcome {
     /// Every bridge that was not killed landed.
     pub finished: bool,
     pub sim_time: Duration,
+    /// Per UAV (fleet order): the goal its bridge flew to at the end.
+    pub final_goals: Vec<laei_transforms::VmasPos>,
+    /// The supervisor's events (with [`SimOptions::supervisor`]), with their times.
+    pub supervisor_events: Vec<(Duration, supervisor::SupervisorEvent)>,
 }
 
 pub fn fly(fleet: &Fleet, opts: &SimOptions) -> Result<SimOutcome, SimError> {
@@ -79,7 +88,11 @@ pub fn fly(fleet: &Fleet, opts: &SimOptions) -> Result<SimOutcome, SimError> {
     let tick = Duration::from_secs_f64(1.0 / fleet.control.setpoint_rate_hz);
     let mut next_tick = Duration::ZERO;
     let mut now = Duration::ZERO;
-    let mut in_flight: Vec<SwarmState> = Vec::new();
+    let mut in_flight: Vec<(u8, SwarmMessage)> = Vec::new();
+    let mut sup = opts
+        .supervisor
+        .then(|| Supervisor::new(SupervisorConfig::from_fleet(fleet, Role::Primary)));
+    let mut supervisor_events = Vec::new();
     let kill_index = opts.kill.and_then(|(id, _)| world.index_of(id));
     while now < opts.max_time {
         now += dt;
@@ -111,12 +124,33 @@ pub fn fly(fleet: &Fleet, opts: &SimOptions) -> Result<SimOutcome, SimError> {
         }
         next_tick += tick;
         let delivered = std::mem::take(&mut in_flight);
-        for (i, b) in bridges.iter_mut().enumerate() {
-            for s in &delivered {
-                b.on_swarm(now, s.clone());
+        if let Some(sv) = sup.as_mut() {
+            let sid = sv.sysid();
+            let mut outs = Vec::new();
+            for (from, m) in &delivered {
+                outs.extend(sv.on_message(now, *from, m));
             }
-            let outputs = b.tick(now);
+            outs.extend(sv.tick(now));
+            for o in outs {
+                match o {
+                    supervisor::Output::Send(m) => in_flight.push((sid, m)),
+                    supervisor::Output::Event(e) => supervisor_events.push((now, e)),
+                    supervisor::Output::Journal(_) => {}
+                }
+            }
+        }
+        for (i, b) in bridges.iter_mut().enumerate() {
+            let own = u8::try_from(b.config().id).unwrap_or(0);
             let killed = world.is_killed(i);
+            let mut outputs = Vec::new();
+            if !killed {
+                for (from, m) in &delivered {
+                    if *from != own {
+                        outputs.extend(b.on_swarm(now, *from, m));
+                    }
+                }
+            }
+            outputs.extend(b.tick(now));
             for o in outputs {
                 match o {
                     Output::Mavlink(msg) if !killed => {
@@ -137,7 +171,7 @@ pub fn fly(fleet: &Fleet, opts: &SimOptions) -> Result<SimOutcome, SimError> {
                             b.on_mavlink(now, &to, &reply);
                         }
                     }
-                    Output::Swarm(s) => in_flight.push(s),
+                    Output::Swarm(s) if !killed => in_flight.push((own, s)),
                     _ => {}
                 }
             }
@@ -162,6 +196,8 @@ pub fn fly(fleet: &Fleet, opts: &SimOptions) -> Result<SimOutcome, SimError> {
             .collect(),
         finished,
         sim_time: now,
+        final_goals: bridges.iter().map(|b| b.goal()).collect(),
+        supervisor_events,
     })
 }
 
@@ -181,8 +217,18 @@ pub struct UavMetrics {
     pub final_mode: String,
 }
 
-/// Per-UAV metrics of a mission in fleet order.
+/// Per-UAV metrics of a mission in fleet order, against the fleet file's goals.
 pub fn evaluate(fleet: &Fleet, report: &WorldReport) -> Vec<UavMetrics> {
+    let goals: Vec<laei_transforms::VmasPos> = fleet.uavs.iter().map(|u| u.goal()).collect();
+    evaluate_against(fleet, report, &goals)
+}
+
+/// Per-UAV metrics against the goals each UAV was finally assigned (fleet order).
+pub fn evaluate_against(
+    fleet: &Fleet,
+    report: &WorldReport,
+    goals: &[laei_transforms::VmasPos],
+) -> Vec<UavMetrics> {
     let airborne = |down: f64| -down > 0.5;
     let first_takeoff = report
         .vehicles
@@ -193,13 +239,15 @@ pub fn evaluate(fleet: &Fleet, report: &WorldReport) -> Vec<UavMetrics> {
     fleet
         .uavs
         .iter()
-        .map(|u| {
+        .enumerate()
+        .map(|(i, u)| {
+            let goal = goals.get(i).copied().unwrap_or_else(|| u.goal());
             let v = report.vehicles.iter().find(|v| v.id == u.id);
             let reached_at = v.and_then(|v| {
                 v.trajectory
                     .iter()
                     .find(|s| {
-                        laei_transforms::VmasPos::new(s.x, s.y).distance(u.goal())
+                        laei_transforms::VmasPos::new(s.x, s.y).distance(goal)
                             < fleet.mission.goal_radius
                             && airborne(s.down)
                     })

@@ -97,6 +97,7 @@ fn synthetic_fleet(n: usize) -> Fleet {
         px4: Default::default(),
         swarm: Default::default(),
         policy: Default::default(),
+        mothership: Default::default(),
         uavs,
         obstacles: Vec::new(),
     }

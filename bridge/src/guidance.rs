@@ -1,0 +1,332 @@
+//! What the bridge obeys from the supervisors (sans-IO): the leader, the assignment, η and
+//! operator commands.
+//!
+//! * **Leader**: the active supervisor with the highest term heard within `τ_comm` (ties: the
+//!   lower system id). A heartbeat with a higher term re-associates at once; when the leader has
+//!   been silent for `τ_comm`, any active supervisor heard next becomes leader.
+//! * **Assignment**: only from the leader, for this UAV, in `(term, epoch)` order. A newer one is
+//!   checked (finite, inside the geofence) and obeyed; the same one again is acknowledged again;
+//!   an older one is refused as stale. Every refusal is acknowledged with its reason, counted and
+//!   logged.
+//! * **η**: from the leader, for this UAV or all, each entry inside [`Guidance::MIN`] ..
+//!   [`Guidance::MAX`]; otherwise refused.
+//! * **Fallback**: without a valid message from the leader for `τ_comm` the bridge flies on with
+//!   the last valid assignment and η (its state says FALLBACK) and keeps exchanging state.
+
+use laei_config::Guidance;
+use laei_proto::dialect::*;
+use laei_transforms::VmasPos;
+use std::time::Duration;
+
+/// The goal being flown to and where it came from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Assignment {
+    pub term: u32,
+    pub epoch: u32,
+    pub goal_id: u8,
+    pub goal: VmasPos,
+}
+
+/// Why a piece of guidance was not obeyed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Refusal {
+    NotLeader { from: u8, leader: Option<u8> },
+    Stale { got: (u32, u32), have: (u32, u32) },
+    OutOfGeofence { x: f64, y: f64 },
+    Invalid(String),
+}
+
+impl std::fmt::Display for Refusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Refusal::NotLeader { from, leader } => {
+                write!(f, "from supervisor {from}, not the leader ({leader:?})")
+            }
+            Refusal::Stale { got, have } => {
+                write!(f, "stale: (term, epoch) {got:?} is not newer than {have:?}")
+            }
+            Refusal::OutOfGeofence { x, y } => {
+                write!(f, "goal ({x:.3}, {y:.3}) outside the geofence")
+            }
+            Refusal::Invalid(why) => f.write_str(why),
+        }
+    }
+}
+
+impl Refusal {
+    pub fn ack_result(&self) -> LaeiAckResult {
+        match self {
+            Refusal::Stale { .. } | Refusal::NotLeader { .. } => {
+                LaeiAckResult::LAEI_ACK_RESULT_STALE
+            }
+            Refusal::OutOfGeofence { .. } => LaeiAckResult::LAEI_ACK_RESULT_OUT_OF_GEOFENCE,
+            Refusal::Invalid(_) => LaeiAckResult::LAEI_ACK_RESULT_INVALID,
+        }
+    }
+}
+
+/// What one piece of guidance did.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    /// Nothing to do (not for us, or a duplicate heartbeat).
+    None,
+    /// A new leader: (term, system id, previous leader).
+    Associated {
+        term: u32,
+        sysid: u8,
+        previous: Option<u8>,
+    },
+    Obeyed,
+    /// The same guidance again (acknowledged again, nothing changes).
+    Duplicate,
+    Refused(Refusal),
+}
+
+/// Counters of guidance handling.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct GuidanceStats {
+    pub assignments: u64,
+    pub eta_updates: u64,
+    pub commands: u64,
+    pub refused_stale: u64,
+    pub refused_geofence: u64,
+    pub refused_invalid: u64,
+    pub refused_not_leader: u64,
+    pub reassociations: u64,
+    pub fallbacks: u64,
+}
+
+#[derive(Debug, Clone)]
+pub struct GuidanceState {
+    id: u8,
+    bounds: [f64; 4],
+    leader: Option<(u8, u32)>,
+    last_from_leader: Option<Duration>,
+    assignment: Assignment,
+    eta: Guidance,
+    last_command_seq: Option<(u32, u32)>,
+    in_fallback: bool,
+    stats: GuidanceStats,
+}
+
+impl GuidanceState {
+    /// Starts with the fleet file's goal (epoch 0) and `[guidance]` η, in fallback until a
+    /// supervisor is heard.
+    pub fn new(id: u8, goal: VmasPos, eta: Guidance, bounds: [f64; 4]) -> Self {
+        Self {
+            id,
+            bounds,
+            leader: None,
+            last_from_leader: None,
+            assignment: Assignment {
+                term: 0,
+                epoch: 0,
+                goal_id: 255,
+                goal,
+            },
+            eta,
+            last_command_seq: None,
+            in_fallback: true,
+            stats: GuidanceStats::default(),
+        }
+    }
+
+    pub fn assignment(&self) -> Assignment {
+        self.assignment
+    }
+    pub fn eta(&self) -> Guidance {
+        self.eta
+    }
+    pub fn leader(&self) -> Option<(u8, u32)> {
+        self.leader
+    }
+    pub fn stats(&self) -> GuidanceStats {
+        self.stats
+    }
+    /// Time since the last valid message from the leader.
+    pub fn age(&self, now: Duration) -> Option<Duration> {
+        self.last_from_leader.map(|t| now.saturating_sub(t))
+    }
+
+    fn tau_comm(&self) -> Duration {
+        Duration::from_secs_f64(self.eta.tau_comm.max(0.0))
+    }
+
+    /// Guided (fresh guidance from a leader) or fallback; returns `Some(new_state)` when it
+    /// changes (`true` = now in fallback).
+    pub fn poll(&mut self, now: Duration) -> Option<bool> {
+        let fallback = self.age(now).is_none_or(|a| a > self.tau_comm());
+        if fallback == self.in_fallback {
+            return None;
+        }
+        self.in_fallback = fallback;
+        if fallback {
+            self.stats.fallbacks += 1;
+        }
+        Some(fallback)
+    }
+
+    pub fn in_fallback(&self) -> bool {
+        self.in_fallback
+    }
+
+    fn leader_fresh(&self, now: Duration) -> bool {
+        self.leader.is_some() && self.age(now).is_some_and(|a| a <= self.tau_comm())
+    }
+
+    /// A supervisor heartbeat.
+    pub fn on_heartbeat(
+        &mut self,
+        now: Duration,
+        from: u8,
+        h: &LAEI_SUPERVISOR_HEARTBEAT_DATA,
+    ) -> Outcome {
+        if h.state != LaeiSupervisorState::LAEI_SUPERVISOR_STATE_ACTIVE {
+            return Outcome::None;
+        }
+        match self.leader {
+            Some((id, term)) if id == from => {
+                self.last_from_leader = Some(now);
+                if h.term > term {
+                    self.leader = Some((id, h.term));
+                }
+                Outcome::None
+            }
+            current => {
+                let better = match current {
+                    None => true,
+                    Some((id, term)) => {
+                        h.term > term || (h.term == term && from < id) || !self.leader_fresh(now)
+                    }
+                };
+                if !better {
+                    return Outcome::None;
+                }
+                self.leader = Some((from, h.term));
+                self.last_from_leader = Some(now);
+                self.stats.reassociations += 1;
+                Outcome::Associated {
+                    term: h.term,
+                    sysid: from,
+                    previous: current.map(|c| c.0),
+                }
+            }
+        }
+    }
+
+    fn from_leader(&mut self, from: u8, term: u32) -> Result<(), Refusal> {
+        match self.leader {
+            Some((id, t)) if id == from && term == t => Ok(()),
+            leader => {
+                self.stats.refused_not_leader += 1;
+                Err(Refusal::NotLeader {
+                    from,
+                    leader: leader.map(|l| l.0),
+                })
+            }
+        }
+    }
+
+    /// A goal assignment (any target; others' are ignored).
+    pub fn on_assignment(
+        &mut self,
+        now: Duration,
+        from: u8,
+        a: &LAEI_GOAL_ASSIGNMENT_DATA,
+    ) -> Outcome {
+        if a.target_uav != self.id {
+            return Outcome::None;
+        }
+        if let Err(r) = self.from_leader(from, a.term) {
+            return Outcome::Refused(r);
+        }
+        self.last_from_leader = Some(now);
+        let have = (self.assignment.term, self.assignment.epoch);
+        let got = (a.term, a.epoch);
+        let (x, y) = (f64::from(a.goal_x), f64::from(a.goal_y));
+        if got == have {
+            return Outcome::Duplicate;
+        }
+        if got < have {
+            self.stats.refused_stale += 1;
+            return Outcome::Refused(Refusal::Stale { got, have });
+        }
+        if !x.is_finite() || !y.is_finite() {
+            self.stats.refused_invalid += 1;
+            return Outcome::Refused(Refusal::Invalid("goal is not finite".into()));
+        }
+        let [x0, y0, x1, y1] = self.bounds;
+        if x < x0 || x > x1 || y < y0 || y > y1 {
+            self.stats.refused_geofence += 1;
+            return Outcome::Refused(Refusal::OutOfGeofence { x, y });
+        }
+        self.assignment = Assignment {
+            term: a.term,
+            epoch: a.epoch,
+            goal_id: a.goal_id,
+            goal: VmasPos::new(x, y),
+        };
+        self.stats.assignments += 1;
+        Outcome::Obeyed
+    }
+
+    /// An η update.
+    pub fn on_eta(&mut self, now: Duration, from: u8, e: &LAEI_ETA_DATA) -> Outcome {
+        if e.target_uav != self.id && e.target_uav != 0 {
+            return Outcome::None;
+        }
+        if let Err(r) = self.from_leader(from, e.term) {
+            return Outcome::Refused(r);
+        }
+        self.last_from_leader = Some(now);
+        let v = Guidance {
+            alpha_safe: f64::from(e.alpha_safe),
+            alpha_avoid: f64::from(e.alpha_avoid),
+            v_max: f64::from(e.v_max),
+            tau_comm: f64::from(e.tau_comm),
+            tau_reassign: f64::from(e.tau_reassign),
+            rho_recover: f64::from(e.rho_recover),
+        };
+        if let Err(why) = v.check_bounds() {
+            self.stats.refused_invalid += 1;
+            return Outcome::Refused(Refusal::Invalid(why));
+        }
+        // f32 on the wire: compare at its precision.
+        let same = v
+            .to_array()
+            .iter()
+            .zip(self.eta.to_array())
+            .all(|(a, b)| (*a as f32) == (b as f32));
+        if same {
+            return Outcome::Duplicate;
+        }
+        self.eta = v;
+        self.stats.eta_updates += 1;
+        Outcome::Obeyed
+    }
+
+    /// A mission command; `Some(command)` when it is new and for us.
+    pub fn on_command(
+        &mut self,
+        now: Duration,
+        from: u8,
+        c: &LAEI_MISSION_COMMAND_DATA,
+    ) -> Option<LaeiCommand> {
+        if c.target_uav != self.id && c.target_uav != 0 {
+            return None;
+        }
+        if self.from_leader(from, c.term).is_err() {
+            return None;
+        }
+        self.last_from_leader = Some(now);
+        if self
+            .last_command_seq
+            .is_some_and(|last| (c.term, c.seq) <= last)
+        {
+            return None;
+        }
+        self.last_command_seq = Some((c.term, c.seq));
+        self.stats.commands += 1;
+        Some(c.command)
+    }
+}

@@ -1,0 +1,394 @@
+//! The bridge's side of the swarm link: peers' states into the neighbour table, guidance from
+//! the supervisors (see [`crate::guidance`]), this UAV's state out at 10 Hz, acknowledgements.
+
+use super::{Bridge, Event, Output, Phase};
+use crate::guidance::{GuidanceState, Outcome};
+use crate::swarm::SwarmState;
+use laei_proto::dialect as ld;
+use laei_proto::dialect::{LaeiAckResult, LaeiUavFlags};
+use laei_transforms::VmasPos;
+use std::time::Duration;
+
+/// State is published at this period (the issue asks for ≥ 5 Hz).
+const STATE_PERIOD: Duration = Duration::from_millis(100);
+/// A position older than this is not published.
+const STATE_STALE: Duration = Duration::from_secs(1);
+/// PX4 streams LOCAL_POSITION_NED at 30 Hz on the onboard link.
+const EXPECTED_POSITION_HZ: f64 = 30.0;
+
+/// What guidance did, for the log.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GuidanceEvent {
+    Associated {
+        term: u32,
+        sysid: u8,
+        previous: Option<u8>,
+    },
+    Obeyed {
+        what: &'static str,
+        detail: String,
+    },
+    Refused {
+        what: &'static str,
+        from: u8,
+        reason: String,
+    },
+    /// No guidance for τ_comm: fallback autonomy with the last assignment and η.
+    Fallback,
+    /// Guidance is arriving again.
+    Guided {
+        sysid: u8,
+        term: u32,
+    },
+    Command {
+        command: String,
+        applied: bool,
+    },
+}
+
+/// Share of the expected PX4 position messages that arrived in the last second.
+#[derive(Debug, Clone, Default)]
+pub struct LinkQuality {
+    window_start: Duration,
+    count: u32,
+    last: Option<u8>,
+}
+
+impl LinkQuality {
+    pub fn on_position(&mut self, now: Duration) {
+        self.roll(now);
+        self.count += 1;
+    }
+
+    fn roll(&mut self, now: Duration) {
+        let span = now.saturating_sub(self.window_start);
+        if span >= Duration::from_secs(1) {
+            let expected = EXPECTED_POSITION_HZ * span.as_secs_f64();
+            self.last = Some((100.0 * f64::from(self.count) / expected).clamp(0.0, 100.0) as u8);
+            self.window_start = now;
+            self.count = 0;
+        }
+    }
+
+    pub fn percent(&mut self, now: Duration) -> u8 {
+        self.roll(now);
+        self.last.unwrap_or(0)
+    }
+}
+
+fn phase_code(p: &Phase) -> ld::LaeiPhase {
+    use ld::LaeiPhase::*;
+    match p {
+        Phase::WaitPx4 => LAEI_PHASE_WAIT_PX4,
+        Phase::WaitPosition => LAEI_PHASE_WAIT_POSITION,
+        Phase::Priming { .. } => LAEI_PHASE_PRIMING,
+        Phase::Arming => LAEI_PHASE_ARMING,
+        Phase::EnteringOffboard { .. } => LAEI_PHASE_ENTERING_OFFBOARD,
+        Phase::Climbing => LAEI_PHASE_CLIMBING,
+        Phase::Mission => LAEI_PHASE_MISSION,
+        Phase::Landing => LAEI_PHASE_LANDING,
+        Phase::Landed => LAEI_PHASE_LANDED,
+        Phase::Yielded { .. } => LAEI_PHASE_YIELDED,
+    }
+}
+
+impl Bridge {
+    /// What this bridge obeys.
+    pub fn guidance(&self) -> &GuidanceState {
+        &self.guidance
+    }
+
+    /// The goal being flown to (the supervisor's assignment, or the fleet file's).
+    pub fn goal(&self) -> VmasPos {
+        self.guidance.assignment().goal
+    }
+
+    /// Holding on an operator's HOLD.
+    pub fn holding(&self) -> bool {
+        self.holding
+    }
+
+    /// A message from the swarm link, sent by system `from` (already checked by the codec).
+    pub fn on_swarm(&mut self, now: Duration, from: u8, msg: &ld::MavMessage) -> Vec<Output> {
+        let mut out = Vec::new();
+        let own = u8::try_from(self.cfg.id).unwrap_or(0);
+        match msg {
+            ld::MavMessage::LAEI_UAV_STATE(s) if s.uav_id == from && from != own => {
+                match SwarmState::from_mavlink(s) {
+                    Some(state) => self.neighbors.update(now, state),
+                    None => self.neighbors.reject(),
+                }
+            }
+            ld::MavMessage::LAEI_SUPERVISOR_HEARTBEAT(h) => {
+                if let Outcome::Associated {
+                    term,
+                    sysid,
+                    previous,
+                } = self.guidance.on_heartbeat(now, from, h)
+                {
+                    out.push(guidance_event(GuidanceEvent::Associated {
+                        term,
+                        sysid,
+                        previous,
+                    }));
+                }
+            }
+            ld::MavMessage::LAEI_GOAL_ASSIGNMENT(a) => {
+                let before = self.guidance.assignment();
+                let outcome = self.guidance.on_assignment(now, from, a);
+                self.answer(
+                    laei_proto::ids::GOAL_ASSIGNMENT,
+                    "assignment",
+                    from,
+                    a.term,
+                    a.epoch,
+                    &outcome,
+                    &mut out,
+                );
+                if outcome == Outcome::Obeyed {
+                    let after = self.guidance.assignment();
+                    if after.goal != before.goal {
+                        self.at_goal_since = None;
+                        self.all_done_since = None;
+                    }
+                    out.push(guidance_event(GuidanceEvent::Obeyed {
+                        what: "assignment",
+                        detail: format!(
+                            "term {} epoch {}: goal {} at ({:.3}, {:.3})",
+                            after.term, after.epoch, after.goal_id, after.goal.x, after.goal.y
+                        ),
+                    }));
+                }
+            }
+            ld::MavMessage::LAEI_ETA(e) => {
+                let outcome = self.guidance.on_eta(now, from, e);
+                self.answer(
+                    laei_proto::ids::ETA,
+                    "eta",
+                    from,
+                    e.term,
+                    e.epoch,
+                    &outcome,
+                    &mut out,
+                );
+                if outcome == Outcome::Obeyed {
+                    let g = self.guidance.eta();
+                    out.push(guidance_event(GuidanceEvent::Obeyed {
+                        what: "eta",
+                        detail: format!("{:?}", g.to_array()),
+                    }));
+                }
+            }
+            ld::MavMessage::LAEI_MISSION_COMMAND(c) => {
+                if let Some(cmd) = self.guidance.on_command(now, from, c) {
+                    let applied = self.apply_command(now, cmd, &mut out);
+                    let result = if applied {
+                        LaeiAckResult::LAEI_ACK_RESULT_ACCEPTED
+                    } else {
+                        LaeiAckResult::LAEI_ACK_RESULT_UNSUPPORTED
+                    };
+                    out.push(self.ack(laei_proto::ids::MISSION_COMMAND, c.term, c.seq, result));
+                    out.push(guidance_event(GuidanceEvent::Command {
+                        command: format!("{cmd:?}"),
+                        applied,
+                    }));
+                }
+            }
+            _ => {}
+        }
+        out
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn answer(
+        &self,
+        msgid: u32,
+        what: &'static str,
+        from: u8,
+        term: u32,
+        epoch: u32,
+        outcome: &Outcome,
+        out: &mut Vec<Output>,
+    ) {
+        match outcome {
+            Outcome::Obeyed | Outcome::Duplicate => {
+                out.push(self.ack(msgid, term, epoch, LaeiAckResult::LAEI_ACK_RESULT_ACCEPTED))
+            }
+            Outcome::Refused(r) => {
+                // Not answering a supervisor that is not our leader keeps a rogue from learning much.
+                if !matches!(r, crate::guidance::Refusal::NotLeader { .. }) {
+                    out.push(self.ack(msgid, term, epoch, r.ack_result()));
+                }
+                out.push(guidance_event(GuidanceEvent::Refused {
+                    what,
+                    from,
+                    reason: r.to_string(),
+                }));
+            }
+            Outcome::None | Outcome::Associated { .. } => {}
+        }
+    }
+
+    fn ack(&self, msgid: u32, term: u32, epoch: u32, result: LaeiAckResult) -> Output {
+        Output::Swarm(ld::MavMessage::LAEI_ACK(ld::LAEI_ACK_DATA {
+            acked_msgid: msgid,
+            term,
+            epoch,
+            uav_id: u8::try_from(self.cfg.id).unwrap_or(0),
+            result,
+        }))
+    }
+
+    /// START/HOLD/LAND/RTL; `false` when it cannot apply in this phase.
+    fn apply_command(
+        &mut self,
+        now: Duration,
+        cmd: ld::LaeiCommand,
+        out: &mut Vec<Output>,
+    ) -> bool {
+        use ld::LaeiCommand::*;
+        let flying = self.phase.in_control();
+        match cmd {
+            LAEI_COMMAND_START => {
+                self.holding = false;
+                true
+            }
+            LAEI_COMMAND_HOLD => {
+                self.holding = true;
+                true
+            }
+            LAEI_COMMAND_LAND if flying => {
+                self.command = None;
+                self.request_land(now, out);
+                self.set_phase(Phase::Landing, out);
+                true
+            }
+            LAEI_COMMAND_RTL if flying => {
+                self.command = None;
+                let params = [0.0; 7];
+                self.send_command(
+                    now,
+                    mavlink::dialects::common::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+                    params,
+                    out,
+                );
+                self.set_phase(
+                    Phase::Yielded {
+                        reason: "operator RTL: PX4 flies home".into(),
+                    },
+                    out,
+                );
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// Guided/fallback changes and the periodic state message.
+    pub(super) fn swarm_tick(&mut self, now: Duration, out: &mut Vec<Output>) {
+        if let Some(fallback) = self.guidance.poll(now) {
+            out.push(guidance_event(if fallback {
+                GuidanceEvent::Fallback
+            } else {
+                let (sysid, term) = self.guidance.leader().unwrap_or((0, 0));
+                GuidanceEvent::Guided { sysid, term }
+            }));
+        }
+        if now < self.next_state {
+            return;
+        }
+        self.next_state = now + STATE_PERIOD;
+        if let Some(msg) = self.state_message(now) {
+            out.push(Output::Swarm(msg));
+        }
+    }
+
+    /// This UAV's state; `None` while PX4's position is older than [`STATE_STALE`] (a UAV that
+    /// does not know where it is reports nothing, and the supervisor sees it go silent).
+    fn state_message(&mut self, now: Duration) -> Option<ld::MavMessage> {
+        let (at, p, v) = self.px4.position?;
+        if now.saturating_sub(at) > STATE_STALE {
+            return None;
+        }
+        let t = self.cfg.transform;
+        let pos = t.to_vmas(p);
+        let vel = t.vel_to_vmas(v);
+        let a = self.guidance.assignment();
+        let mut flags = LaeiUavFlags::empty();
+        let alive = self.monitor.alive();
+        let set = |f: &mut LaeiUavFlags, on: bool, bit: LaeiUavFlags| f.set(bit, on);
+        set(
+            &mut flags,
+            self.phase.in_control() && alive,
+            LaeiUavFlags::LAEI_UAV_FLAGS_OPERATIONAL,
+        );
+        set(
+            &mut flags,
+            self.px4.mode.is_some_and(|m| m.is_offboard()) && self.phase.in_control(),
+            LaeiUavFlags::LAEI_UAV_FLAGS_OFFBOARD,
+        );
+        set(
+            &mut flags,
+            self.guidance.in_fallback(),
+            LaeiUavFlags::LAEI_UAV_FLAGS_FALLBACK,
+        );
+        set(
+            &mut flags,
+            matches!(&self.phase, Phase::Yielded { reason } if !reason.starts_with("operator")),
+            LaeiUavFlags::LAEI_UAV_FLAGS_FAILSAFE,
+        );
+        set(
+            &mut flags,
+            self.at_goal_since.is_some(),
+            LaeiUavFlags::LAEI_UAV_FLAGS_GOAL_REACHED,
+        );
+        set(
+            &mut flags,
+            self.px4.armed,
+            LaeiUavFlags::LAEI_UAV_FLAGS_ARMED,
+        );
+        set(&mut flags, alive, LaeiUavFlags::LAEI_UAV_FLAGS_PX4_LINK_OK);
+        set(
+            &mut flags,
+            matches!(self.phase, Phase::Landed)
+                || (!self.px4.armed
+                    && self.px4.landed
+                        == Some(
+                            mavlink::dialects::common::MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+                        )),
+            LaeiUavFlags::LAEI_UAV_FLAGS_LANDED,
+        );
+        set(
+            &mut flags,
+            self.holding,
+            LaeiUavFlags::LAEI_UAV_FLAGS_HOLDING,
+        );
+        let age = self
+            .guidance
+            .age(now)
+            .map(|a| (a.as_secs_f64() * 10.0).min(65534.0) as u16)
+            .unwrap_or(u16::MAX);
+        Some(ld::MavMessage::LAEI_UAV_STATE(ld::LAEI_UAV_STATE_DATA {
+            time_boot_ms: now.as_millis().min(u128::from(u32::MAX)) as u32,
+            x: pos.x as f32,
+            y: pos.y as f32,
+            vx: vel.x as f32,
+            vy: vel.y as f32,
+            goal_x: a.goal.x as f32,
+            goal_y: a.goal.y as f32,
+            term: a.term,
+            epoch: a.epoch,
+            flags,
+            guidance_age_ds: age,
+            uav_id: u8::try_from(self.cfg.id).unwrap_or(0),
+            goal_id: a.goal_id,
+            phase: phase_code(&self.phase),
+            battery_remaining: self.battery_pct,
+            link_quality: self.link.percent(now),
+        }))
+    }
+}
+
+fn guidance_event(e: GuidanceEvent) -> Output {
+    Output::Event(Event::Guidance(e))
+}

@@ -1,0 +1,1059 @@
+//! The supervisor core (paper §3.2, Algorithm 1), sans-IO: swarm-link messages and time in,
+//! messages to broadcast, journal snapshots and events out. `laei mothership` wraps it in a tokio
+//! shell (`daemon`); tests drive it with a virtual clock.
+//!
+//! * **Failure detection**: a UAV that was heard and has not landed fails when its state has
+//!   not arrived for `state_timeout_s`, when it reports FAILSAFE (PX4 took over) or when its
+//!   battery is below `critical_battery_pct`. A failure triggers [`crate::recover`] over the
+//!   UAVs still operational, a new epoch and the η rules with `recovering = true`.
+//! * **Refinement**: every `reassign_period_s`, one pairwise-exchange pass over the operational
+//!   UAVs with `ε = η.tau_reassign`; accepted swaps open a new epoch.
+//! * **η rules**: [`crate::eta::recommend`] per UAV from its link quality, neighbours within
+//!   `2·α_safe`, progress and the swarm's failures; sent when they change.
+//! * **Guidance delivery**: every assignment carries `(term, epoch)`; the UAV acknowledges with
+//!   `LAEI_ACK`; unacknowledged guidance and, at `resend_s`, all guidance is sent again.
+//! * **Backup**: a supervisor in standby mirrors the active one (its heartbeats, assignments and
+//!   η) and takes over with `term + 1` when no active supervisor is heard for `takeover_s`. An
+//!   active supervisor that hears a higher term steps down to standby.
+//! * **Journal**: whenever term, epoch, assignment, failed set or η change, a [`Snapshot`] is
+//!   output *before* the messages that announce the change; the shell persists it first, so
+//!   nothing a UAV acknowledged can be lost by a crash.
+
+use crate::assign::{pairwise_exchange_round, total_cost};
+use crate::eta::{self, Eta, UavContext};
+use crate::recovery::{RecoveryParams, recover};
+use laei_config::{Fleet, MothershipConfig};
+use laei_proto::dialect::*;
+use laei_transforms::VmasPos;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, BTreeSet};
+use std::time::Duration;
+
+/// Configured role.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Role {
+    Primary,
+    Backup,
+}
+
+/// A goal: its id and position (VMAS).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Goal {
+    pub id: u8,
+    pub pos: [f64; 2],
+}
+
+impl Goal {
+    pub fn vmas(&self) -> VmasPos {
+        VmasPos::new(self.pos[0], self.pos[1])
+    }
+}
+
+/// What a restarted supervisor resumes from (and what the backup mirrors).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Snapshot {
+    pub format: String,
+    pub term: u32,
+    pub epoch: u32,
+    /// Goal of each UAV id.
+    pub goals: BTreeMap<u8, Goal>,
+    pub failed: BTreeSet<u8>,
+    pub eta: BTreeMap<u8, Eta>,
+    pub recoveries: u32,
+    pub command_seq: u32,
+    /// (term, epoch) each UAV acknowledged for its assignment.
+    pub acked: BTreeMap<u8, (u32, u32)>,
+}
+
+pub const SNAPSHOT_FORMAT: &str = "laei-journal/1";
+
+/// Something worth logging or counting.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum SupervisorEvent {
+    UavFailed {
+        id: u8,
+        reason: String,
+        /// Seconds since the last state from it.
+        silent_s: f64,
+    },
+    Recovery {
+        failed: Vec<u8>,
+        operational: Vec<u8>,
+        coverage_before: f64,
+        coverage_after: f64,
+        goals: BTreeMap<u8, Goal>,
+    },
+    Reassigned {
+        swaps: usize,
+        cost_before: f64,
+        cost_after: f64,
+    },
+    TookOver {
+        term: u32,
+        silent_s: f64,
+    },
+    SteppedDown {
+        term: u32,
+        by: u8,
+    },
+    Mirrored {
+        term: u32,
+        from: u8,
+    },
+}
+
+/// A message to broadcast, a snapshot to persist, or an event.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    Send(MavMessage),
+    Journal(Snapshot),
+    Event(SupervisorEvent),
+}
+
+/// The last state of one UAV as the supervisor knows it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UavRecord {
+    pub id: u8,
+    pub state: Option<LAEI_UAV_STATE_DATA>,
+    pub last_heard: Option<Duration>,
+    /// Distance to the goal when it was (re)assigned, for progress.
+    pub assigned_distance: f64,
+    last_sent: Option<Duration>,
+}
+
+/// Counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct SupervisorStats {
+    pub detections: u64,
+    pub recoveries: u64,
+    pub reassignments: u64,
+    pub takeovers: u64,
+    pub step_downs: u64,
+    pub assignments_sent: u64,
+    pub eta_sent: u64,
+    pub acks: u64,
+    pub refused_by_uav: u64,
+}
+
+/// Validation of an operator request.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RequestError {
+    #[error("no UAV {0} in the fleet")]
+    NoSuchUav(u8),
+    #[error("{0} is not finite")]
+    NotFinite(&'static str),
+    #[error("goal ({x}, {y}) is outside the geofence {bounds:?}")]
+    OutOfGeofence { x: f64, y: f64, bounds: [f64; 4] },
+    #[error("this supervisor is in standby; send requests to the active one (term {0})")]
+    Standby(u32),
+    #[error("UAV {0} is failed")]
+    Failed(u8),
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// Supervisor parameters, from `fleet.toml`.
+#[derive(Debug, Clone)]
+pub struct SupervisorConfig {
+    pub sysid: u8,
+    pub role: Role,
+    pub ms: MothershipConfig,
+    pub base_eta: Eta,
+    pub bounds: [f64; 4],
+    pub goal_radius: f64,
+    /// UAV ids and their fleet-file goals, in fleet order.
+    pub uavs: Vec<(u8, VmasPos)>,
+    pub seed: u64,
+}
+
+impl SupervisorConfig {
+    pub fn from_fleet(fleet: &Fleet, role: Role) -> Self {
+        let sysid = match role {
+            Role::Primary => fleet.mothership.primary_sysid,
+            Role::Backup => fleet.mothership.backup_sysid,
+        };
+        Self {
+            sysid,
+            role,
+            ms: fleet.mothership.clone(),
+            base_eta: fleet.guidance,
+            bounds: fleet.mission.bounds,
+            goal_radius: fleet.mission.goal_radius,
+            uavs: fleet
+                .uavs
+                .iter()
+                .filter_map(|u| u8::try_from(u.id).ok().map(|id| (id, u.goal())))
+                .collect(),
+            seed: 2024,
+        }
+    }
+}
+
+/// The supervisor.
+#[derive(Debug)]
+pub struct Supervisor {
+    cfg: SupervisorConfig,
+    active: bool,
+    term: u32,
+    epoch: u32,
+    goals: BTreeMap<u8, Goal>,
+    failed: BTreeSet<u8>,
+    eta: BTreeMap<u8, Eta>,
+    acked: BTreeMap<u8, (u32, u32)>,
+    uavs: BTreeMap<u8, UavRecord>,
+    recoveries: u32,
+    command_seq: u32,
+    /// Last time an active supervisor other than this one was heard, its term and id.
+    peer: Option<(Duration, u32, u8)>,
+    started: Option<Duration>,
+    next_heartbeat: Duration,
+    next_reassign: Duration,
+    next_resend: Duration,
+    recovering_until: Option<Duration>,
+    rng: ChaCha8Rng,
+    stats: SupervisorStats,
+}
+
+fn heartbeat_state(active: bool) -> LaeiSupervisorState {
+    if active {
+        LaeiSupervisorState::LAEI_SUPERVISOR_STATE_ACTIVE
+    } else {
+        LaeiSupervisorState::LAEI_SUPERVISOR_STATE_STANDBY
+    }
+}
+
+impl Supervisor {
+    /// A fresh supervisor: the primary starts active in term 1 with the fleet file's goals; the
+    /// backup starts in standby.
+    pub fn new(cfg: SupervisorConfig) -> Self {
+        let goals = cfg
+            .uavs
+            .iter()
+            .enumerate()
+            .map(|(i, (id, g))| {
+                (
+                    *id,
+                    Goal {
+                        id: i as u8,
+                        pos: [g.x, g.y],
+                    },
+                )
+            })
+            .collect();
+        let uavs = cfg
+            .uavs
+            .iter()
+            .map(|(id, _)| {
+                (
+                    *id,
+                    UavRecord {
+                        id: *id,
+                        state: None,
+                        last_heard: None,
+                        assigned_distance: 0.0,
+                        last_sent: None,
+                    },
+                )
+            })
+            .collect();
+        let eta = cfg.uavs.iter().map(|(id, _)| (*id, cfg.base_eta)).collect();
+        let active = cfg.role == Role::Primary;
+        Self {
+            rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+            active,
+            term: u32::from(active),
+            epoch: 0,
+            goals,
+            failed: BTreeSet::new(),
+            eta,
+            acked: BTreeMap::new(),
+            uavs,
+            recoveries: 0,
+            command_seq: 0,
+            peer: None,
+            started: None,
+            next_heartbeat: Duration::ZERO,
+            next_reassign: Duration::ZERO,
+            next_resend: Duration::ZERO,
+            recovering_until: None,
+            stats: SupervisorStats::default(),
+            cfg,
+        }
+    }
+
+    /// Resumes from a journal snapshot. A primary resumes active in the journalled term: if a
+    /// backup took over meanwhile, its higher term makes this one step down when heard.
+    pub fn resume(cfg: SupervisorConfig, snap: Snapshot) -> Self {
+        let mut s = Self::new(cfg);
+        s.term = snap.term;
+        s.epoch = snap.epoch;
+        s.goals = snap.goals;
+        s.failed = snap.failed;
+        for (id, e) in snap.eta {
+            s.eta.insert(id, e);
+        }
+        s.acked = snap.acked;
+        s.recoveries = snap.recoveries;
+        s.command_seq = snap.command_seq;
+        s
+    }
+
+    pub fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            format: SNAPSHOT_FORMAT.into(),
+            term: self.term,
+            epoch: self.epoch,
+            goals: self.goals.clone(),
+            failed: self.failed.clone(),
+            eta: self.eta.clone(),
+            recoveries: self.recoveries,
+            command_seq: self.command_seq,
+            acked: self.acked.clone(),
+        }
+    }
+
+    pub fn active(&self) -> bool {
+        self.active
+    }
+    pub fn term(&self) -> u32 {
+        self.term
+    }
+    pub fn epoch(&self) -> u32 {
+        self.epoch
+    }
+    pub fn role(&self) -> Role {
+        self.cfg.role
+    }
+    pub fn sysid(&self) -> u8 {
+        self.cfg.sysid
+    }
+    pub fn config(&self) -> &SupervisorConfig {
+        &self.cfg
+    }
+    pub fn stats(&self) -> SupervisorStats {
+        self.stats
+    }
+    pub fn failed(&self) -> &BTreeSet<u8> {
+        &self.failed
+    }
+    pub fn goals(&self) -> &BTreeMap<u8, Goal> {
+        &self.goals
+    }
+    pub fn eta_of(&self, id: u8) -> Option<&Eta> {
+        self.eta.get(&id)
+    }
+    pub fn acked(&self) -> &BTreeMap<u8, (u32, u32)> {
+        &self.acked
+    }
+    pub fn uavs(&self) -> impl Iterator<Item = &UavRecord> {
+        self.uavs.values()
+    }
+    pub fn recoveries(&self) -> u32 {
+        self.recoveries
+    }
+    /// The active peer last heard: (when, term, system id).
+    pub fn peer(&self) -> Option<(Duration, u32, u8)> {
+        self.peer
+    }
+
+    /// Handles one message from the swarm link (`from` is the sender's system id).
+    pub fn on_message(&mut self, now: Duration, from: u8, msg: &MavMessage) -> Vec<Output> {
+        self.started.get_or_insert(now);
+        let mut out = Vec::new();
+        match msg {
+            MavMessage::LAEI_UAV_STATE(s) => self.on_state(now, from, s, &mut out),
+            MavMessage::LAEI_ACK(a) if a.uav_id == from => {
+                self.stats.acks += 1;
+                if a.acked_msgid == laei_proto::ids::GOAL_ASSIGNMENT {
+                    if a.result == LaeiAckResult::LAEI_ACK_RESULT_ACCEPTED {
+                        let e = self.acked.entry(a.uav_id).or_insert((0, 0));
+                        if (a.term, a.epoch) > *e {
+                            *e = (a.term, a.epoch);
+                        }
+                    } else {
+                        self.stats.refused_by_uav += 1;
+                    }
+                }
+            }
+            MavMessage::LAEI_SUPERVISOR_HEARTBEAT(h) if from != self.cfg.sysid => {
+                self.on_peer_heartbeat(now, from, h, &mut out)
+            }
+            MavMessage::LAEI_GOAL_ASSIGNMENT(a) if !self.active && self.from_leader(from) => {
+                if a.term >= self.term && self.uavs.contains_key(&a.target_uav) {
+                    let changed = self.goals.get(&a.target_uav).map(|g| (g.id, g.pos))
+                        != Some((a.goal_id, [f64::from(a.goal_x), f64::from(a.goal_y)]));
+                    self.goals.insert(
+                        a.target_uav,
+                        Goal {
+                            id: a.goal_id,
+                            pos: [f64::from(a.goal_x), f64::from(a.goal_y)],
+                        },
+                    );
+                    if a.epoch > self.epoch {
+                        self.epoch = a.epoch;
+                    }
+                    if changed {
+                        out.push(Output::Journal(self.snapshot()));
+                    }
+                }
+            }
+            MavMessage::LAEI_ETA(e) if !self.active && self.from_leader(from) => {
+                let v = Eta {
+                    alpha_safe: f64::from(e.alpha_safe),
+                    alpha_avoid: f64::from(e.alpha_avoid),
+                    v_max: f64::from(e.v_max),
+                    tau_comm: f64::from(e.tau_comm),
+                    tau_reassign: f64::from(e.tau_reassign),
+                    rho_recover: f64::from(e.rho_recover),
+                };
+                if v.to_array().iter().all(|x| x.is_finite()) {
+                    if e.target_uav == 0 {
+                        for slot in self.eta.values_mut() {
+                            *slot = v;
+                        }
+                    } else if let Some(slot) = self.eta.get_mut(&e.target_uav) {
+                        *slot = v;
+                    }
+                }
+            }
+            _ => {}
+        }
+        out
+    }
+
+    fn from_leader(&self, from: u8) -> bool {
+        matches!(self.peer, Some((_, _, id)) if id == from)
+    }
+
+    fn on_state(
+        &mut self,
+        now: Duration,
+        from: u8,
+        s: &LAEI_UAV_STATE_DATA,
+        out: &mut Vec<Output>,
+    ) {
+        if s.uav_id != from {
+            return;
+        }
+        let finite = [s.x, s.y, s.vx, s.vy, s.goal_x, s.goal_y]
+            .iter()
+            .all(|v| v.is_finite());
+        let Some(rec) = self.uavs.get_mut(&s.uav_id) else {
+            return;
+        };
+        if !finite {
+            return;
+        }
+        rec.state = Some(s.clone());
+        rec.last_heard = Some(now);
+        if !self.active || self.failed.contains(&s.uav_id) {
+            return;
+        }
+        let battery_low = s.battery_remaining >= 0
+            && f64::from(s.battery_remaining) < self.cfg.ms.critical_battery_pct;
+        let failsafe = s.flags.contains(LaeiUavFlags::LAEI_UAV_FLAGS_FAILSAFE);
+        if failsafe || battery_low {
+            let reason = if failsafe {
+                "reported failsafe (PX4 took control)".to_string()
+            } else {
+                format!("critical battery {} %", s.battery_remaining)
+            };
+            self.fail(now, s.uav_id, reason, 0.0, out);
+        }
+    }
+
+    fn on_peer_heartbeat(
+        &mut self,
+        now: Duration,
+        from: u8,
+        h: &LAEI_SUPERVISOR_HEARTBEAT_DATA,
+        out: &mut Vec<Output>,
+    ) {
+        if h.state != LaeiSupervisorState::LAEI_SUPERVISOR_STATE_ACTIVE {
+            return;
+        }
+        let higher = h.term > self.term || (h.term == self.term && from < self.cfg.sysid);
+        if self.active {
+            if higher {
+                self.active = false;
+                self.stats.step_downs += 1;
+                out.push(Output::Event(SupervisorEvent::SteppedDown {
+                    term: h.term,
+                    by: from,
+                }));
+            } else {
+                return;
+            }
+        }
+        // Standby: mirror the leader.
+        let new_leader = !self.from_leader(from);
+        self.peer = Some((now, h.term, from));
+        let mut changed = false;
+        if h.term > self.term {
+            self.term = h.term;
+            changed = true;
+        }
+        if h.epoch > self.epoch {
+            self.epoch = h.epoch;
+            changed = true;
+        }
+        let failed: BTreeSet<u8> = laei_proto::bits(&h.failed).into_iter().collect();
+        if failed != self.failed {
+            self.failed = failed;
+            changed = true;
+        }
+        if self.recoveries < u32::from(h.recoveries) {
+            self.recoveries = u32::from(h.recoveries);
+        }
+        if new_leader {
+            out.push(Output::Event(SupervisorEvent::Mirrored {
+                term: h.term,
+                from,
+            }));
+        }
+        if changed {
+            out.push(Output::Journal(self.snapshot()));
+        }
+    }
+
+    /// Advances time: heartbeats, takeover, failure detection, refinement, η, resends.
+    pub fn tick(&mut self, now: Duration) -> Vec<Output> {
+        let started = *self.started.get_or_insert(now);
+        let mut out = Vec::new();
+        if !self.active {
+            let last = self.peer.map(|(t, _, _)| t).unwrap_or(started);
+            let silent = now.saturating_sub(last);
+            if silent >= Duration::from_secs_f64(self.cfg.ms.takeover_s) {
+                self.take_over(now, silent, &mut out);
+            } else {
+                if now >= self.next_heartbeat {
+                    self.next_heartbeat = now + self.heartbeat_period();
+                    out.push(Output::Send(self.heartbeat()));
+                }
+                return out;
+            }
+        }
+        // Failure by silence.
+        let timeout = Duration::from_secs_f64(self.cfg.ms.state_timeout_s);
+        let silent: Vec<(u8, Duration)> = self
+            .uavs
+            .values()
+            .filter(|r| !self.failed.contains(&r.id))
+            .filter_map(|r| {
+                let heard = r.last_heard?;
+                let landed = r.state.as_ref().is_some_and(|s| {
+                    s.flags.contains(LaeiUavFlags::LAEI_UAV_FLAGS_LANDED)
+                        || s.phase == LaeiPhase::LAEI_PHASE_LANDING
+                });
+                let age = now.saturating_sub(heard);
+                (!landed && age > timeout).then_some((r.id, age))
+            })
+            .collect();
+        for (id, age) in silent {
+            self.fail(
+                now,
+                id,
+                format!("no state for {:.1} s", age.as_secs_f64()),
+                age.as_secs_f64(),
+                &mut out,
+            );
+        }
+        if now >= self.next_reassign {
+            self.next_reassign = now + Duration::from_secs_f64(self.cfg.ms.reassign_period_s);
+            self.refine(now, &mut out);
+            self.apply_eta_rules(now, &mut out);
+        }
+        if now >= self.next_heartbeat {
+            self.next_heartbeat = now + self.heartbeat_period();
+            out.push(Output::Send(self.heartbeat()));
+        }
+        let resend_all = now >= self.next_resend;
+        if resend_all {
+            self.next_resend = now + Duration::from_secs_f64(self.cfg.ms.resend_s);
+        }
+        let resend = Duration::from_secs_f64(self.cfg.ms.resend_s);
+        let ids: Vec<u8> = self.goals.keys().copied().collect();
+        for id in ids {
+            if self.failed.contains(&id) {
+                continue;
+            }
+            let acked = self.acked.get(&id).copied().unwrap_or((0, 0)) >= (self.term, self.epoch);
+            let rec = self.uavs.get(&id);
+            let due = rec
+                .and_then(|r| r.last_sent)
+                .is_none_or(|t| now.saturating_sub(t) >= resend / 4);
+            if resend_all || (!acked && due) {
+                self.send_guidance(now, id, &mut out);
+            }
+        }
+        out
+    }
+
+    fn heartbeat_period(&self) -> Duration {
+        Duration::from_secs_f64(1.0 / self.cfg.ms.heartbeat_hz)
+    }
+
+    fn take_over(&mut self, now: Duration, silent: Duration, out: &mut Vec<Output>) {
+        self.active = true;
+        self.term = self.term.max(self.peer.map(|p| p.1).unwrap_or(0)) + 1;
+        self.peer = None;
+        self.stats.takeovers += 1;
+        // UAV states reach the standby directly, so its failure clocks are already right.
+        out.push(Output::Journal(self.snapshot()));
+        out.push(Output::Event(SupervisorEvent::TookOver {
+            term: self.term,
+            silent_s: silent.as_secs_f64(),
+        }));
+        self.next_heartbeat = now;
+        self.next_resend = now;
+    }
+
+    fn heartbeat(&self) -> MavMessage {
+        let mut failed = [0u8; 32];
+        for id in &self.failed {
+            laei_proto::set_bit(&mut failed, *id);
+        }
+        MavMessage::LAEI_SUPERVISOR_HEARTBEAT(LAEI_SUPERVISOR_HEARTBEAT_DATA {
+            term: self.term,
+            epoch: self.epoch,
+            failed,
+            supervisor_id: self.cfg.sysid,
+            role: match self.cfg.role {
+                Role::Primary => LaeiSupervisorRole::LAEI_SUPERVISOR_ROLE_PRIMARY,
+                Role::Backup => LaeiSupervisorRole::LAEI_SUPERVISOR_ROLE_BACKUP,
+            },
+            state: heartbeat_state(self.active),
+            recoveries: self.recoveries.min(255) as u8,
+        })
+    }
+
+    fn send_guidance(&mut self, now: Duration, id: u8, out: &mut Vec<Output>) {
+        let Some(goal) = self.goals.get(&id).copied() else {
+            return;
+        };
+        out.push(Output::Send(MavMessage::LAEI_GOAL_ASSIGNMENT(
+            LAEI_GOAL_ASSIGNMENT_DATA {
+                term: self.term,
+                epoch: self.epoch,
+                goal_x: goal.pos[0] as f32,
+                goal_y: goal.pos[1] as f32,
+                target_uav: id,
+                goal_id: goal.id,
+            },
+        )));
+        if let Some(e) = self.eta.get(&id) {
+            out.push(Output::Send(eta_message(id, self.term, self.epoch, e)));
+            self.stats.eta_sent += 1;
+        }
+        self.stats.assignments_sent += 1;
+        if let Some(r) = self.uavs.get_mut(&id) {
+            r.last_sent = Some(now);
+        }
+    }
+
+    /// Operational UAVs with a known position, in id order.
+    fn operational(&self) -> Vec<(u8, VmasPos)> {
+        self.uavs
+            .values()
+            .filter(|r| !self.failed.contains(&r.id) && self.goals.contains_key(&r.id))
+            .filter_map(|r| {
+                r.state
+                    .as_ref()
+                    .map(|s| (r.id, VmasPos::new(f64::from(s.x), f64::from(s.y))))
+            })
+            .collect()
+    }
+
+    fn fail(
+        &mut self,
+        now: Duration,
+        id: u8,
+        reason: String,
+        silent_s: f64,
+        out: &mut Vec<Output>,
+    ) {
+        if !self.failed.insert(id) {
+            return;
+        }
+        self.stats.detections += 1;
+        out.push(Output::Event(SupervisorEvent::UavFailed {
+            id,
+            reason,
+            silent_s,
+        }));
+        let ops = self.operational();
+        // The goal set before this failure: every UAV that had a goal and was not failed before.
+        let before: Vec<u8> = self
+            .goals
+            .keys()
+            .copied()
+            .filter(|g| *g == id || !self.failed.contains(g))
+            .collect();
+        let goals_before: Vec<VmasPos> = before
+            .iter()
+            .filter_map(|g| self.goals.get(g).map(Goal::vmas))
+            .collect();
+        let failed_idx: Vec<usize> = before
+            .iter()
+            .enumerate()
+            .filter(|(_, g)| **g == id)
+            .map(|(i, _)| i)
+            .collect();
+        self.goals.remove(&id);
+        self.epoch += 1;
+        if ops.is_empty() {
+            out.push(Output::Journal(self.snapshot()));
+            return;
+        }
+        let positions: Vec<VmasPos> = ops.iter().map(|(_, p)| *p).collect();
+        let params = RecoveryParams {
+            r: self.cfg.ms.coverage_r,
+            ..RecoveryParams::default()
+        };
+        match recover(
+            &positions,
+            &goals_before,
+            &failed_idx,
+            &params,
+            &mut self.rng,
+        ) {
+            Ok(plan) => {
+                let [x0, y0, x1, y1] = self.cfg.bounds;
+                let m = self.cfg.goal_radius;
+                for (i, (uav, pos)) in ops.iter().enumerate() {
+                    let Some(g) = plan
+                        .assignment
+                        .get(i)
+                        .and_then(|j| plan.goals.get(*j).map(|p| (*j, *p)))
+                    else {
+                        continue;
+                    };
+                    let p = [g.1.x.clamp(x0 + m, x1 - m), g.1.y.clamp(y0 + m, y1 - m)];
+                    self.goals.insert(
+                        *uav,
+                        Goal {
+                            id: g.0 as u8,
+                            pos: p,
+                        },
+                    );
+                    if let Some(r) = self.uavs.get_mut(uav) {
+                        r.assigned_distance = pos.distance(VmasPos::new(p[0], p[1]));
+                    }
+                }
+                self.recoveries += 1;
+                self.stats.recoveries += 1;
+                self.recovering_until = Some(now + Duration::from_secs(30));
+                out.push(Output::Event(SupervisorEvent::Recovery {
+                    failed: vec![id],
+                    operational: ops.iter().map(|(u, _)| *u).collect(),
+                    coverage_before: plan.coverage_before,
+                    coverage_after: plan.coverage_after_perturbation,
+                    goals: self.goals.clone(),
+                }));
+            }
+            Err(e) => {
+                tracing::warn!("recovery after UAV {id} failed: {e}; survivors keep their goals");
+            }
+        }
+        self.apply_eta_rules_inner(now);
+        out.push(Output::Journal(self.snapshot()));
+        let ids: Vec<u8> = ops.iter().map(|(u, _)| *u).collect();
+        for u in ids {
+            self.send_guidance(now, u, out);
+        }
+    }
+
+    /// One pairwise-exchange pass over the operational UAVs.
+    fn refine(&mut self, now: Duration, out: &mut Vec<Output>) {
+        let ops = self.operational();
+        if ops.len() < 2 {
+            return;
+        }
+        let positions: Vec<VmasPos> = ops.iter().map(|(_, p)| *p).collect();
+        let goals: Vec<Goal> = ops
+            .iter()
+            .filter_map(|(u, _)| self.goals.get(u).copied())
+            .collect();
+        if goals.len() != ops.len() {
+            return;
+        }
+        let gp: Vec<VmasPos> = goals.iter().map(Goal::vmas).collect();
+        let mut assignment: Vec<usize> = (0..ops.len()).collect();
+        let eps = self.cfg.base_eta.tau_reassign.max(1e-6);
+        let Ok(before) = total_cost(&positions, &gp, &assignment) else {
+            return;
+        };
+        let Ok(swaps) = pairwise_exchange_round(&positions, &gp, &mut assignment, eps) else {
+            return;
+        };
+        if swaps == 0 {
+            return;
+        }
+        let after = total_cost(&positions, &gp, &assignment).unwrap_or(before);
+        for (i, (u, p)) in ops.iter().enumerate() {
+            if let Some(g) = goals.get(assignment[i]) {
+                self.goals.insert(*u, *g);
+                if let Some(r) = self.uavs.get_mut(u) {
+                    r.assigned_distance = p.distance(g.vmas());
+                }
+            }
+        }
+        self.epoch += 1;
+        self.stats.reassignments += 1;
+        out.push(Output::Journal(self.snapshot()));
+        out.push(Output::Event(SupervisorEvent::Reassigned {
+            swaps,
+            cost_before: before,
+            cost_after: after,
+        }));
+        let ids: Vec<u8> = ops.iter().map(|(u, _)| *u).collect();
+        for u in ids {
+            self.send_guidance(now, u, out);
+        }
+    }
+
+    fn apply_eta_rules(&mut self, now: Duration, out: &mut Vec<Output>) {
+        let changed = self.apply_eta_rules_inner(now);
+        if changed.is_empty() {
+            return;
+        }
+        out.push(Output::Journal(self.snapshot()));
+        for id in changed {
+            if let Some(e) = self.eta.get(&id) {
+                out.push(Output::Send(eta_message(id, self.term, self.epoch, e)));
+                self.stats.eta_sent += 1;
+            }
+        }
+    }
+
+    /// Recomputes η for every operational UAV; returns those whose η changed.
+    fn apply_eta_rules_inner(&mut self, now: Duration) -> Vec<u8> {
+        let ops = self.operational();
+        let recovering = self.recovering_until.is_some_and(|t| now < t);
+        let mut changed = Vec::new();
+        for (id, p) in &ops {
+            let cur = self.eta.get(id).copied().unwrap_or(self.cfg.base_eta);
+            let near = ops
+                .iter()
+                .filter(|(o, q)| o != id && p.distance(*q) < 2.0 * self.cfg.base_eta.alpha_safe)
+                .count();
+            let rec = self.uavs.get(id);
+            let link = rec
+                .and_then(|r| r.state.as_ref())
+                .map(|s| f64::from(s.link_quality).clamp(0.0, 100.0) / 100.0)
+                .unwrap_or(1.0);
+            let progress = match (rec, self.goals.get(id)) {
+                (Some(r), Some(g)) if r.assigned_distance > 1e-9 => {
+                    (1.0 - p.distance(g.vmas()) / r.assigned_distance).clamp(0.0, 1.0)
+                }
+                (_, Some(g)) => {
+                    if p.distance(g.vmas()) <= self.cfg.goal_radius {
+                        1.0
+                    } else {
+                        0.0
+                    }
+                }
+                _ => 0.0,
+            };
+            let ctx = UavContext {
+                link_quality: link,
+                neighbours_within_2_alpha: near,
+                progress,
+                failures_in_swarm: self.failed.len(),
+                recovering,
+            };
+            let Ok(next) = eta::recommend(&self.cfg.base_eta, &ctx) else {
+                continue;
+            };
+            let differs = cur
+                .to_array()
+                .iter()
+                .zip(next.to_array())
+                .any(|(a, b)| (a - b).abs() > 1e-3 * a.abs().max(1e-3));
+            if differs {
+                self.eta.insert(*id, next);
+                changed.push(*id);
+            }
+        }
+        changed
+    }
+
+    // ---- operator requests (the admin API) ----
+
+    fn require_active(&self) -> Result<(), RequestError> {
+        if self.active {
+            Ok(())
+        } else {
+            Err(RequestError::Standby(self.term))
+        }
+    }
+
+    fn check_goal(&self, x: f64, y: f64) -> Result<(), RequestError> {
+        if !x.is_finite() || !y.is_finite() {
+            return Err(RequestError::NotFinite("goal"));
+        }
+        let [x0, y0, x1, y1] = self.cfg.bounds;
+        if x < x0 || x > x1 || y < y0 || y > y1 {
+            return Err(RequestError::OutOfGeofence {
+                x,
+                y,
+                bounds: self.cfg.bounds,
+            });
+        }
+        Ok(())
+    }
+
+    /// Assigns `id` the goal `(x, y)` (a new epoch).
+    pub fn assign(
+        &mut self,
+        now: Duration,
+        id: u8,
+        x: f64,
+        y: f64,
+    ) -> Result<Vec<Output>, RequestError> {
+        self.require_active()?;
+        if !self.uavs.contains_key(&id) {
+            return Err(RequestError::NoSuchUav(id));
+        }
+        if self.failed.contains(&id) {
+            return Err(RequestError::Failed(id));
+        }
+        self.check_goal(x, y)?;
+        let goal_id = self.goals.get(&id).map(|g| g.id).unwrap_or(0);
+        self.goals.insert(
+            id,
+            Goal {
+                id: goal_id,
+                pos: [x, y],
+            },
+        );
+        self.epoch += 1;
+        let mut out = vec![Output::Journal(self.snapshot())];
+        self.send_guidance(now, id, &mut out);
+        Ok(out)
+    }
+
+    /// Sets the fleet's goals (one per operational UAV, in id order) and assigns them
+    /// travel-optimally.
+    pub fn set_goals(
+        &mut self,
+        now: Duration,
+        goals: &[[f64; 2]],
+    ) -> Result<Vec<Output>, RequestError> {
+        self.require_active()?;
+        for g in goals {
+            self.check_goal(g[0], g[1])?;
+        }
+        let ops = self.operational();
+        if goals.len() != ops.len() {
+            return Err(RequestError::Invalid(format!(
+                "{} goals for {} operational UAVs",
+                goals.len(),
+                ops.len()
+            )));
+        }
+        let pos: Vec<VmasPos> = ops.iter().map(|(_, p)| *p).collect();
+        let gp: Vec<VmasPos> = goals.iter().map(|g| VmasPos::new(g[0], g[1])).collect();
+        let a = crate::optimal_assignment(&pos, &gp)
+            .map_err(|e| RequestError::Invalid(e.to_string()))?;
+        for (i, (u, _)) in ops.iter().enumerate() {
+            let j = a[i];
+            self.goals.insert(
+                *u,
+                Goal {
+                    id: j as u8,
+                    pos: goals[j],
+                },
+            );
+        }
+        self.epoch += 1;
+        let mut out = vec![Output::Journal(self.snapshot())];
+        for (u, _) in ops {
+            self.send_guidance(now, u, &mut out);
+        }
+        Ok(out)
+    }
+
+    /// Marks `id` failed by hand: recovery runs as for a detected failure.
+    pub fn mark_failed(&mut self, now: Duration, id: u8) -> Result<Vec<Output>, RequestError> {
+        self.require_active()?;
+        if !self.uavs.contains_key(&id) {
+            return Err(RequestError::NoSuchUav(id));
+        }
+        let mut out = Vec::new();
+        self.fail(
+            now,
+            id,
+            "marked failed by the operator".into(),
+            0.0,
+            &mut out,
+        );
+        Ok(out)
+    }
+
+    /// Sets η for one UAV (or all with `None`); values outside the rule table's bounds are refused.
+    pub fn set_eta(&mut self, id: Option<u8>, e: Eta) -> Result<Vec<Output>, RequestError> {
+        self.require_active()?;
+        e.check_bounds().map_err(RequestError::Invalid)?;
+        let targets: Vec<u8> = match id {
+            Some(i) if !self.uavs.contains_key(&i) => return Err(RequestError::NoSuchUav(i)),
+            Some(i) => vec![i],
+            None => self.uavs.keys().copied().collect(),
+        };
+        for t in &targets {
+            self.eta.insert(*t, e);
+        }
+        let mut out = vec![Output::Journal(self.snapshot())];
+        for t in targets {
+            out.push(Output::Send(eta_message(t, self.term, self.epoch, &e)));
+        }
+        Ok(out)
+    }
+
+    /// An operator command for one UAV or all.
+    pub fn command(
+        &mut self,
+        target: Option<u8>,
+        command: LaeiCommand,
+    ) -> Result<Vec<Output>, RequestError> {
+        self.require_active()?;
+        if let Some(i) = target
+            && !self.uavs.contains_key(&i)
+        {
+            return Err(RequestError::NoSuchUav(i));
+        }
+        self.command_seq += 1;
+        let msg = MavMessage::LAEI_MISSION_COMMAND(LAEI_MISSION_COMMAND_DATA {
+            term: self.term,
+            seq: self.command_seq,
+            target_uav: target.unwrap_or(0),
+            command,
+        });
+        // Commands are not retried by acknowledgement: send three copies.
+        Ok(vec![
+            Output::Journal(self.snapshot()),
+            Output::Send(msg.clone()),
+            Output::Send(msg.clone()),
+            Output::Send(msg),
+        ])
+    }
+}
+
+fn eta_message(id: u8, term: u32, epoch: u32, e: &Eta) -> MavMessage {
+    MavMessage::LAEI_ETA(LAEI_ETA_DATA {
+        term,
+        epoch,
+        alpha_safe: e.alpha_safe as f32,
+        alpha_avoid: e.alpha_avoid as f32,
+        v_max: e.v_max as f32,
+        tau_comm: e.tau_comm as f32,
+        tau_reassign: e.tau_reassign as f32,
+        rho_recover: e.rho_recover as f32,
+        target_uav: id,
+    })
+}
