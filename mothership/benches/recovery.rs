@@ -1,4 +1,15 @@
-//! The recovery pipeline and one pairwise-exchange round for N = 5, 100, 1000 UAVs.
+//! The recovery pipeline (§3.2.3), one pairwise-exchange round (§3.2.1) and the optimal
+//! assignment for N = 5, 100, 1000 UAVs.
+//!
+//! * N = 5 runs [`RecoveryParams::default`] unchanged: the Table 1 configuration (2000 candidate
+//!   points = 400 per original goal, ≤ 100 Lloyd iterations, 50 perturbation rounds from both
+//!   starts), so the N = 5 figure is the cost of the real Table 1 recovery.
+//! * N = 100 and 1000 keep the goal density of the 5-UAV scenario (region grows with √N) and
+//!   sample 50 candidate points per original goal (5 000 and 50 000 points): each sensing disc
+//!   then holds ≈ 50 points and a perturbation step of σ = r/4 sweeps ≈ 5 of them, so the strict
+//!   coverage-improvement test still resolves single moves, while the coverage estimate's
+//!   standard error stays ≈ 0.2 pp. Lloyd is capped at 20 iterations and the perturbation at 20
+//!   rounds (each round is |U'| proposals, so 2 × 20 × 999 ≈ 40 000 proposals at N = 1000).
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use laei_mothership::{
     RecoveryParams, VmasPos, optimal_assignment, pairwise_exchange_round, recover,
@@ -26,14 +37,15 @@ fn benches(c: &mut Criterion) {
         let goals = layout(&mut rng, n, half);
         let uavs = layout(&mut rng, n, half * 1.5);
         let ops: Vec<VmasPos> = uavs[1..].to_vec();
-        let params = RecoveryParams {
-            // 2000 candidates for the 5-UAV scenario (as in Table 1), 10 per UAV beyond that.
-            sampling: laei_mothership::CandidateSampling::UniformInDiscs {
-                count: (10 * n).max(2000),
-            },
-            kmeans: laei_mothership::KMeansParams { max_iters: 20 },
-            tries_per_goal: 20,
-            ..RecoveryParams::default()
+        let params = if n <= 5 {
+            RecoveryParams::default()
+        } else {
+            RecoveryParams {
+                sampling: laei_mothership::CandidateSampling::UniformInDiscs { count: 50 * n },
+                kmeans: laei_mothership::KMeansParams { max_iters: 20 },
+                tries_per_goal: 20,
+                ..RecoveryParams::default()
+            }
         };
         g.bench_with_input(BenchmarkId::new("recover", n), &n, |b, _| {
             b.iter(|| {

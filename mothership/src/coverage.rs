@@ -1,10 +1,11 @@
 //! The coverage ratio of paper §3.2.3 and the candidate points it is measured on.
 //!
 //! `Coverage(P, D, r) = |{p ∈ P : min_{d∈D} |p − d| ≤ r}| / |P|`: the share of candidate points
-//! within the sensing radius `r` of some goal. [`coverage`] buckets the goals in a uniform grid
-//! (cell ≥ `r`, a point looks at the ±2 neighbouring cells, a superset of every goal within `r`
-//! even under rounding) and so agrees exactly with [`coverage_brute_force`], which tests every
-//! pair.
+//! within the sensing radius `r` of some goal. [`coverage`] tests small goal sets in a loop and
+//! buckets larger ones in a dense grid (a point scans only the cells its disc's chords reach, a
+//! superset of every goal within `r` even under rounding); the "within `r`" test decides from the
+//! squared distance unless that is within 10⁻⁹ of `r²`, where it uses `hypot`. So it agrees
+//! exactly with [`coverage_brute_force`], which tests every pair with `distance(p, d) <= r`.
 //!
 //! # Candidate points
 //! The paper samples "candidate points around the original goal region". Here that region is the
@@ -19,91 +20,41 @@
 //!   left corner of the goals' bounding box inflated by `r`, keeping the lattice points inside the
 //!   union. Deterministic, no randomness used.
 
+use crate::grid::{Grid, Radius, bbox};
 use crate::{MothershipError, Result, check_finite, check_positive};
 use laei_transforms::VmasPos;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
-use std::collections::HashMap;
 
-/// Above this many point–goal pairs [`coverage`] uses the grid.
-const BRUTE_FORCE_PAIRS: usize = 4096;
+/// Up to this many goals, point–goal tests are a plain loop; beyond it the goals are bucketed.
+const SMALL_GOAL_SET: usize = 16;
 /// Upper bound on lattice points [`CandidateSampling::Grid`] may generate.
 pub const MAX_GRID_POINTS: usize = 4_000_000;
+/// The perturbation tracker buckets the candidate points in cells of side `r / 4`, so a query
+/// for a disc of radius `r` scans little more than the disc itself (see [`Grid::for_each_run`]).
+const TRACKER_CELLS_PER_R: f64 = 4.0;
 
-/// A uniform grid of buckets over a point set, for "everything within `r` of q" queries.
-#[derive(Debug)]
-pub(crate) struct Grid {
-    origin: VmasPos,
-    cell: f64,
-    buckets: HashMap<(i64, i64), Vec<usize>>,
-}
-
-impl Grid {
-    /// Buckets `items` (finite) for radius-`r` queries (`r` finite, `> 0`). The cell is `r`, or
-    /// larger when the extent would need more than 10⁶ cells per axis.
-    pub(crate) fn new(items: &[VmasPos], r: f64) -> Self {
-        let (lo, hi) = bbox(items);
-        let extent = (hi.x - lo.x).max(hi.y - lo.y);
-        let cell = r.max(extent / 1.0e6);
-        let mut g = Self {
-            origin: lo,
-            cell,
-            buckets: HashMap::new(),
-        };
-        for (i, p) in items.iter().enumerate() {
-            let k = g.key(*p);
-            g.buckets.entry(k).or_default().push(i);
+/// Number of `goals` within `r` of `p` (exactly `p.distance(g) <= r`), by a loop for small goal
+/// sets and through `grid` (bucketed goals, cell `r / 2`) otherwise.
+fn goals_within(p: VmasPos, goals: &[VmasPos], grid: Option<&Grid>, rad: &Radius) -> usize {
+    match grid {
+        None => goals.iter().filter(|g| rad.within(p, **g)).count(),
+        Some(grid) => {
+            let mut m = 0;
+            grid.for_each_run(p, rad.r(), |run| {
+                m += grid.pts()[run]
+                    .iter()
+                    .filter(|g| rad.within(p, **g))
+                    .count();
+            });
+            m
         }
-        g
-    }
-
-    fn key(&self, p: VmasPos) -> (i64, i64) {
-        // `as` saturates for out-of-range values: a far-away query lands in a far-away cell.
-        (
-            ((p.x - self.origin.x) / self.cell).floor() as i64,
-            ((p.y - self.origin.y) / self.cell).floor() as i64,
-        )
-    }
-
-    /// Calls `f` for every item index in the ±2 cells around `q` (a superset of the items within
-    /// `r` of `q`); stops early when `f` returns `true`. Returns whether it stopped early.
-    pub(crate) fn any_near(&self, q: VmasPos, mut f: impl FnMut(usize) -> bool) -> bool {
-        let (kx, ky) = self.key(q);
-        for dx in -2i64..=2 {
-            for dy in -2i64..=2 {
-                let k = (kx.saturating_add(dx), ky.saturating_add(dy));
-                if let Some(v) = self.buckets.get(&k) {
-                    for &i in v {
-                        if f(i) {
-                            return true;
-                        }
-                    }
-                }
-            }
-        }
-        false
-    }
-
-    /// Calls `f` for every item index in the ±2 cells around `q`.
-    pub(crate) fn for_each_near(&self, q: VmasPos, mut f: impl FnMut(usize)) {
-        self.any_near(q, |i| {
-            f(i);
-            false
-        });
     }
 }
 
-/// Lower-left and upper-right corners of the bounding box (`(0,0)` twice when empty).
-pub(crate) fn bbox(ps: &[VmasPos]) -> (VmasPos, VmasPos) {
-    let Some(first) = ps.first() else {
-        return (VmasPos::ZERO, VmasPos::ZERO);
-    };
-    ps.iter().fold((*first, *first), |(lo, hi), p| {
-        (
-            VmasPos::new(lo.x.min(p.x), lo.y.min(p.y)),
-            VmasPos::new(hi.x.max(p.x), hi.y.max(p.y)),
-        )
-    })
+/// The goal grid for [`goals_within`], `None` for small goal sets.
+fn goal_grid(goals: &[VmasPos], r: f64) -> Option<Grid> {
+    (goals.len() > SMALL_GOAL_SET).then(|| Grid::new(goals, r / 2.0, None))
 }
 
 fn validate(points: &[VmasPos], goals: &[VmasPos], r: f64) -> Result<()> {
@@ -116,16 +67,21 @@ fn validate(points: &[VmasPos], goals: &[VmasPos], r: f64) -> Result<()> {
     Ok(())
 }
 
-/// `Coverage(P, D, r)` in `[0, 1]`. `points` must be non-empty; no goals cover nothing (0).
+/// `Coverage(P, D, r)` in `[0, 1]` (§3.2.3). `points` must be non-empty; no goals cover
+/// nothing (0). Equal to [`coverage_brute_force`] exactly.
 pub fn coverage(points: &[VmasPos], goals: &[VmasPos], r: f64) -> Result<f64> {
     validate(points, goals, r)?;
-    if points.len().saturating_mul(goals.len()) <= BRUTE_FORCE_PAIRS {
-        return Ok(brute_unchecked(points, goals, r));
-    }
-    let grid = Grid::new(goals, r);
+    let rad = Radius::new(r);
+    let grid = goal_grid(goals, r);
     let covered = points
         .iter()
-        .filter(|p| grid.any_near(**p, |g| p.distance(goals[g]) <= r))
+        .filter(|p| {
+            let (p, grid) = (**p, grid.as_ref());
+            match grid {
+                None => goals.iter().any(|g| rad.within(p, *g)),
+                Some(_) => goals_within(p, goals, grid, &rad) > 0,
+            }
+        })
         .count();
     Ok(covered as f64 / points.len() as f64)
 }
@@ -133,15 +89,11 @@ pub fn coverage(points: &[VmasPos], goals: &[VmasPos], r: f64) -> Result<f64> {
 /// The same ratio by testing every point against every goal (reference for tests).
 pub fn coverage_brute_force(points: &[VmasPos], goals: &[VmasPos], r: f64) -> Result<f64> {
     validate(points, goals, r)?;
-    Ok(brute_unchecked(points, goals, r))
-}
-
-fn brute_unchecked(points: &[VmasPos], goals: &[VmasPos], r: f64) -> f64 {
     let covered = points
         .iter()
         .filter(|p| goals.iter().any(|g| p.distance(*g) <= r))
         .count();
-    covered as f64 / points.len() as f64
+    Ok(covered as f64 / points.len() as f64)
 }
 
 /// How [`candidate_points`] samples the region `⋃ B(d, r)` around the original goals.
@@ -173,16 +125,9 @@ pub fn candidate_points(
     if goals.is_empty() {
         return Err(MothershipError::Empty("goals"));
     }
-    let grid = Grid::new(goals, r);
-    let within = |p: VmasPos| -> usize {
-        let mut m = 0;
-        grid.for_each_near(p, |g| {
-            if p.distance(goals[g]) <= r {
-                m += 1;
-            }
-        });
-        m
-    };
+    let rad = Radius::new(r);
+    let grid = goal_grid(goals, r);
+    let within = |p: VmasPos| goals_within(p, goals, grid.as_ref(), &rad);
     match sampling {
         CandidateSampling::UniformInDiscs { count } => {
             if count == 0 {
@@ -240,88 +185,173 @@ pub fn candidate_points(
     }
 }
 
-/// Incremental coverage for perturbation: the candidate points bucketed once, plus how many goals
-/// cover each point, so moving one goal costs only the points near its old and new place.
+/// [`CoverTracker`] tag of a point no goal covers.
+const UNCOVERED: u32 = u32::MAX;
+/// [`CoverTracker`] tag of a point two or more goals cover.
+const SHARED: u32 = u32::MAX - 1;
+
+/// The tag of a point covered by `count` goals whose indices XOR to `owner`.
+fn tag_of(count: u32, owner: u32) -> u32 {
+    match count {
+        0 => UNCOVERED,
+        1 => owner,
+        _ => SHARED,
+    }
+}
+
+/// Incremental coverage for perturbation (§3.2.3): the candidate points bucketed once (cells of
+/// `r / 4`, stored cell-sorted), how many goals cover each point, which goal covers a point when
+/// exactly one does (the XOR of the covering goals' indices), and per goal how many points only it
+/// covers. Then the change in covered points when goal `g` moves to `new` is
+/// `|{p ∈ B(new) : uncovered, or covered by g alone}| − exclusive(g)`: one scan of the points near
+/// `new`, exact integer counts.
 #[derive(Debug)]
-pub(crate) struct CoverTracker<'a> {
-    points: &'a [VmasPos],
-    r: f64,
+pub(crate) struct CoverTracker {
     grid: Grid,
+    rad: Radius,
+    /// Per sorted point: number of goals within `r`.
     counts: Vec<u32>,
+    /// Per sorted point: XOR of the indices of the goals within `r`.
+    owner: Vec<u32>,
+    /// Per sorted point: [`UNCOVERED`], the one covering goal's index, or [`SHARED`].
+    tag: Vec<u32>,
+    /// Per goal: points covered by that goal and no other.
+    exclusive: Vec<u32>,
+    goals: Vec<VmasPos>,
     covered: usize,
 }
 
-impl<'a> CoverTracker<'a> {
-    /// `points` non-empty and finite, goals finite, `r > 0` finite (validated by the caller).
-    pub(crate) fn new(points: &'a [VmasPos], goals: &[VmasPos], r: f64) -> Self {
-        let grid = Grid::new(points, r);
+impl CoverTracker {
+    /// `points` non-empty and finite, goals finite (fewer than 2³² − 2), `r > 0` finite (validated by
+    /// the caller).
+    pub(crate) fn new(points: &[VmasPos], goals: &[VmasPos], r: f64) -> Self {
+        let grid = Grid::new(points, r / TRACKER_CELLS_PER_R, None);
         let mut t = Self {
-            points,
-            r,
             grid,
+            rad: Radius::new(r),
             counts: vec![0; points.len()],
+            owner: vec![0; points.len()],
+            tag: vec![UNCOVERED; points.len()],
+            exclusive: vec![0; goals.len()],
+            goals: goals.to_vec(),
             covered: 0,
         };
-        for g in goals {
-            t.add(*g);
+        for (g, p) in goals.iter().enumerate() {
+            t.add(g, *p);
         }
         t
     }
 
-    fn add(&mut self, g: VmasPos) {
-        let (points, r) = (self.points, self.r);
-        let counts = &mut self.counts;
-        let covered = &mut self.covered;
-        self.grid.for_each_near(g, |i| {
-            if points[i].distance(g) <= r {
-                if counts[i] == 0 {
-                    *covered += 1;
+    fn add(&mut self, g: usize, at: VmasPos) {
+        let Self {
+            grid,
+            rad,
+            counts,
+            owner,
+            tag,
+            exclusive,
+            covered,
+            ..
+        } = self;
+        let pts = grid.pts();
+        grid.for_each_run(at, rad.r(), |run| {
+            for k in run {
+                if rad.within(pts[k], at) {
+                    match counts[k] {
+                        0 => {
+                            *covered += 1;
+                            exclusive[g] += 1;
+                        }
+                        1 => exclusive[owner[k] as usize] -= 1,
+                        _ => {}
+                    }
+                    counts[k] += 1;
+                    owner[k] ^= g as u32;
+                    tag[k] = tag_of(counts[k], owner[k]);
                 }
-                counts[i] += 1;
             }
         });
     }
 
-    fn remove(&mut self, g: VmasPos) {
-        let (points, r) = (self.points, self.r);
-        let counts = &mut self.counts;
-        let covered = &mut self.covered;
-        self.grid.for_each_near(g, |i| {
-            if points[i].distance(g) <= r {
-                counts[i] = counts[i].saturating_sub(1);
-                if counts[i] == 0 {
-                    *covered -= 1;
+    fn remove(&mut self, g: usize, at: VmasPos) {
+        let Self {
+            grid,
+            rad,
+            counts,
+            owner,
+            tag,
+            exclusive,
+            covered,
+            ..
+        } = self;
+        let pts = grid.pts();
+        grid.for_each_run(at, rad.r(), |run| {
+            for k in run {
+                if counts[k] > 0 && rad.within(pts[k], at) {
+                    counts[k] -= 1;
+                    owner[k] ^= g as u32;
+                    match counts[k] {
+                        0 => {
+                            *covered -= 1;
+                            exclusive[g] -= 1;
+                        }
+                        1 => exclusive[owner[k] as usize] += 1,
+                        _ => {}
+                    }
+                    tag[k] = tag_of(counts[k], owner[k]);
                 }
             }
         });
     }
 
-    /// Covered points gained minus lost if the goal at `old` moved to `new`.
-    pub(crate) fn delta(&self, old: VmasPos, new: VmasPos) -> i64 {
-        let (points, r) = (self.points, self.r);
-        let mut d = 0i64;
-        self.grid.for_each_near(old, |i| {
-            let p = points[i];
-            if self.counts[i] == 1 && p.distance(old) <= r && p.distance(new) > r {
-                d -= 1;
-            }
-        });
-        self.grid.for_each_near(new, |i| {
-            let p = points[i];
-            if self.counts[i] == 0 && p.distance(new) <= r {
-                d += 1;
-            }
-        });
-        d
+    /// The tracked position of goal `g` (`g < goals.len()`).
+    pub(crate) fn goal(&self, g: usize) -> VmasPos {
+        self.goals[g]
     }
 
-    pub(crate) fn apply_move(&mut self, old: VmasPos, new: VmasPos) {
-        self.remove(old);
-        self.add(new);
+    /// Covered points gained minus lost if goal `g` moved to `new`.
+    pub(crate) fn delta(&self, g: usize, new: VmasPos) -> i64 {
+        let pts = self.grid.pts();
+        let gid = g as u32;
+        let rad = &self.rad;
+        let mut gain = 0i64;
+        self.grid.for_each_run(new, rad.r(), |run| {
+            let (ps, ts) = (&pts[run.clone()], &self.tag[run]);
+            // Only points the goal would newly or still alone cover count. Branch-free (so it
+            // vectorises); the rare squared distances too close to r² to decide are counted and
+            // then settled exactly in a second pass over the run.
+            let (mut inside_n, mut ambiguous_n) = (0u32, 0u32);
+            for (p, &t) in ps.iter().zip(ts) {
+                let eligible = (t == UNCOVERED) | (t == gid);
+                let (dx, dy) = (p.x - new.x, p.y - new.y);
+                let (inside, ambiguous) = rad.classify(dx * dx + dy * dy);
+                inside_n += u32::from(eligible & inside);
+                ambiguous_n += u32::from(eligible & ambiguous);
+            }
+            gain += i64::from(inside_n);
+            if ambiguous_n > 0 {
+                for (p, &t) in ps.iter().zip(ts) {
+                    let eligible = (t == UNCOVERED) | (t == gid);
+                    let (dx, dy) = (p.x - new.x, p.y - new.y);
+                    let (_, ambiguous) = rad.classify(dx * dx + dy * dy);
+                    gain += i64::from(eligible & ambiguous && rad.within(*p, new));
+                }
+            }
+        });
+        gain - i64::from(self.exclusive[g])
     }
 
+    /// Moves goal `g` to `new`, updating the counts.
+    pub(crate) fn apply_move(&mut self, g: usize, new: VmasPos) {
+        let old = self.goals[g];
+        self.remove(g, old);
+        self.add(g, new);
+        self.goals[g] = new;
+    }
+
+    /// Covered share of the points.
     pub(crate) fn ratio(&self) -> f64 {
-        self.covered as f64 / self.points.len() as f64
+        self.covered as f64 / self.counts.len() as f64
     }
 }
 
@@ -415,18 +445,22 @@ mod tests {
         fn tracker_delta_matches_recount(
             points in prop::collection::vec(pos(3.0), 1..300),
             mut goals in prop::collection::vec(pos(3.0), 1..10),
-            to in pos(4.0),
+            moves in prop::collection::vec(pos(4.0), 1..8),
             r in 0.1..1.5f64,
         ) {
             let mut t = CoverTracker::new(&points, &goals, r);
-            let before = coverage_brute_force(&points, &goals, r).expect("ok");
-            let d = t.delta(goals[0], to);
-            t.apply_move(goals[0], to);
-            goals[0] = to;
-            let after = coverage_brute_force(&points, &goals, r).expect("ok");
-            prop_assert_eq!(t.ratio(), after);
-            let n = points.len() as f64;
-            prop_assert!(((after - before) * n - d as f64).abs() < 1e-6);
+            for (m, to) in moves.into_iter().enumerate() {
+                let before = coverage_brute_force(&points, &goals, r).expect("ok");
+                let g = (3 * m) % goals.len();
+                let d = t.delta(g, to);
+                t.apply_move(g, to);
+                goals[g] = to;
+                let after = coverage_brute_force(&points, &goals, r).expect("ok");
+                prop_assert_eq!(t.ratio(), after);
+                prop_assert_eq!(t.goal(g), to);
+                let n = points.len() as f64;
+                prop_assert!(((after - before) * n - d as f64).abs() < 1e-6);
+            }
         }
     }
 }

@@ -8,10 +8,16 @@
 //! * Empty clusters: a centroid that lost all its points is moved onto the point farthest from its
 //!   current centroid (taken from a cluster with ≥ 2 points), which keeps all `k` centroids in use.
 
+use crate::grid::{Grid, bbox};
 use crate::{MothershipError, Result, check_finite};
 use laei_transforms::VmasPos;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
+
+/// From this many clusters on, the assignment step buckets the centroids in a grid (about two
+/// per cell) and searches outward from each point's cell instead of testing all `k` centroids;
+/// the answer (nearest centroid, ties to the lowest index) is the same.
+const GRID_FROM_K: usize = 24;
 
 /// k-means settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -115,18 +121,35 @@ pub fn kmeans(
     let mut labels = vec![usize::MAX; n];
     let mut iterations = 0;
     let mut converged = false;
+    let extent = bbox(points);
+    let mut sizes = vec![0usize; k];
+    let mut sum = vec![(0.0f64, 0.0f64); k];
+    let cell = {
+        let (lo, hi) = extent;
+        let area = ((hi.x - lo.x) * (hi.y - lo.y)).max(0.0);
+        let c = (2.0 * area / k as f64).sqrt();
+        if c.is_finite() && c > 0.0 {
+            c
+        } else {
+            ((hi.x - lo.x).max(hi.y - lo.y) / k as f64).max(1e-9)
+        }
+    };
     while iterations < params.max_iters {
         iterations += 1;
         let mut changed = false;
+        let grid = (k >= GRID_FROM_K).then(|| Grid::new(&centroids, cell, Some(extent)));
         for (l, p) in labels.iter_mut().zip(points) {
-            let (j, _) = nearest(*p, &centroids);
+            let j = match &grid {
+                Some(g) => g.nearest(*p).map_or(0, |(j, _)| j),
+                None => nearest(*p, &centroids).0,
+            };
             if *l != j {
                 *l = j;
                 changed = true;
             }
         }
         // Empty clusters take the farthest point of a cluster that can spare one.
-        let mut sizes = vec![0usize; k];
+        sizes.fill(0);
         for l in &labels {
             sizes[*l] += 1;
         }
@@ -144,7 +167,7 @@ pub fn kmeans(
                 }
             }
         }
-        let mut sum = vec![(0.0f64, 0.0f64); k];
+        sum.fill((0.0, 0.0));
         for (l, p) in labels.iter().zip(points) {
             sum[*l].0 += p.x;
             sum[*l].1 += p.y;

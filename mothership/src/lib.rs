@@ -13,6 +13,7 @@
 //! | [`recovery`] | §3.2.3, Table 1 | the whole fault-aware recovery: candidates → k-means → perturbation → optimal assignment |
 //! | [`eta`] | §3.2.2 | the η vector and the documented rule table |
 //! | [`scenario`] | §4.2, Table 1 | the 5 → 4 example and the mean over random failure cases |
+//! | [`report`] | §4.2, Table 1 | the Table 1 report (markdown + plain numbers) with the pairwise-exchange example |
 //!
 //! Algorithm 1's loop maps onto this crate as: failure detected → [`recovery::recover`] then
 //! [`eta::recommend`] with `recovering = true`; otherwise [`assign::pairwise_exchange`] with
@@ -22,8 +23,10 @@
 pub mod assign;
 pub mod coverage;
 pub mod eta;
+mod grid;
 pub mod kmeans;
 pub mod recovery;
+pub mod report;
 pub mod scenario;
 
 pub use assign::{
@@ -36,7 +39,14 @@ pub use eta::{Eta, EtaBounds, UavContext, recommend, recommend_with_bounds};
 pub use kmeans::{KMeansParams, KMeansResult, kmeans};
 pub use laei_transforms::VmasPos;
 pub use recovery::{RecoveryParams, RecoveryPlan, RecoveryStart, recover};
-pub use scenario::{FailureCaseSummary, Table1Row, mean_over_random_failure_cases, table1_5_to_4};
+pub use report::{
+    CaseStats, PairwiseExample, RandomCasesSummary, Table1Report, pairwise_example,
+    table1_markdown, table1_report,
+};
+pub use scenario::{
+    FailureCase, FailureCaseSummary, Table1Row, mean_over_random_failure_cases,
+    random_failure_cases, table1_5_to_4,
+};
 
 /// Invalid input to one of the mothership algorithms.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

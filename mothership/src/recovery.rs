@@ -125,15 +125,15 @@ pub fn perturb_goals(
     let before = t.ratio();
     let (mut tried, mut accepted) = (0, 0);
     for _ in 0..tries_per_goal {
-        for g in goals.iter_mut() {
-            let old = *g;
+        for (i, g) in goals.iter_mut().enumerate() {
+            let old = t.goal(i);
             let new = VmasPos::new(
                 old.x + sigma * std_normal(rng),
                 old.y + sigma * std_normal(rng),
             );
             tried += 1;
-            if new.is_finite() && t.delta(old, new) > 0 {
-                t.apply_move(old, new);
+            if new.is_finite() && t.delta(i, new) > 0 {
+                t.apply_move(i, new);
                 *g = new;
                 accepted += 1;
             }

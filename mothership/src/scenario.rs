@@ -55,13 +55,20 @@ pub fn table1_5_to_4() -> Result<Table1Row> {
     })
 }
 
-/// Mean Table-1 figures over `n_cases ≥ 1` random failure cases (see module docs).
-pub fn mean_over_random_failure_cases(n_cases: usize, seed: u64) -> Result<FailureCaseSummary> {
+/// One random failure case of [`random_failure_cases`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FailureCase {
+    /// Coverage before, after k-means and after perturbation.
+    pub row: Table1Row,
+    /// Which goal set the winning perturbation started from.
+    pub start: RecoveryStart,
+}
+
+/// The Table-1 figures of each of `n_cases` random failure cases (see module docs), in order.
+pub fn random_failure_cases(n_cases: usize, seed: u64) -> Result<Vec<FailureCase>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let params = RecoveryParams::default();
-    let (mut b, mut k, mut a) = (0.0, 0.0, 0.0);
-    let mut min_gain = f64::INFINITY;
-    let mut from_remaining = 0;
+    let mut out = Vec::with_capacity(n_cases);
     for _ in 0..n_cases {
         let goals: Vec<VmasPos> = (0..5)
             .map(|_| VmasPos::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)))
@@ -77,13 +84,28 @@ pub fn mean_over_random_failure_cases(n_cases: usize, seed: u64) -> Result<Failu
             .map(|(_, p)| *p)
             .collect();
         let plan = recover(&uavs, &goals, &[f], &params, &mut rng)?;
-        b += plan.coverage_before;
-        k += plan.coverage_after_kmeans;
-        a += plan.coverage_after_perturbation;
-        min_gain = min_gain.min(plan.coverage_after_perturbation - plan.coverage_before);
-        if plan.start == RecoveryStart::Remaining {
-            from_remaining += 1;
-        }
+        out.push(FailureCase {
+            row: Table1Row {
+                before: plan.coverage_before,
+                after_kmeans: plan.coverage_after_kmeans,
+                after: plan.coverage_after_perturbation,
+            },
+            start: plan.start,
+        });
+    }
+    Ok(out)
+}
+
+/// Mean Table-1 figures over `n_cases ≥ 1` random failure cases (see module docs).
+pub fn mean_over_random_failure_cases(n_cases: usize, seed: u64) -> Result<FailureCaseSummary> {
+    let cases = random_failure_cases(n_cases, seed)?;
+    let (mut b, mut k, mut a) = (0.0, 0.0, 0.0);
+    let mut min_gain = f64::INFINITY;
+    for c in &cases {
+        b += c.row.before;
+        k += c.row.after_kmeans;
+        a += c.row.after;
+        min_gain = min_gain.min(c.row.after - c.row.before);
     }
     let n = n_cases.max(1) as f64;
     Ok(FailureCaseSummary {
@@ -92,7 +114,10 @@ pub fn mean_over_random_failure_cases(n_cases: usize, seed: u64) -> Result<Failu
         mean_after_kmeans: k / n,
         mean_after: a / n,
         min_gain: if n_cases == 0 { 0.0 } else { min_gain },
-        started_from_remaining: from_remaining,
+        started_from_remaining: cases
+            .iter()
+            .filter(|c| c.start == RecoveryStart::Remaining)
+            .count(),
     })
 }
 
