@@ -4,6 +4,8 @@ mod bench;
 mod bench_policy;
 mod demo;
 mod eval;
+mod fleet_cmd;
+mod mothership_cmd;
 mod plot;
 
 use anyhow::{Context, Result};
@@ -41,6 +43,20 @@ enum Cmd {
     Eval(eval::EvalArgs),
     /// Measure the bridge loop, setpoint jitter, CPU and memory, and the mock's real-time factor.
     Bench(bench::BenchArgs),
+    /// The supervisor: failure detection, recovery, reassignment, η guidance; primary or backup.
+    Mothership(mothership_cmd::MothershipArgs),
+    /// The operator's console: status, watch, assign, fail, params, goals, start, hold, land, rtl.
+    Fleet(fleet_cmd::FleetArgs),
+    /// Write a new swarm-link signing key.
+    Keygen(mothership_cmd::KeygenArgs),
+    /// Paper Table 1 reproduced: coverage before/after recovery and the pairwise-exchange example.
+    Table1 {
+        /// Random failure cases for the mean.
+        #[arg(long, default_value_t = 100)]
+        cases: usize,
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+    },
 }
 
 #[derive(clap::Args, Debug)]
@@ -366,6 +382,14 @@ fn main() -> std::process::ExitCode {
             Cmd::Demo(a) => demo::run(a).await,
             Cmd::Bench(a) => bench::run(a).await,
             Cmd::Eval(a) => eval::run(a),
+            Cmd::Mothership(a) => mothership_cmd::run(a).await,
+            Cmd::Fleet(a) => fleet_cmd::run(a).await,
+            Cmd::Keygen(a) => mothership_cmd::keygen(a),
+            Cmd::Table1 { cases, seed } => {
+                let md = laei_mothership::report::table1_markdown(cases, seed)?;
+                println!("{md}");
+                Ok(())
+            }
         }
     });
     match result {

@@ -214,7 +214,7 @@ impl GuidanceState {
         }
     }
 
-    fn from_leader(&mut self, from: u8, term: u32) -> Result<(), Refusal> {
+    fn check_leader(&mut self, from: u8, term: u32) -> Result<(), Refusal> {
         match self.leader {
             Some((id, t)) if id == from && term == t => Ok(()),
             leader => {
@@ -237,7 +237,7 @@ impl GuidanceState {
         if a.target_uav != self.id {
             return Outcome::None;
         }
-        if let Err(r) = self.from_leader(from, a.term) {
+        if let Err(r) = self.check_leader(from, a.term) {
             return Outcome::Refused(r);
         }
         self.last_from_leader = Some(now);
@@ -275,7 +275,7 @@ impl GuidanceState {
         if e.target_uav != self.id && e.target_uav != 0 {
             return Outcome::None;
         }
-        if let Err(r) = self.from_leader(from, e.term) {
+        if let Err(r) = self.check_leader(from, e.term) {
             return Outcome::Refused(r);
         }
         self.last_from_leader = Some(now);
@@ -315,7 +315,7 @@ impl GuidanceState {
         if c.target_uav != self.id && c.target_uav != 0 {
             return None;
         }
-        if self.from_leader(from, c.term).is_err() {
+        if self.check_leader(from, c.term).is_err() {
             return None;
         }
         self.last_from_leader = Some(now);

@@ -20,14 +20,18 @@
 //! `ε = η.tau_reassign` and [`eta::recommend`]. Failure detection, transport and the backup
 //! supervisor live in the shell, not here.
 
+pub mod admin;
 pub mod assign;
 pub mod coverage;
+pub mod daemon;
 pub mod eta;
 mod grid;
+pub mod journal;
 pub mod kmeans;
 pub mod recovery;
 pub mod report;
 pub mod scenario;
+pub mod status;
 pub mod supervisor;
 
 pub use assign::{

@@ -127,7 +127,7 @@ pub struct UavRecord {
 }
 
 /// Counters.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct SupervisorStats {
     pub detections: u64,
     pub recoveries: u64,
@@ -383,26 +383,29 @@ impl Supervisor {
             MavMessage::LAEI_SUPERVISOR_HEARTBEAT(h) if from != self.cfg.sysid => {
                 self.on_peer_heartbeat(now, from, h, &mut out)
             }
-            MavMessage::LAEI_GOAL_ASSIGNMENT(a) if !self.active && self.from_leader(from) => {
-                if a.term >= self.term && self.uavs.contains_key(&a.target_uav) {
-                    let changed = self.goals.get(&a.target_uav).map(|g| (g.id, g.pos))
-                        != Some((a.goal_id, [f64::from(a.goal_x), f64::from(a.goal_y)]));
-                    self.goals.insert(
-                        a.target_uav,
-                        Goal {
-                            id: a.goal_id,
-                            pos: [f64::from(a.goal_x), f64::from(a.goal_y)],
-                        },
-                    );
-                    if a.epoch > self.epoch {
-                        self.epoch = a.epoch;
-                    }
-                    if changed {
-                        out.push(Output::Journal(self.snapshot()));
-                    }
+            MavMessage::LAEI_GOAL_ASSIGNMENT(a)
+                if !self.active
+                    && self.is_leader(from)
+                    && a.term >= self.term
+                    && self.uavs.contains_key(&a.target_uav) =>
+            {
+                let changed = self.goals.get(&a.target_uav).map(|g| (g.id, g.pos))
+                    != Some((a.goal_id, [f64::from(a.goal_x), f64::from(a.goal_y)]));
+                self.goals.insert(
+                    a.target_uav,
+                    Goal {
+                        id: a.goal_id,
+                        pos: [f64::from(a.goal_x), f64::from(a.goal_y)],
+                    },
+                );
+                if a.epoch > self.epoch {
+                    self.epoch = a.epoch;
+                }
+                if changed {
+                    out.push(Output::Journal(self.snapshot()));
                 }
             }
-            MavMessage::LAEI_ETA(e) if !self.active && self.from_leader(from) => {
+            MavMessage::LAEI_ETA(e) if !self.active && self.is_leader(from) => {
                 let v = Eta {
                     alpha_safe: f64::from(e.alpha_safe),
                     alpha_avoid: f64::from(e.alpha_avoid),
@@ -426,7 +429,7 @@ impl Supervisor {
         out
     }
 
-    fn from_leader(&self, from: u8) -> bool {
+    fn is_leader(&self, from: u8) -> bool {
         matches!(self.peer, Some((_, _, id)) if id == from)
     }
 
@@ -491,7 +494,7 @@ impl Supervisor {
             }
         }
         // Standby: mirror the leader.
-        let new_leader = !self.from_leader(from);
+        let new_leader = !self.is_leader(from);
         self.peer = Some((now, h.term, from));
         let mut changed = false;
         if h.term > self.term {
@@ -851,13 +854,7 @@ impl Supervisor {
                 (Some(r), Some(g)) if r.assigned_distance > 1e-9 => {
                     (1.0 - p.distance(g.vmas()) / r.assigned_distance).clamp(0.0, 1.0)
                 }
-                (_, Some(g)) => {
-                    if p.distance(g.vmas()) <= self.cfg.goal_radius {
-                        1.0
-                    } else {
-                        0.0
-                    }
-                }
+                (_, Some(g)) => f64::from(u8::from(p.distance(g.vmas()) <= self.cfg.goal_radius)),
                 _ => 0.0,
             };
             let ctx = UavContext {

@@ -1,0 +1,248 @@
+//! The admin API (HTTP + JSON) the `laei fleet` console talks to. Loopback by default; bound
+//! anywhere else it requires a bearer token. Requests go to the daemon loop over a channel and
+//! are answered from the supervisor core, so the API never races the core.
+//!
+//! | method | path | body | answer |
+//! | --- | --- | --- | --- |
+//! | GET | `/status` | | [`FleetStatus`] |
+//! | GET | `/goals` | | `{ "goals": { id: Goal } }` |
+//! | POST | `/assign` | `{ "uav": 3, "x": 1.0, "y": 0.5 }` | `{ "ok": true, "epoch": n }` |
+//! | POST | `/goals` | `{ "goals": [[x, y], …] }` | idem |
+//! | POST | `/fail` | `{ "uav": 3 }` | idem |
+//! | POST | `/params` | `{ "uav": 3 (or omitted: all), "eta": { "v_max": 0.25, … } }` | idem |
+//! | POST | `/command` | `{ "uav": 3 (or omitted), "command": "start" \| "hold" \| "land" \| "rtl" }` | idem |
+//!
+//! Errors: 400 with `{ "error": "…" }` naming the bad field or value; 401 without the token;
+//! 409 from a supervisor in standby (it names the active one's term).
+
+use crate::status::FleetStatus;
+use axum::extract::State;
+use axum::http::{HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use serde::Deserialize;
+use std::sync::Arc;
+use tokio::sync::{mpsc, oneshot};
+
+/// A request for the daemon loop.
+#[derive(Debug)]
+pub enum AdminRequest {
+    Status,
+    Goals,
+    Assign { uav: u8, x: f64, y: f64 },
+    SetGoals { goals: Vec<[f64; 2]> },
+    Fail { uav: u8 },
+    Params { uav: Option<u8>, eta: EtaPatch },
+    Command { uav: Option<u8>, command: String },
+}
+
+/// Some or all η entries.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EtaPatch {
+    pub alpha_safe: Option<f64>,
+    pub alpha_avoid: Option<f64>,
+    pub v_max: Option<f64>,
+    pub tau_comm: Option<f64>,
+    pub tau_reassign: Option<f64>,
+    pub rho_recover: Option<f64>,
+}
+
+/// The daemon's answer: a JSON body or an error with its HTTP status.
+#[derive(Debug)]
+pub enum AdminReply {
+    Ok(serde_json::Value),
+    Err(u16, String),
+}
+
+type Tx = mpsc::Sender<(AdminRequest, oneshot::Sender<AdminReply>)>;
+
+#[derive(Debug)]
+struct App {
+    tx: Tx,
+    token: Option<String>,
+}
+
+fn error(code: StatusCode, msg: impl Into<String>) -> Response {
+    (code, Json(serde_json::json!({ "error": msg.into() }))).into_response()
+}
+
+async fn ask(app: &App, headers: &HeaderMap, req: AdminRequest) -> Response {
+    if let Some(token) = &app.token {
+        let ok = headers
+            .get("authorization")
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "))
+            .is_some_and(|t| constant_time_eq(t.as_bytes(), token.as_bytes()));
+        if !ok {
+            return error(StatusCode::UNAUTHORIZED, "missing or wrong bearer token");
+        }
+    }
+    let (tx, rx) = oneshot::channel();
+    if app.tx.send((req, tx)).await.is_err() {
+        return error(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "the supervisor is shutting down",
+        );
+    }
+    match rx.await {
+        Ok(AdminReply::Ok(v)) => Json(v).into_response(),
+        Ok(AdminReply::Err(code, msg)) => error(
+            StatusCode::from_u16(code).unwrap_or(StatusCode::BAD_REQUEST),
+            msg,
+        ),
+        Err(_) => error(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "no answer from the supervisor",
+        ),
+    }
+}
+
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AssignBody {
+    uav: u8,
+    x: f64,
+    y: f64,
+}
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GoalsBody {
+    goals: Vec<[f64; 2]>,
+}
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct UavBody {
+    uav: u8,
+}
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ParamsBody {
+    uav: Option<u8>,
+    eta: EtaPatch,
+}
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CommandBody {
+    uav: Option<u8>,
+    command: String,
+}
+
+type Body<T> = Result<Json<T>, axum::extract::rejection::JsonRejection>;
+
+fn bad<T>(b: Body<T>) -> Result<T, Response> {
+    b.map(|Json(v)| v)
+        .map_err(|e| error(StatusCode::BAD_REQUEST, e.body_text()))
+}
+
+/// The router; requests are forwarded over `tx`.
+pub fn router(tx: Tx, token: Option<String>) -> Router {
+    let app = Arc::new(App { tx, token });
+    Router::new()
+        .route(
+            "/status",
+            get(|State(a): State<Arc<App>>, h: HeaderMap| async move {
+                ask(&a, &h, AdminRequest::Status).await
+            }),
+        )
+        .route(
+            "/goals",
+            get(|State(a): State<Arc<App>>, h: HeaderMap| async move {
+                ask(&a, &h, AdminRequest::Goals).await
+            })
+            .post(
+                |State(a): State<Arc<App>>, h: HeaderMap, b: Body<GoalsBody>| async move {
+                    match bad(b) {
+                        Ok(b) => ask(&a, &h, AdminRequest::SetGoals { goals: b.goals }).await,
+                        Err(r) => r,
+                    }
+                },
+            ),
+        )
+        .route(
+            "/assign",
+            post(
+                |State(a): State<Arc<App>>, h: HeaderMap, b: Body<AssignBody>| async move {
+                    match bad(b) {
+                        Ok(b) => {
+                            ask(
+                                &a,
+                                &h,
+                                AdminRequest::Assign {
+                                    uav: b.uav,
+                                    x: b.x,
+                                    y: b.y,
+                                },
+                            )
+                            .await
+                        }
+                        Err(r) => r,
+                    }
+                },
+            ),
+        )
+        .route(
+            "/fail",
+            post(
+                |State(a): State<Arc<App>>, h: HeaderMap, b: Body<UavBody>| async move {
+                    match bad(b) {
+                        Ok(b) => ask(&a, &h, AdminRequest::Fail { uav: b.uav }).await,
+                        Err(r) => r,
+                    }
+                },
+            ),
+        )
+        .route(
+            "/params",
+            post(
+                |State(a): State<Arc<App>>, h: HeaderMap, b: Body<ParamsBody>| async move {
+                    match bad(b) {
+                        Ok(b) => {
+                            ask(
+                                &a,
+                                &h,
+                                AdminRequest::Params {
+                                    uav: b.uav,
+                                    eta: b.eta,
+                                },
+                            )
+                            .await
+                        }
+                        Err(r) => r,
+                    }
+                },
+            ),
+        )
+        .route(
+            "/command",
+            post(
+                |State(a): State<Arc<App>>, h: HeaderMap, b: Body<CommandBody>| async move {
+                    match bad(b) {
+                        Ok(b) => {
+                            ask(
+                                &a,
+                                &h,
+                                AdminRequest::Command {
+                                    uav: b.uav,
+                                    command: b.command,
+                                },
+                            )
+                            .await
+                        }
+                        Err(r) => r,
+                    }
+                },
+            ),
+        )
+        .with_state(app)
+}
+
+/// Shown by `status` so a script can tell what it talks to.
+pub fn status_json(s: &FleetStatus) -> serde_json::Value {
+    serde_json::to_value(s).unwrap_or(serde_json::Value::Null)
+}

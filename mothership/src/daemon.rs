@@ -1,0 +1,365 @@
+//! `laei mothership`: the tokio shell around [`Supervisor`]. It owns the swarm socket, the
+//! journal, the admin API and the timer; every decision is the core's.
+
+use crate::admin::{self, AdminReply, AdminRequest};
+use crate::journal::{Journal, JournalError};
+use crate::status::FleetStatus;
+use crate::supervisor::{
+    Output, Role, Supervisor, SupervisorConfig, SupervisorEvent, SupervisorStats,
+};
+use laei_proto::dialect as ld;
+use laei_proto::{Codec, SUPERVISOR_COMPONENT, SigningKey, signing_timestamp_now};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::Duration;
+use tokio::net::{TcpListener, UdpSocket};
+use tokio::sync::{mpsc, oneshot};
+use tokio::time::{Instant, MissedTickBehavior};
+
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    #[error("cannot open {what}")]
+    Socket {
+        what: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Journal(#[from] JournalError),
+    #[error("the admin API on {0} is not on loopback: set [mothership] admin_token_file")]
+    AdminNeedsToken(SocketAddr),
+}
+
+/// How the daemon is wired.
+#[derive(Debug)]
+pub struct MothershipOptions {
+    pub config: SupervisorConfig,
+    /// An already bound swarm socket (so tests and the demo can bind port 0).
+    pub swarm: std::net::UdpSocket,
+    pub endpoints: Vec<SocketAddr>,
+    pub key: Option<SigningKey>,
+    pub journal: PathBuf,
+    /// An already bound admin listener, or none.
+    pub admin: Option<std::net::TcpListener>,
+    pub admin_token: Option<String>,
+}
+
+/// What the daemon did, returned when it stops.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct MothershipSummary {
+    pub sysid: u8,
+    pub role: Role,
+    pub active_at_end: bool,
+    pub term: u32,
+    pub epoch: u32,
+    pub resumed_from_journal: bool,
+    pub journal_writes: u64,
+    pub stats: SupervisorStats,
+    pub events: Vec<TimedEvent>,
+    pub swarm_accepted: u64,
+    pub swarm_rejected: std::collections::BTreeMap<String, u64>,
+    pub swarm_auth_rejected: u64,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TimedEvent {
+    /// Seconds since the daemon started.
+    pub t: f64,
+    #[serde(flatten)]
+    pub event: SupervisorEvent,
+}
+
+const TICK: Duration = Duration::from_millis(20);
+
+/// Runs the supervisor until `stop` resolves.
+pub async fn run(
+    opts: MothershipOptions,
+    stop: impl std::future::Future<Output = ()>,
+) -> Result<MothershipSummary, DaemonError> {
+    let sock_err = |what: &str| {
+        let what = what.to_string();
+        move |source| DaemonError::Socket { what, source }
+    };
+    opts.swarm
+        .set_nonblocking(true)
+        .map_err(sock_err("swarm socket"))?;
+    let swarm = UdpSocket::from_std(opts.swarm).map_err(sock_err("swarm socket"))?;
+    let _ = swarm.set_broadcast(true);
+    let mut journal = Journal::new(&opts.journal);
+    let resumed = journal.load()?;
+    let resumed_from_journal = resumed.is_some();
+    let cfg = opts.config;
+    let mut sup = match resumed {
+        Some(snap) => {
+            tracing::info!(
+                "resuming from {}: term {}, epoch {}, failed {:?}",
+                journal.path().display(),
+                snap.term,
+                snap.epoch,
+                snap.failed
+            );
+            Supervisor::resume(cfg, snap)
+        }
+        None => Supervisor::new(cfg),
+    };
+    journal.store(&sup.snapshot())?;
+    let fingerprint = opts.key.as_ref().map(SigningKey::fingerprint);
+    let mut codec = Codec::new(sup.sysid(), SUPERVISOR_COMPONENT, opts.key);
+    let (tx, mut rx) = mpsc::channel::<(AdminRequest, oneshot::Sender<AdminReply>)>(32);
+    if let Some(listener) = opts.admin {
+        let addr = listener.local_addr().map_err(sock_err("admin listener"))?;
+        if !addr.ip().is_loopback() && opts.admin_token.is_none() {
+            return Err(DaemonError::AdminNeedsToken(addr));
+        }
+        listener
+            .set_nonblocking(true)
+            .map_err(sock_err("admin listener"))?;
+        let listener = TcpListener::from_std(listener).map_err(sock_err("admin listener"))?;
+        let router = admin::router(tx.clone(), opts.admin_token.clone());
+        tracing::info!("admin API on http://{addr}");
+        tokio::spawn(async move {
+            if let Err(e) = axum::serve(listener, router).await {
+                tracing::error!("admin API stopped: {e}");
+            }
+        });
+    }
+    tracing::info!(
+        sysid = sup.sysid(),
+        role = ?sup.role(),
+        swarm = ?swarm.local_addr().ok(),
+        endpoints = ?opts.endpoints,
+        signed = codec.signing(),
+        "mothership up ({})",
+        if sup.active() { "active" } else { "standby" }
+    );
+    let start = Instant::now();
+    let mut timer = tokio::time::interval(TICK);
+    timer.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    let mut buf = vec![0u8; 2048];
+    let mut events = Vec::new();
+    let mut next_gcs_heartbeat = Duration::ZERO;
+    tokio::pin!(stop);
+    loop {
+        let now = start.elapsed();
+        let outputs = tokio::select! {
+            _ = &mut stop => break,
+            _ = timer.tick() => {
+                let mut o = sup.tick(start.elapsed());
+                if now >= next_gcs_heartbeat {
+                    next_gcs_heartbeat = now + Duration::from_secs(1);
+                    o.push(Output::Send(gcs_heartbeat(sup.active())));
+                }
+                o
+            }
+            r = swarm.recv_from(&mut buf) => {
+                let mut o = Vec::new();
+                if let Ok((n, peer)) = r {
+                    for f in codec.decode(&buf[..n], signing_timestamp_now()) {
+                        match f {
+                            Ok(f) => {
+                                let from = u8::try_from(f.header.system_id).unwrap_or(0);
+                                o.extend(sup.on_message(start.elapsed(), from, &f.msg));
+                            }
+                            Err(e) if e.is_auth() => tracing::warn!(%peer, "refused swarm message: {e}"),
+                            Err(e) => tracing::debug!(%peer, "dropped swarm bytes: {e}"),
+                        }
+                    }
+                }
+                o
+            }
+            Some((req, reply)) = rx.recv() => {
+                let now = start.elapsed();
+                let (answer, o) = handle(&mut sup, now, req, codec.signing(), fingerprint.clone(), codec.stats());
+                let _ = reply.send(answer);
+                o
+            }
+        };
+        for o in outputs {
+            match o {
+                // Persist first: nothing that is sent can be lost by a crash after it.
+                Output::Journal(snap) => {
+                    if let Err(e) = journal.store(&snap) {
+                        tracing::error!("{e}; guidance continues without a journal");
+                    }
+                }
+                Output::Send(m) => {
+                    let bytes = codec.encode(&m, signing_timestamp_now());
+                    for e in &opts.endpoints {
+                        let _ = swarm.try_send_to(&bytes, *e);
+                    }
+                }
+                Output::Event(e) => {
+                    log_event(&e);
+                    events.push(TimedEvent {
+                        t: start.elapsed().as_secs_f64(),
+                        event: e,
+                    });
+                }
+            }
+        }
+    }
+    let stats = codec.stats();
+    Ok(MothershipSummary {
+        sysid: sup.sysid(),
+        role: sup.role(),
+        active_at_end: sup.active(),
+        term: sup.term(),
+        epoch: sup.epoch(),
+        resumed_from_journal,
+        journal_writes: journal.writes(),
+        stats: sup.stats(),
+        events,
+        swarm_accepted: stats.accepted,
+        swarm_rejected: stats
+            .rejected
+            .iter()
+            .map(|(k, v)| (k.to_string(), *v))
+            .collect(),
+        swarm_auth_rejected: stats.auth_rejected(),
+    })
+}
+
+fn gcs_heartbeat(active: bool) -> ld::MavMessage {
+    ld::MavMessage::HEARTBEAT(ld::HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: ld::MavType::MAV_TYPE_GCS,
+        autopilot: ld::MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: ld::MavModeFlag::empty(),
+        system_status: if active {
+            ld::MavState::MAV_STATE_ACTIVE
+        } else {
+            ld::MavState::MAV_STATE_STANDBY
+        },
+        mavlink_version: 3,
+    })
+}
+
+fn handle(
+    sup: &mut Supervisor,
+    now: Duration,
+    req: AdminRequest,
+    signed: bool,
+    fingerprint: Option<String>,
+    stats: &laei_proto::CodecStats,
+) -> (AdminReply, Vec<Output>) {
+    use crate::supervisor::RequestError;
+    let ok = |sup: &Supervisor, o: Vec<Output>| {
+        (
+            AdminReply::Ok(
+                serde_json::json!({ "ok": true, "term": sup.term(), "epoch": sup.epoch() }),
+            ),
+            o,
+        )
+    };
+    let err = |e: RequestError| {
+        let code = if matches!(e, RequestError::Standby(_)) {
+            409
+        } else {
+            400
+        };
+        (AdminReply::Err(code, e.to_string()), Vec::new())
+    };
+    match req {
+        AdminRequest::Status => {
+            let mut s = FleetStatus::of(sup, now);
+            s.signed = signed;
+            s.key_fingerprint = fingerprint;
+            s.refused = stats
+                .rejected
+                .iter()
+                .map(|(k, v)| (k.to_string(), *v))
+                .collect();
+            (AdminReply::Ok(admin::status_json(&s)), Vec::new())
+        }
+        AdminRequest::Goals => (
+            AdminReply::Ok(serde_json::json!({ "goals": sup.goals() })),
+            Vec::new(),
+        ),
+        AdminRequest::Assign { uav, x, y } => match sup.assign(now, uav, x, y) {
+            Ok(o) => ok(sup, o),
+            Err(e) => err(e),
+        },
+        AdminRequest::SetGoals { goals } => match sup.set_goals(now, &goals) {
+            Ok(o) => ok(sup, o),
+            Err(e) => err(e),
+        },
+        AdminRequest::Fail { uav } => match sup.mark_failed(now, uav) {
+            Ok(o) => ok(sup, o),
+            Err(e) => err(e),
+        },
+        AdminRequest::Params { uav, eta } => {
+            let base = uav
+                .and_then(|u| sup.eta_of(u).copied())
+                .unwrap_or(sup.config().base_eta);
+            let e = laei_config::Guidance {
+                alpha_safe: eta.alpha_safe.unwrap_or(base.alpha_safe),
+                alpha_avoid: eta.alpha_avoid.unwrap_or(base.alpha_avoid),
+                v_max: eta.v_max.unwrap_or(base.v_max),
+                tau_comm: eta.tau_comm.unwrap_or(base.tau_comm),
+                tau_reassign: eta.tau_reassign.unwrap_or(base.tau_reassign),
+                rho_recover: eta.rho_recover.unwrap_or(base.rho_recover),
+            };
+            match sup.set_eta(uav, e) {
+                Ok(o) => ok(sup, o),
+                Err(e) => err(e),
+            }
+        }
+        AdminRequest::Command { uav, command } => {
+            let c = match command.as_str() {
+                "start" => ld::LaeiCommand::LAEI_COMMAND_START,
+                "hold" => ld::LaeiCommand::LAEI_COMMAND_HOLD,
+                "land" => ld::LaeiCommand::LAEI_COMMAND_LAND,
+                "rtl" => ld::LaeiCommand::LAEI_COMMAND_RTL,
+                other => {
+                    return (
+                        AdminReply::Err(
+                            400,
+                            format!("command {other:?}: expected start, hold, land or rtl"),
+                        ),
+                        Vec::new(),
+                    );
+                }
+            };
+            match sup.command(uav, c) {
+                Ok(o) => ok(sup, o),
+                Err(e) => err(e),
+            }
+        }
+    }
+}
+
+fn log_event(e: &SupervisorEvent) {
+    match e {
+        SupervisorEvent::UavFailed { id, reason, .. } => {
+            tracing::warn!("UAV {id} failed: {reason}")
+        }
+        SupervisorEvent::Recovery {
+            failed,
+            operational,
+            coverage_before,
+            coverage_after,
+            ..
+        } => tracing::info!(
+            "recovery after {failed:?}: {} UAVs re-cover the region, coverage {:.1} % -> {:.1} %",
+            operational.len(),
+            100.0 * coverage_before,
+            100.0 * coverage_after
+        ),
+        SupervisorEvent::Reassigned {
+            swaps,
+            cost_before,
+            cost_after,
+        } => tracing::info!(
+            "pairwise exchange: {swaps} swap(s), total distance {cost_before:.3} -> {cost_after:.3}"
+        ),
+        SupervisorEvent::TookOver { term, silent_s } => {
+            tracing::warn!("no active supervisor for {silent_s:.1} s: taking over with term {term}")
+        }
+        SupervisorEvent::SteppedDown { term, by } => {
+            tracing::warn!("supervisor {by} has term {term}: stepping down to standby")
+        }
+        SupervisorEvent::Mirrored { term, from } => {
+            tracing::info!("standby: mirroring supervisor {from} (term {term})")
+        }
+    }
+}

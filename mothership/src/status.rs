@@ -1,0 +1,128 @@
+//! What `laei fleet status` shows: the supervisor's view of every UAV, as JSON.
+
+use crate::supervisor::{Goal, Role, Supervisor, SupervisorStats};
+use laei_proto::dialect::{LaeiPhase, LaeiUavFlags};
+use serde::{Deserialize, Serialize};
+use std::time::Duration;
+
+/// One UAV's row.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct UavStatus {
+    pub id: u8,
+    pub phase: String,
+    pub armed: bool,
+    pub offboard: bool,
+    /// `guided`, `fallback`, `failed`, `holding` or `unknown`.
+    pub mode: String,
+    pub position: Option<[f64; 2]>,
+    pub goal: Option<[f64; 2]>,
+    pub goal_id: Option<u8>,
+    pub distance: Option<f64>,
+    /// Seconds since its last state.
+    pub link_age_s: Option<f64>,
+    pub battery_pct: Option<i8>,
+    pub link_quality_pct: Option<u8>,
+    pub at_goal: bool,
+    pub failed: bool,
+    /// (term, epoch) it acknowledged.
+    pub acked: Option<(u32, u32)>,
+    /// (term, epoch) its state says it flies.
+    pub flying: Option<(u32, u32)>,
+}
+
+/// The whole fleet.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FleetStatus {
+    pub supervisor_id: u8,
+    pub role: Role,
+    pub active: bool,
+    pub term: u32,
+    pub epoch: u32,
+    pub failed: Vec<u8>,
+    pub recoveries: u32,
+    pub uavs: Vec<UavStatus>,
+    pub stats: SupervisorStats,
+    /// The active supervisor this one follows, when in standby.
+    pub following: Option<u8>,
+    /// Whether the swarm link is signed (the key itself is never shown).
+    pub signed: bool,
+    pub key_fingerprint: Option<String>,
+    /// Frames refused on the swarm link by reason.
+    pub refused: std::collections::BTreeMap<String, u64>,
+}
+
+fn phase_name(p: LaeiPhase) -> String {
+    format!("{p:?}")
+        .trim_start_matches("LAEI_PHASE_")
+        .to_ascii_lowercase()
+}
+
+impl FleetStatus {
+    pub fn of(s: &Supervisor, now: Duration) -> Self {
+        let uavs = s
+            .uavs()
+            .map(|r| {
+                let st = r.state.as_ref();
+                let goal: Option<Goal> = s.goals().get(&r.id).copied();
+                let failed = s.failed().contains(&r.id);
+                let pos = st.map(|x| [f64::from(x.x), f64::from(x.y)]);
+                let has = |f: LaeiUavFlags| st.is_some_and(|x| x.flags.contains(f));
+                let mode = if failed {
+                    "failed"
+                } else if st.is_none() {
+                    "unknown"
+                } else if has(LaeiUavFlags::LAEI_UAV_FLAGS_HOLDING) {
+                    "holding"
+                } else if has(LaeiUavFlags::LAEI_UAV_FLAGS_FALLBACK) {
+                    "fallback"
+                } else {
+                    "guided"
+                };
+                UavStatus {
+                    id: r.id,
+                    phase: st
+                        .map(|x| phase_name(x.phase))
+                        .unwrap_or_else(|| "unknown".into()),
+                    armed: has(LaeiUavFlags::LAEI_UAV_FLAGS_ARMED),
+                    offboard: has(LaeiUavFlags::LAEI_UAV_FLAGS_OFFBOARD),
+                    mode: mode.into(),
+                    position: pos,
+                    goal: goal.map(|g| g.pos),
+                    goal_id: goal.map(|g| g.id),
+                    distance: match (pos, goal) {
+                        (Some(p), Some(g)) => {
+                            Some(((p[0] - g.pos[0]).powi(2) + (p[1] - g.pos[1]).powi(2)).sqrt())
+                        }
+                        _ => None,
+                    },
+                    link_age_s: r.last_heard.map(|t| now.saturating_sub(t).as_secs_f64()),
+                    battery_pct: st.map(|x| x.battery_remaining).filter(|b| *b >= 0),
+                    link_quality_pct: st.map(|x| x.link_quality),
+                    at_goal: has(LaeiUavFlags::LAEI_UAV_FLAGS_GOAL_REACHED),
+                    failed,
+                    acked: s.acked().get(&r.id).copied(),
+                    flying: st.map(|x| (x.term, x.epoch)),
+                }
+            })
+            .collect();
+        FleetStatus {
+            supervisor_id: s.sysid(),
+            role: s.role(),
+            active: s.active(),
+            term: s.term(),
+            epoch: s.epoch(),
+            failed: s.failed().iter().copied().collect(),
+            recoveries: s.recoveries(),
+            uavs,
+            stats: s.stats(),
+            following: if s.active() {
+                None
+            } else {
+                s.peer().map(|p| p.2)
+            },
+            signed: false,
+            key_fingerprint: None,
+            refused: Default::default(),
+        }
+    }
+}

@@ -1,0 +1,298 @@
+//! `laei fleet …`: the operator's console, a client of the mothership's admin API.
+
+use anyhow::{Context, Result, bail};
+use laei_mothership::status::FleetStatus;
+use std::path::PathBuf;
+use std::time::Duration;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::TcpStream;
+
+#[derive(clap::Args, Debug)]
+pub struct FleetArgs {
+    /// The mothership's admin API (default: the fleet file's [mothership] admin).
+    #[arg(long, global = true)]
+    pub admin: Option<String>,
+    /// The fleet file (for the admin address and token file).
+    #[arg(long, global = true, default_value = "fleet.toml")]
+    pub fleet: PathBuf,
+    /// A file holding the bearer token (default: [mothership] admin_token_file).
+    #[arg(long, global = true)]
+    pub token_file: Option<PathBuf>,
+    /// Print the API's JSON answer instead of a table.
+    #[arg(long, global = true)]
+    pub json: bool,
+    #[command(subcommand)]
+    pub cmd: FleetCmd,
+}
+
+#[derive(clap::Subcommand, Debug)]
+pub enum FleetCmd {
+    /// A table of every UAV: mode, armed, position, goal, distance, link age, guided/fallback.
+    Status,
+    /// The status table, refreshed.
+    Watch {
+        /// Seconds between refreshes.
+        #[arg(long, default_value_t = 1.0)]
+        every: f64,
+        /// Stop after this many refreshes (0: until Ctrl-C).
+        #[arg(long, default_value_t = 0)]
+        count: u32,
+    },
+    /// Send UAV a new goal (VMAS units).
+    Assign { uav: u8, x: f64, y: f64 },
+    /// Mark a UAV failed: recovery re-covers the region with the others.
+    Fail { uav: u8 },
+    /// Set η entries for one UAV (or all with no --uav).
+    Params {
+        #[arg(long)]
+        uav: Option<u8>,
+        #[arg(long)]
+        alpha_safe: Option<f64>,
+        #[arg(long)]
+        alpha_avoid: Option<f64>,
+        #[arg(long)]
+        v_max: Option<f64>,
+        #[arg(long)]
+        tau_comm: Option<f64>,
+        #[arg(long)]
+        tau_reassign: Option<f64>,
+        #[arg(long)]
+        rho_recover: Option<f64>,
+    },
+    /// Show the goals, or set new ones (`x,y` each; assigned travel-optimally).
+    Goals { goals: Vec<String> },
+    /// Start or resume the mission.
+    Start { uav: Option<u8> },
+    /// Hold position.
+    Hold { uav: Option<u8> },
+    /// Land where they are.
+    Land { uav: Option<u8> },
+    /// Return to launch.
+    Rtl { uav: Option<u8> },
+}
+
+struct Client {
+    addr: String,
+    token: Option<String>,
+}
+
+impl Client {
+    async fn call(
+        &self,
+        method: &str,
+        path: &str,
+        body: Option<serde_json::Value>,
+    ) -> Result<serde_json::Value> {
+        let connect =
+            tokio::time::timeout(Duration::from_secs(3), TcpStream::connect(&self.addr)).await;
+        let mut s = match connect {
+            Ok(Ok(s)) => s,
+            Ok(Err(e)) => bail!(
+                "the mothership is unreachable at {} ({e}); is `laei mothership` running, and is --admin right?",
+                self.addr
+            ),
+            Err(_) => bail!("the mothership at {} did not answer within 3 s", self.addr),
+        };
+        let body = body.map(|b| b.to_string()).unwrap_or_default();
+        let auth = self
+            .token
+            .as_ref()
+            .map(|t| format!("Authorization: Bearer {t}\r\n"))
+            .unwrap_or_default();
+        let req = format!(
+            "{method} {path} HTTP/1.1\r\nHost: {}\r\n{auth}Content-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+            self.addr,
+            body.len()
+        );
+        s.write_all(req.as_bytes()).await?;
+        let mut resp = Vec::new();
+        tokio::time::timeout(Duration::from_secs(5), s.read_to_end(&mut resp))
+            .await
+            .context("no answer from the mothership in 5 s")??;
+        let text = String::from_utf8_lossy(&resp);
+        let (head, body) = text
+            .split_once("\r\n\r\n")
+            .context("malformed HTTP answer")?;
+        let code: u16 = head
+            .split_whitespace()
+            .nth(1)
+            .and_then(|c| c.parse().ok())
+            .context("malformed HTTP status line")?;
+        let value: serde_json::Value =
+            serde_json::from_str(body.trim()).unwrap_or(serde_json::Value::Null);
+        match code {
+            200 => Ok(value),
+            401 => bail!(
+                "the mothership refused the token (401): check --token-file / [mothership] admin_token_file"
+            ),
+            _ => bail!(
+                "the mothership refused ({code}): {}",
+                value["error"].as_str().unwrap_or(body.trim())
+            ),
+        }
+    }
+}
+
+pub async fn run(a: FleetArgs) -> Result<()> {
+    let fleet = laei_config::Fleet::load(&a.fleet).ok();
+    let addr = a
+        .admin
+        .clone()
+        .or_else(|| fleet.as_ref().map(|f| f.mothership.admin.clone()))
+        .unwrap_or_else(|| "127.0.0.1:8750".into());
+    let token_file = a.token_file.clone().or_else(|| {
+        fleet.as_ref().and_then(|f| {
+            (!f.mothership.admin_token_file.trim().is_empty())
+                .then(|| crate::relative_to(&a.fleet, &f.mothership.admin_token_file))
+        })
+    });
+    let token = match token_file {
+        Some(p) => Some(
+            std::fs::read_to_string(&p)
+                .with_context(|| format!("read the token file {}", p.display()))?
+                .trim()
+                .to_string(),
+        ),
+        None => None,
+    };
+    let c = Client { addr, token };
+    let cmd =
+        |uav: Option<u8>, command: &str| serde_json::json!({ "uav": uav, "command": command });
+    let answer = match &a.cmd {
+        FleetCmd::Status => {
+            let v = c.call("GET", "/status", None).await?;
+            if !a.json {
+                print_status(&v)?;
+                return Ok(());
+            }
+            v
+        }
+        FleetCmd::Watch { every, count } => {
+            let mut n = 0;
+            loop {
+                let v = c.call("GET", "/status", None).await?;
+                if a.json {
+                    println!("{v}");
+                } else {
+                    print!("\x1b[2J\x1b[H");
+                    print_status(&v)?;
+                }
+                n += 1;
+                if *count > 0 && n >= *count {
+                    return Ok(());
+                }
+                tokio::time::sleep(Duration::from_secs_f64(every.max(0.1))).await;
+            }
+        }
+        FleetCmd::Assign { uav, x, y } => {
+            c.call(
+                "POST",
+                "/assign",
+                Some(serde_json::json!({"uav": uav, "x": x, "y": y})),
+            )
+            .await?
+        }
+        FleetCmd::Fail { uav } => {
+            c.call("POST", "/fail", Some(serde_json::json!({"uav": uav})))
+                .await?
+        }
+        FleetCmd::Params {
+            uav,
+            alpha_safe,
+            alpha_avoid,
+            v_max,
+            tau_comm,
+            tau_reassign,
+            rho_recover,
+        } => {
+            let mut eta = serde_json::Map::new();
+            for (k, v) in [
+                ("alpha_safe", alpha_safe),
+                ("alpha_avoid", alpha_avoid),
+                ("v_max", v_max),
+                ("tau_comm", tau_comm),
+                ("tau_reassign", tau_reassign),
+                ("rho_recover", rho_recover),
+            ] {
+                if let Some(v) = v {
+                    eta.insert(k.into(), serde_json::json!(v));
+                }
+            }
+            c.call(
+                "POST",
+                "/params",
+                Some(serde_json::json!({"uav": uav, "eta": eta})),
+            )
+            .await?
+        }
+        FleetCmd::Goals { goals } if goals.is_empty() => c.call("GET", "/goals", None).await?,
+        FleetCmd::Goals { goals } => {
+            let mut parsed = Vec::new();
+            for g in goals {
+                let (x, y) = g
+                    .split_once(',')
+                    .with_context(|| format!("goal {g:?}: expected x,y"))?;
+                let x: f64 = x.trim().parse().with_context(|| format!("goal {g:?}: x"))?;
+                let y: f64 = y.trim().parse().with_context(|| format!("goal {g:?}: y"))?;
+                parsed.push([x, y]);
+            }
+            c.call(
+                "POST",
+                "/goals",
+                Some(serde_json::json!({ "goals": parsed })),
+            )
+            .await?
+        }
+        FleetCmd::Start { uav } => c.call("POST", "/command", Some(cmd(*uav, "start"))).await?,
+        FleetCmd::Hold { uav } => c.call("POST", "/command", Some(cmd(*uav, "hold"))).await?,
+        FleetCmd::Land { uav } => c.call("POST", "/command", Some(cmd(*uav, "land"))).await?,
+        FleetCmd::Rtl { uav } => c.call("POST", "/command", Some(cmd(*uav, "rtl"))).await?,
+    };
+    if a.json {
+        println!("{answer}");
+    } else if answer.get("ok").is_some() {
+        println!("ok (term {}, epoch {})", answer["term"], answer["epoch"]);
+    } else {
+        println!("{}", serde_json::to_string_pretty(&answer)?);
+    }
+    Ok(())
+}
+
+fn print_status(v: &serde_json::Value) -> Result<()> {
+    let s: FleetStatus = serde_json::from_value(v.clone()).context("status answer")?;
+    println!(
+        "supervisor {} ({:?}, {}), term {}, epoch {}, failed {:?}, recoveries {}, swarm link {}",
+        s.supervisor_id,
+        s.role,
+        if s.active { "active" } else { "standby" },
+        s.term,
+        s.epoch,
+        s.failed,
+        s.recoveries,
+        if s.signed {
+            format!("signed (key {})", s.key_fingerprint.unwrap_or_default())
+        } else {
+            "unsigned".into()
+        }
+    );
+    println!(
+        "{:>4} {:>18} {:>5} {:>8} {:>16} {:>16} {:>7} {:>8} {:>6}",
+        "uav", "phase", "armed", "mode", "position", "goal", "dist", "link_s", "batt"
+    );
+    let xy = |p: Option<[f64; 2]>| p.map_or("-".into(), |p| format!("({:.2}, {:.2})", p[0], p[1]));
+    for u in &s.uavs {
+        println!(
+            "{:>4} {:>18} {:>5} {:>8} {:>16} {:>16} {:>7} {:>8} {:>6}",
+            u.id,
+            u.phase,
+            if u.armed { "yes" } else { "no" },
+            u.mode,
+            xy(u.position),
+            xy(u.goal),
+            u.distance.map_or("-".into(), |d| format!("{d:.2}")),
+            u.link_age_s.map_or("-".into(), |d| format!("{d:.1}")),
+            u.battery_pct.map_or("-".into(), |b| format!("{b}%")),
+        );
+    }
+    Ok(())
+}

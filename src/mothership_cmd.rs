@@ -1,0 +1,176 @@
+//! `laei mothership` (the supervisor daemon) and `laei keygen` (a swarm signing key).
+
+use anyhow::{Context, Result};
+use laei_config::Fleet;
+use laei_mothership::daemon::{self, MothershipOptions};
+use laei_mothership::supervisor::{Role, SupervisorConfig};
+use std::path::PathBuf;
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RoleArg {
+    Primary,
+    Backup,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct MothershipArgs {
+    /// The fleet file.
+    #[arg(long, default_value = "fleet.toml")]
+    pub fleet: PathBuf,
+    /// `primary` supervises from the start; `backup` mirrors it and takes over when it goes silent.
+    #[arg(long, value_enum, default_value = "primary")]
+    pub role: RoleArg,
+    /// Where to receive the swarm link (UAV states, acknowledgements, the other supervisor).
+    #[arg(long, default_value = "0.0.0.0:14650")]
+    pub bind: String,
+    /// Where to send guidance (repeatable), overriding the fleet file's [swarm] endpoints.
+    #[arg(long = "endpoint")]
+    pub endpoints: Vec<String>,
+    /// The journal file (default: laei-ROLE.journal.json beside the fleet file).
+    #[arg(long)]
+    pub journal: Option<PathBuf>,
+    /// The admin API address, overriding [mothership] admin; `off` disables it.
+    #[arg(long)]
+    pub admin: Option<String>,
+    /// Write the run summary as JSON here on exit (Ctrl-C / SIGINT / SIGTERM).
+    #[arg(long)]
+    pub summary: Option<PathBuf>,
+    /// Seed of the recovery's random perturbation.
+    #[arg(long, default_value_t = 2024)]
+    pub seed: u64,
+}
+
+pub async fn run(a: MothershipArgs) -> Result<()> {
+    let fleet = Fleet::load(&a.fleet)?;
+    let role = match a.role {
+        RoleArg::Primary => Role::Primary,
+        RoleArg::Backup => Role::Backup,
+    };
+    let mut config = SupervisorConfig::from_fleet(&fleet, role);
+    config.seed = a.seed;
+    let swarm = std::net::UdpSocket::bind(&a.bind)
+        .with_context(|| format!("bind the swarm socket {}", a.bind))?;
+    let names = if a.endpoints.is_empty() {
+        fleet.swarm.endpoints.clone()
+    } else {
+        a.endpoints.clone()
+    };
+    let mut endpoints = Vec::new();
+    for e in &names {
+        let addr = std::net::ToSocketAddrs::to_socket_addrs(e)
+            .ok()
+            .and_then(|mut i| i.next())
+            .with_context(|| format!("swarm endpoint {e} does not resolve"))?;
+        endpoints.push(addr);
+    }
+    if endpoints.is_empty() {
+        tracing::warn!(
+            "no swarm endpoints: guidance goes nowhere (set [swarm] endpoints or --endpoint)"
+        );
+    }
+    let key = crate::swarm_key(&a.fleet, &fleet)?;
+    let admin_addr = a
+        .admin
+        .clone()
+        .unwrap_or_else(|| fleet.mothership.admin.clone());
+    let admin = if admin_addr == "off" {
+        None
+    } else {
+        Some(
+            std::net::TcpListener::bind(&admin_addr)
+                .with_context(|| format!("bind the admin API on {admin_addr}"))?,
+        )
+    };
+    let admin_token = if fleet.mothership.admin_token_file.trim().is_empty() {
+        None
+    } else {
+        let p = crate::relative_to(&a.fleet, &fleet.mothership.admin_token_file);
+        let t = std::fs::read_to_string(&p)
+            .with_context(|| format!("read the admin token file {}", p.display()))?;
+        Some(t.trim().to_string())
+    };
+    let journal = a.journal.clone().unwrap_or_else(|| {
+        crate::relative_to(
+            &a.fleet,
+            &format!(
+                "laei-{}.journal.json",
+                if role == Role::Primary {
+                    "primary"
+                } else {
+                    "backup"
+                }
+            ),
+        )
+    });
+    let ready = serde_json::json!({
+        "swarm": swarm.local_addr()?.to_string(),
+        "admin": admin.as_ref().and_then(|l| l.local_addr().ok()).map(|a| a.to_string()),
+        "journal": journal.display().to_string(),
+    });
+    println!("READY {ready}");
+    let opts = MothershipOptions {
+        config,
+        swarm,
+        endpoints,
+        key,
+        journal,
+        admin,
+        admin_token,
+    };
+    let stop = async {
+        #[cfg(unix)]
+        {
+            let mut term =
+                tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => {},
+                _ = async { match term.as_mut() { Some(t) => { t.recv().await; } None => std::future::pending::<()>().await } } => {},
+            }
+        }
+        #[cfg(not(unix))]
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    let summary = daemon::run(opts, stop).await?;
+    tracing::info!(
+        "mothership exiting: term {}, epoch {}, {} detection(s), {} recovery(ies), {} takeover(s)",
+        summary.term,
+        summary.epoch,
+        summary.stats.detections,
+        summary.stats.recoveries,
+        summary.stats.takeovers
+    );
+    if let Some(p) = a.summary {
+        std::fs::write(&p, serde_json::to_vec_pretty(&summary)?)
+            .with_context(|| format!("write {}", p.display()))?;
+    }
+    Ok(())
+}
+
+#[derive(clap::Args, Debug)]
+pub struct KeygenArgs {
+    /// Where to write the key (64 hex digits, mode 0600). Name it in [swarm] key_file.
+    pub out: PathBuf,
+}
+
+pub fn keygen(a: KeygenArgs) -> Result<()> {
+    use rand::RngCore;
+    let mut k = [0u8; 32];
+    rand::rngs::OsRng.fill_bytes(&mut k);
+    let key = laei_proto::SigningKey::from_bytes(k);
+    if a.out.exists() {
+        anyhow::bail!("{} exists; not overwriting a key", a.out.display());
+    }
+    std::fs::write(&a.out, format!("{}\n", key.to_hex()))
+        .with_context(|| format!("write {}", a.out.display()))?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&a.out, std::fs::Permissions::from_mode(0o600))?;
+    }
+    println!(
+        "wrote {} (fingerprint {})",
+        a.out.display(),
+        key.fingerprint()
+    );
+    Ok(())
+}
