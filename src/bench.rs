@@ -283,7 +283,8 @@ async fn jitter(seconds: f64, out: &Path) -> Result<JitterResult> {
         .stderr(Stdio::null())
         .kill_on_drop(true)
         .spawn()?;
-    let ready = crate::demo::read_ready(&mut mock, Duration::from_secs(30)).await?;
+    let ready: laei_mock_px4::Ready =
+        crate::demo::read_ready(&mut mock, Duration::from_secs(30)).await?;
     let v = ready.vehicles.first().context("no vehicle")?;
     let mut bridge = Command::new(&exe)
         .args(["--log", "warn", "bridge", "--uav", "1", "--fleet"])
@@ -374,7 +375,8 @@ async fn mock_rtf(vehicles: usize, seconds: f64, out: &Path) -> Result<(f64, f64
         .stderr(Stdio::null())
         .kill_on_drop(true)
         .spawn()?;
-    let _ = crate::demo::read_ready(&mut mock, Duration::from_secs(30)).await?;
+    let _: laei_mock_px4::Ready =
+        crate::demo::read_ready(&mut mock, Duration::from_secs(30)).await?;
     let pid = mock.id().context("mock pid")?;
     let before = proc_stat(pid).context("mock /proc")?;
     let t0 = Instant::now();

@@ -47,6 +47,23 @@ pub struct DemoArgs {
     /// The model directory, overriding the fleet file's [policy] model.
     #[arg(long)]
     pub model: Option<PathBuf>,
+    /// Fly without the motherships (the bridges' own fleet-file goals, fallback autonomy).
+    #[arg(long)]
+    pub no_mothership: bool,
+    /// Kill the primary mothership (SIGKILL) at `--at` seconds: the backup takes over.
+    #[arg(long, requires = "at", conflicts_with = "no_mothership")]
+    pub kill_mothership: bool,
+    /// Start the killed primary again this many seconds after the kill, on its journal: it
+    /// resumes, hears the backup's higher term and steps down.
+    #[arg(long, requires = "kill_mothership")]
+    pub restart_mothership_after: Option<f64>,
+    /// Sign the swarm link: a fresh key in OUT/swarm.key, named by the OUT/fleet.toml flown.
+    #[arg(long)]
+    pub sign: bool,
+    /// At this many seconds a rogue endpoint sends every UAV a reassignment to a far corner,
+    /// unsigned and signed with a wrong key (with `--sign` both must be refused and counted).
+    #[arg(long)]
+    pub rogue_at: Option<f64>,
 }
 
 /// One row of the results table and of `summary.json`: the world's ground truth for the UAV and
@@ -68,13 +85,17 @@ struct Summary {
     min_separation_m: Option<f64>,
     uavs: Vec<UavResult>,
     killed: Vec<u32>,
+    /// The motherships: detections, recoveries, takeovers, coverage, their summaries.
+    supervision: Option<crate::demo_supervisors::SupervisionSummary>,
+    /// The goal each UAV flew to at the end (its bridge's last assignment), fleet order.
+    final_goals: Vec<[f64; 2]>,
 }
 
 /// Waits for the `READY {json}` line a `laei mock-px4` child prints once its sockets are bound.
-pub(crate) async fn read_ready(
+pub(crate) async fn read_ready<T: serde::de::DeserializeOwned>(
     child: &mut Child,
     within: Duration,
-) -> Result<laei_mock_px4::Ready> {
+) -> Result<T> {
     let stdout = child.stdout.take().context("mock stdout is not piped")?;
     let mut lines = BufReader::new(stdout).lines();
     loop {
@@ -97,6 +118,50 @@ fn poll_exits(bridges: &mut [(u32, Child)], exits: &mut [Option<i32>]) {
             *exit = Some(status.code().unwrap_or(-1));
         }
     }
+}
+
+/// A rogue on the swarm link: a high-term supervisor heartbeat and, for every UAV, a
+/// reassignment to the geofence's corner, once unsigned and once signed with a key of its own.
+async fn send_rogue_guidance(fleet: &Fleet, relay: SocketAddr) -> Result<()> {
+    use laei_proto::dialect as ld;
+    let sock = UdpSocket::bind("127.0.0.1:0").await?;
+    let forged = {
+        let mut k = [0x5au8; 32];
+        k[0] = 1;
+        laei_proto::SigningKey::from_bytes(k)
+    };
+    let [x0, y0, ..] = fleet.mission.bounds;
+    for key in [None, Some(forged)] {
+        let mut codec = laei_proto::Codec::new(66, laei_proto::SUPERVISOR_COMPONENT, key);
+        let ts = laei_proto::signing_timestamp_now();
+        let mut msgs = vec![ld::MavMessage::LAEI_SUPERVISOR_HEARTBEAT(
+            ld::LAEI_SUPERVISOR_HEARTBEAT_DATA {
+                term: 1000,
+                epoch: 1000,
+                failed: [0; 32],
+                supervisor_id: 66,
+                role: ld::LaeiSupervisorRole::LAEI_SUPERVISOR_ROLE_PRIMARY,
+                state: ld::LaeiSupervisorState::LAEI_SUPERVISOR_STATE_ACTIVE,
+                recoveries: 0,
+            },
+        )];
+        for u in &fleet.uavs {
+            msgs.push(ld::MavMessage::LAEI_GOAL_ASSIGNMENT(
+                ld::LAEI_GOAL_ASSIGNMENT_DATA {
+                    term: 1000,
+                    epoch: 1000,
+                    goal_x: x0 as f32,
+                    goal_y: y0 as f32,
+                    target_uav: u8::try_from(u.id).unwrap_or(0),
+                    goal_id: 99,
+                },
+            ));
+        }
+        for m in &msgs {
+            sock.send_to(&codec.encode(m, ts), relay).await?;
+        }
+    }
+    Ok(())
 }
 
 /// Passes each swarm datagram to every other bridge that has spoken.
@@ -124,7 +189,7 @@ async fn control(addr: SocketAddr, request: &serde_json::Value) -> Result<serde_
     serde_json::from_str(&line).with_context(|| format!("mock answered {line:?}"))
 }
 
-fn spawn_logged(cmd: &mut Command, log: &Path) -> Result<Child> {
+pub(crate) fn spawn_logged(cmd: &mut Command, log: &Path) -> Result<Child> {
     let file = std::fs::File::create(log).with_context(|| format!("create {}", log.display()))?;
     cmd.stderr(Stdio::from(file))
         .stdin(Stdio::null())
@@ -148,6 +213,22 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         }
         None => a.fleet.clone(),
     };
+    let fleet_path = if a.sign {
+        let key = std::path::absolute(a.out.join("swarm.key")).context("key path")?;
+        let _ = std::fs::remove_file(&key);
+        crate::mothership_cmd::keygen(crate::mothership_cmd::KeygenArgs { out: key.clone() })?;
+        fleet.swarm.key_file = key.display().to_string();
+        let path = a.out.join("fleet.toml");
+        std::fs::write(&path, fleet.to_toml())
+            .with_context(|| format!("write {}", path.display()))?;
+        path
+    } else {
+        fleet_path
+    };
+    let started_unix = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0);
     let controller = a
         .controller
         .map(ControllerKind::from)
@@ -187,7 +268,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         mock_cmd.arg("--kill").arg(format!("{id}@{at}"));
     }
     let mut mock = spawn_logged(&mut mock_cmd, &a.out.join("mock-px4.log"))?;
-    let ready = read_ready(&mut mock, Duration::from_secs(20))
+    let ready: laei_mock_px4::Ready = read_ready(&mut mock, Duration::from_secs(20))
         .await
         .context("mock-px4 did not get ready (see mock-px4.log)")?;
 
@@ -196,6 +277,21 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         .context("swarm relay")?;
     let relay_addr = relay_sock.local_addr()?;
     tokio::spawn(relay(relay_sock));
+    let mut supervisors = if a.no_mothership {
+        None
+    } else {
+        let s = crate::demo_supervisors::Supervisors::start(
+            &exe,
+            &fleet_path,
+            &a.out,
+            &relay_addr.to_string(),
+        )
+        .await?;
+        if let Some(admin) = s.admin() {
+            eprintln!("motherships up: `laei fleet status --admin {admin}` shows the swarm");
+        }
+        Some(s)
+    };
 
     let mut bridges = Vec::new();
     for v in &ready.vehicles {
@@ -240,8 +336,31 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     let deadline = Instant::now() + Duration::from_secs_f64(a.timeout);
     let mut last_log = Instant::now();
     let mut timed_out = false;
+    let mut rogue_sent = false;
     loop {
         tokio::time::sleep(Duration::from_millis(500)).await;
+        let t = started.elapsed().as_secs_f64();
+        if let (Some(s), Some(at)) = (supervisors.as_mut(), a.at) {
+            if a.kill_mothership && s.killed_at.is_none() && t >= at {
+                s.kill_primary(t).await;
+                eprintln!("[{t:5.1} s] killed the primary mothership (SIGKILL)");
+            }
+            if let (Some(after), Some(k)) = (a.restart_mothership_after, s.killed_at)
+                && s.restarted_at.is_none()
+                && t >= k + after
+            {
+                s.restart_primary(t).await?;
+                eprintln!("[{t:5.1} s] restarted the primary mothership on its journal");
+            }
+        }
+        if let Some(at) = a.rogue_at
+            && !rogue_sent
+            && t >= at
+        {
+            rogue_sent = true;
+            send_rogue_guidance(&fleet, relay_addr).await?;
+            eprintln!("[{t:5.1} s] a rogue endpoint sent unsigned and forged reassignments");
+        }
         poll_exits(&mut bridges, &mut exits);
         let status = control(ready.control, &serde_json::json!({"cmd": "status"})).await?;
         let vehicles = status["vehicles"].as_array().cloned().unwrap_or_default();
@@ -319,18 +438,56 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         }
     }
 
-    let results = evaluate(&fleet, &report, &exits);
+    let supervision = match supervisors.as_mut() {
+        Some(s) => Some(s.stop(started_unix).await),
+        None => None,
+    };
+    let final_goals = final_goals(&fleet, &a.out);
+    let results = evaluate(&fleet, &report, &exits, &final_goals);
     let ok = !timed_out
         && results.iter().all(|r| {
             let m = &r.metrics;
             m.collisions == 0 && (m.reached || m.killed) && (m.killed || r.bridge_exit == Some(0))
         });
     print_table(&fleet, &results);
+    if let Some(s) = &supervision {
+        println!(
+            "supervision: {} detection(s), {} recovery(ies), {} takeover(s), {} step-down(s)",
+            s.detections, s.recoveries, s.takeovers, s.step_downs
+        );
+        for e in &s.events {
+            println!("  {e}");
+        }
+        println!();
+    }
+    let ok = ok
+        && (!a.kill_mothership || supervision.as_ref().is_some_and(|s| s.takeovers >= 1))
+        && (a.kill_uav.is_none()
+            || a.no_mothership
+            || supervision.as_ref().is_some_and(|s| s.recoveries >= 1));
     if timed_out {
         println!("timed out after {:.0} s", a.timeout);
     }
+    let mut shown = fleet.clone();
+    for (u, g) in shown.uavs.iter_mut().zip(&final_goals) {
+        u.goal = [g.x, g.y];
+    }
+    let notes = crate::plot::Notes {
+        fleet_goals: fleet.uavs.iter().map(|u| u.goal).collect(),
+        lines: supervision
+            .as_ref()
+            .map(|s| {
+                s.events
+                    .iter()
+                    .filter(|e| !e.contains("pairwise"))
+                    .cloned()
+                    .collect()
+            })
+            .unwrap_or_default(),
+    };
     crate::plot::trajectories(
-        &fleet,
+        &shown,
+        &notes,
         &report,
         &a.out.join("trajectories.svg"),
         &a.out.join("trajectories.png"),
@@ -347,6 +504,8 @@ pub async fn run(a: DemoArgs) -> Result<()> {
             .reduce(f64::min),
         uavs: results,
         killed: killed.iter().copied().collect(),
+        supervision,
+        final_goals: final_goals.iter().map(|g| [g.x, g.y]).collect(),
     };
     let json_path = a.json.clone().unwrap_or_else(|| a.out.join("summary.json"));
     std::fs::write(&json_path, serde_json::to_vec_pretty(&summary)?)
@@ -365,8 +524,34 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     Ok(())
 }
 
-fn evaluate(fleet: &Fleet, report: &WorldReport, exits: &[Option<i32>]) -> Vec<UavResult> {
-    laei_sim::evaluate(fleet, report)
+/// Each UAV's last assignment, from its bridge's summary (the fleet file's goal without one).
+fn final_goals(fleet: &Fleet, out: &Path) -> Vec<laei_transforms::VmasPos> {
+    fleet
+        .uavs
+        .iter()
+        .map(|u| {
+            std::fs::read(out.join(format!("bridge-{}.json", u.id)))
+                .ok()
+                .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+                .and_then(|v| {
+                    let g = v["final_goal"].as_array()?;
+                    Some(laei_transforms::VmasPos::new(
+                        g.first()?.as_f64()?,
+                        g.get(1)?.as_f64()?,
+                    ))
+                })
+                .unwrap_or_else(|| u.goal())
+        })
+        .collect()
+}
+
+fn evaluate(
+    fleet: &Fleet,
+    report: &WorldReport,
+    exits: &[Option<i32>],
+    goals: &[laei_transforms::VmasPos],
+) -> Vec<UavResult> {
+    laei_sim::evaluate_against(fleet, report, goals)
         .into_iter()
         .enumerate()
         .map(|(i, metrics)| UavResult {

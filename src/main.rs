@@ -3,6 +3,7 @@
 mod bench;
 mod bench_policy;
 mod demo;
+mod demo_supervisors;
 mod eval;
 mod fleet_cmd;
 mod mothership_cmd;

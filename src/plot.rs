@@ -40,15 +40,31 @@ impl View {
     }
 }
 
-pub fn trajectories(fleet: &Fleet, report: &WorldReport, svg: &Path, png: &Path) -> Result<()> {
+/// What the picture adds to the fleet: the fleet file's goals (dashed, where the supervisor
+/// moved them) and a few lines of what the supervisor did.
+#[derive(Debug, Clone, Default)]
+pub struct Notes {
+    pub fleet_goals: Vec<[f64; 2]>,
+    pub lines: Vec<String>,
+}
+
+/// The trajectories over the map; `fleet`'s goals are the ones finally flown to.
+pub fn trajectories(
+    fleet: &Fleet,
+    notes: &Notes,
+    report: &WorldReport,
+    svg: &Path,
+    png: &Path,
+) -> Result<()> {
     let view = View::new(fleet);
-    std::fs::write(svg, render_svg(fleet, report, &view))
+    std::fs::write(svg, render_svg(fleet, notes, report, &view))
         .with_context(|| format!("write {}", svg.display()))?;
-    render_png(fleet, report, &view, png).with_context(|| format!("write {}", png.display()))?;
+    render_png(fleet, notes, report, &view, png)
+        .with_context(|| format!("write {}", png.display()))?;
     Ok(())
 }
 
-fn render_svg(fleet: &Fleet, report: &WorldReport, v: &View) -> String {
+fn render_svg(fleet: &Fleet, notes: &Notes, report: &WorldReport, v: &View) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -68,6 +84,27 @@ fn render_svg(fleet: &Fleet, report: &WorldReport, v: &View) -> String {
         r#"<text x="{MARGIN}" y="24" font-size="15">{} — trajectories (VMAS frame, x east, y north; {} m per unit)</text>"#,
         fleet.mission.name, fleet.transform.scale_m
     );
+    for (i, line) in notes.lines.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            r##"<text x="{MARGIN}" y="{}" font-size="12" fill="#333">{}</text>"##,
+            SIZE as f64 - 12.0 - 16.0 * (notes.lines.len() - 1 - i) as f64,
+            line.replace('&', "&amp;")
+                .replace('<', "&lt;")
+                .replace('>', "&gt;")
+        );
+    }
+    for (g, u) in notes.fleet_goals.iter().zip(&fleet.uavs) {
+        if (g[0] - u.goal[0]).hypot(g[1] - u.goal[1]) < 1e-6 {
+            continue;
+        }
+        let (gx, gy) = v.px(g[0], g[1]);
+        let _ = writeln!(
+            s,
+            r##"<circle cx="{gx:.1}" cy="{gy:.1}" r="{:.1}" fill="none" stroke="#aaa" stroke-dasharray="3 3"/>"##,
+            (fleet.mission.goal_radius * v.scale).max(5.0)
+        );
+    }
     for o in &fleet.obstacles {
         let (cx, cy) = v.px(o.center[0], o.center[1]);
         let _ = writeln!(
@@ -127,7 +164,13 @@ fn render_svg(fleet: &Fleet, report: &WorldReport, v: &View) -> String {
     s
 }
 
-fn render_png(fleet: &Fleet, report: &WorldReport, v: &View, path: &Path) -> Result<()> {
+fn render_png(
+    fleet: &Fleet,
+    notes: &Notes,
+    report: &WorldReport,
+    v: &View,
+    path: &Path,
+) -> Result<()> {
     let root = BitMapBackend::new(path, (SIZE, SIZE)).into_drawing_area();
     root.fill(&WHITE)?;
     let p = |x: f64, y: f64| {
@@ -140,6 +183,13 @@ fn render_png(fleet: &Fleet, report: &WorldReport, v: &View, path: &Path) -> Res
         [(x0, y0), (x1, y1)],
         RGBColor(160, 160, 160).stroke_width(1),
     ))?;
+    for g in &notes.fleet_goals {
+        root.draw(&Circle::new(
+            p(g[0], g[1]),
+            ((fleet.mission.goal_radius * v.scale) as i32).max(5),
+            RGBColor(170, 170, 170).stroke_width(1),
+        ))?;
+    }
     for o in &fleet.obstacles {
         root.draw(&Circle::new(
             p(o.center[0], o.center[1]),

@@ -98,21 +98,120 @@ fn demo_flies_every_uav_to_its_goal_without_collisions() {
     );
 }
 
-#[test]
-fn a_uav_killed_mid_mission_is_avoided_and_the_others_finish() {
-    let (out, summary, _dir) = demo(&["--kill-uav", "3", "--at", "12"]);
+fn assert_ok(out: &std::process::Output) {
     assert!(
         out.status.success(),
         "demo failed:\n{}\n{}",
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+fn read_json(path: &std::path::Path) -> serde_json::Value {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_slice(&bytes).expect("JSON")
+}
+
+/// Issue #4, end to end (1): UAV 3 killed mid-mission → the mothership detects it within 2 s of
+/// its last state, sends recovery goals, the four survivors reach them with 0 collisions.
+#[test]
+fn a_uav_killed_mid_mission_is_detected_and_the_survivors_reach_recovery_goals() {
+    let (out, summary, dir) = demo(&["--kill-uav", "3", "--at", "12"]);
+    assert_ok(&out);
     for u in summary["uavs"].as_array().expect("uavs") {
         assert_eq!(u["collisions"], 0, "{u}");
         if u["id"] == 3 {
             assert_eq!(u["killed"], true);
         } else {
+            // `reached` is judged against the goal each bridge flew to at the end.
             assert_eq!(u["reached"], true, "{u}");
         }
+    }
+    let sup = &summary["supervision"];
+    assert_eq!(sup["detections"], 1, "{sup}");
+    assert!(sup["recoveries"].as_u64() >= Some(1), "{sup}");
+    let primary = read_json(&dir.path().join("mothership-primary.json"));
+    let failed = primary["events"]
+        .as_array()
+        .expect("events")
+        .iter()
+        .find(|e| e["event"] == "uav_failed" && e["id"] == 3)
+        .expect("UAV 3 detected");
+    // Detected by silence: `silent_s` is the time since its last state.
+    assert!(
+        failed["silent_s"].as_f64().expect("silent_s") <= 2.0,
+        "{failed}"
+    );
+    // Every survivor acknowledged the recovery epoch and flies it.
+    for id in [1, 2, 4, 5] {
+        let b = read_json(&dir.path().join(format!("bridge-{id}.json")));
+        assert!(
+            b["final_epoch"].as_u64() >= primary["epoch"].as_u64(),
+            "{b}"
+        );
+    }
+}
+
+/// Issue #4, end to end (2), (3) and (5): the primary is killed (SIGKILL) → the backup takes over
+/// within 3 s with a higher term, no UAV stops flying, the assignments are preserved; the primary
+/// restarted on its journal resumes its epoch and steps down to the backup's term.
+#[test]
+fn the_backup_takes_over_from_a_killed_primary_which_returns_and_steps_down() {
+    let (out, summary, dir) = demo(&[
+        "--kill-mothership",
+        "--at",
+        "8",
+        "--restart-mothership-after",
+        "6",
+    ]);
+    assert_ok(&out);
+    for u in summary["uavs"].as_array().expect("uavs") {
+        assert_eq!(u["collisions"], 0, "{u}");
+        assert_eq!(u["reached"], true, "{u}");
+    }
+    let sup = &summary["supervision"];
+    assert_eq!(sup["takeovers"], 1, "{sup}");
+    assert_eq!(sup["step_downs"], 1, "{sup}");
+    let backup = read_json(&dir.path().join("mothership-backup.json"));
+    let took = backup["events"]
+        .as_array()
+        .expect("events")
+        .iter()
+        .find(|e| e["event"] == "took_over")
+        .expect("took over");
+    assert!(took["silent_s"].as_f64().expect("silent_s") < 3.0, "{took}");
+    assert_eq!(took["term"], 2);
+    let primary = read_json(&dir.path().join("mothership-primary.json"));
+    assert_eq!(primary["resumed_from_journal"], true, "{primary}");
+    assert_eq!(primary["active_at_end"], false, "{primary}");
+    assert_eq!(primary["term"], 2, "{primary}");
+    for id in 1..=5 {
+        let b = read_json(&dir.path().join(format!("bridge-{id}.json")));
+        // Re-associated to the backup's term; the assignment (epoch) survived the takeover.
+        assert_eq!(b["final_term"], 2, "{b}");
+        assert!(b["final_epoch"].as_u64() >= Some(1), "{b}");
+    }
+}
+
+/// Issue #4, end to end (4): with the swarm link signed, a rogue endpoint's unsigned and forged
+/// reassignments (and its high-term heartbeat) are refused and counted by every bridge.
+#[test]
+fn a_rogue_reassignment_is_refused_on_a_signed_link() {
+    let (out, summary, dir) = demo(&["--sign", "--rogue-at", "8"]);
+    assert_ok(&out);
+    for u in summary["uavs"].as_array().expect("uavs") {
+        assert_eq!(u["collisions"], 0, "{u}");
+        assert_eq!(u["reached"], true, "{u}");
+    }
+    for id in 1..=5 {
+        let b = read_json(&dir.path().join(format!("bridge-{id}.json")));
+        // 1 heartbeat + 5 assignments, unsigned and forged.
+        assert!(b["swarm_auth_rejected"].as_u64() >= Some(12), "{b}");
+        assert_eq!(b["final_term"], 1, "{b}");
+    }
+    let key = std::fs::read_to_string(dir.path().join("swarm.key")).expect("key");
+    for log in ["mothership-primary.log", "bridge-1.log"] {
+        let text = std::fs::read_to_string(dir.path().join(log)).expect("log");
+        assert!(!text.contains(key.trim()), "{log} shows the key");
     }
 }

@@ -330,3 +330,160 @@ impl GuidanceState {
         Some(c.command)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ms(t: u64) -> Duration {
+        Duration::from_millis(t)
+    }
+
+    fn g() -> GuidanceState {
+        GuidanceState::new(
+            3,
+            VmasPos::new(1.0, 0.0),
+            Guidance::default(),
+            [-1.5, -1.5, 1.5, 1.5],
+        )
+    }
+
+    fn hb(term: u32) -> LAEI_SUPERVISOR_HEARTBEAT_DATA {
+        LAEI_SUPERVISOR_HEARTBEAT_DATA {
+            term,
+            epoch: 0,
+            failed: [0; 32],
+            supervisor_id: 0,
+            role: LaeiSupervisorRole::LAEI_SUPERVISOR_ROLE_PRIMARY,
+            state: LaeiSupervisorState::LAEI_SUPERVISOR_STATE_ACTIVE,
+            recoveries: 0,
+        }
+    }
+
+    fn assign(term: u32, epoch: u32, x: f32, y: f32) -> LAEI_GOAL_ASSIGNMENT_DATA {
+        LAEI_GOAL_ASSIGNMENT_DATA {
+            term,
+            epoch,
+            goal_x: x,
+            goal_y: y,
+            target_uav: 3,
+            goal_id: 1,
+        }
+    }
+
+    #[test]
+    fn obeys_in_term_and_epoch_order_and_refuses_the_rest_with_a_reason() {
+        let mut s = g();
+        assert!(s.in_fallback());
+        assert!(matches!(
+            s.on_heartbeat(ms(0), 250, &hb(1)),
+            Outcome::Associated {
+                term: 1,
+                sysid: 250,
+                ..
+            }
+        ));
+        assert_eq!(s.poll(ms(10)), Some(false), "guided");
+        assert_eq!(
+            s.on_assignment(ms(20), 250, &assign(1, 2, 0.5, 0.5)),
+            Outcome::Obeyed
+        );
+        assert_eq!(
+            s.on_assignment(ms(30), 250, &assign(1, 2, 0.5, 0.5)),
+            Outcome::Duplicate
+        );
+        assert!(matches!(
+            s.on_assignment(ms(40), 250, &assign(1, 1, 0.0, 0.0)),
+            Outcome::Refused(Refusal::Stale { .. })
+        ));
+        assert!(matches!(
+            s.on_assignment(ms(50), 250, &assign(1, 3, 9.0, 0.0)),
+            Outcome::Refused(Refusal::OutOfGeofence { .. })
+        ));
+        assert!(matches!(
+            s.on_assignment(ms(60), 250, &assign(1, 4, f32::NAN, 0.0)),
+            Outcome::Refused(Refusal::Invalid(_))
+        ));
+        // Another supervisor with the same term is not the leader.
+        assert!(matches!(
+            s.on_assignment(ms(70), 251, &assign(1, 9, 0.1, 0.1)),
+            Outcome::Refused(Refusal::NotLeader { .. })
+        ));
+        assert_eq!(s.assignment().goal, VmasPos::new(0.5, 0.5));
+        let st = s.stats();
+        assert_eq!(
+            (
+                st.refused_stale,
+                st.refused_geofence,
+                st.refused_invalid,
+                st.refused_not_leader
+            ),
+            (1, 1, 1, 1)
+        );
+    }
+
+    #[test]
+    fn re_associates_to_a_higher_term_and_falls_back_after_tau_comm() {
+        let mut s = g();
+        s.on_heartbeat(ms(0), 250, &hb(1));
+        s.poll(ms(0));
+        // A lower-term heartbeat from another supervisor changes nothing while the leader is fresh.
+        assert_eq!(s.on_heartbeat(ms(100), 251, &hb(0)), Outcome::None);
+        assert!(matches!(
+            s.on_heartbeat(ms(200), 251, &hb(2)),
+            Outcome::Associated {
+                term: 2,
+                sysid: 251,
+                previous: Some(250)
+            }
+        ));
+        // The old leader's guidance is now refused.
+        assert!(matches!(
+            s.on_assignment(ms(300), 250, &assign(1, 5, 0.2, 0.2)),
+            Outcome::Refused(_)
+        ));
+        assert_eq!(
+            s.on_assignment(ms(300), 251, &assign(2, 1, 0.2, 0.2)),
+            Outcome::Obeyed
+        );
+        // Silence for τ_comm (2 s): fallback with the last assignment and η.
+        assert_eq!(s.poll(ms(2000)), None);
+        assert_eq!(s.poll(ms(2400)), Some(true));
+        assert!(s.assignment().goal.distance(VmasPos::new(0.2, 0.2)) < 1e-6);
+        // After fallback any active supervisor may lead again.
+        assert!(matches!(
+            s.on_heartbeat(ms(3000), 250, &hb(1)),
+            Outcome::Associated { term: 1, .. }
+        ));
+        assert_eq!(s.poll(ms(3000)), Some(false));
+    }
+
+    #[test]
+    fn eta_out_of_range_is_refused() {
+        let mut s = g();
+        s.on_heartbeat(ms(0), 250, &hb(1));
+        let mut e = LAEI_ETA_DATA {
+            term: 1,
+            epoch: 0,
+            alpha_safe: 0.2,
+            alpha_avoid: 1.0,
+            v_max: 0.25,
+            tau_comm: 2.0,
+            tau_reassign: 0.05,
+            rho_recover: 0.0,
+            target_uav: 0,
+        };
+        assert_eq!(s.on_eta(ms(10), 250, &e), Outcome::Obeyed);
+        assert!((s.eta().v_max - 0.25).abs() < 1e-6);
+        e.v_max = 50.0;
+        assert!(
+            matches!(s.on_eta(ms(20), 250, &e), Outcome::Refused(Refusal::Invalid(w)) if w.contains("v_max"))
+        );
+        e.v_max = f32::NAN;
+        assert!(matches!(s.on_eta(ms(30), 250, &e), Outcome::Refused(_)));
+        assert!(
+            (s.eta().v_max - 0.25).abs() < 1e-6,
+            "the last valid eta stays"
+        );
+    }
+}

@@ -65,6 +65,8 @@ pub struct MothershipSummary {
 pub struct TimedEvent {
     /// Seconds since the daemon started.
     pub t: f64,
+    /// Unix time, to line events up with other processes.
+    pub unix_s: f64,
     #[serde(flatten)]
     pub event: SupervisorEvent,
 }
@@ -192,6 +194,10 @@ pub async fn run(
                     log_event(&e);
                     events.push(TimedEvent {
                         t: start.elapsed().as_secs_f64(),
+                        unix_s: std::time::SystemTime::now()
+                            .duration_since(std::time::UNIX_EPOCH)
+                            .map(|d| d.as_secs_f64())
+                            .unwrap_or(0.0),
                         event: e,
                     });
                 }

@@ -286,10 +286,13 @@ impl Supervisor {
         }
     }
 
-    /// Resumes from a journal snapshot. A primary resumes active in the journalled term: if a
-    /// backup took over meanwhile, its higher term makes this one step down when heard.
+    /// Resumes from a journal snapshot, in standby whatever the role: it listens for
+    /// `takeover_s`, mirrors an active supervisor if one is heard (a backup that took over
+    /// meanwhile has the higher term), and otherwise takes over with the journalled term + 1,
+    /// so UAVs that followed anyone in between follow it again.
     pub fn resume(cfg: SupervisorConfig, snap: Snapshot) -> Self {
         let mut s = Self::new(cfg);
+        s.active = false;
         s.term = snap.term;
         s.epoch = snap.epoch;
         s.goals = snap.goals;

@@ -1,0 +1,254 @@
+//! The supervisor core on a virtual clock: detection, recovery output order, backup takeover,
+//! step-down, journal resume, operator requests.
+
+use laei_config::Fleet;
+use laei_mothership::supervisor::{Output, Role, Supervisor, SupervisorConfig, SupervisorEvent};
+use laei_proto::dialect::*;
+use std::time::Duration;
+
+fn fleet() -> Fleet {
+    Fleet::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../fleet.toml"
+    )))
+    .expect("fleet.toml")
+}
+
+fn ms(t: u64) -> Duration {
+    Duration::from_millis(t)
+}
+
+fn state(id: u8, x: f32, y: f32, flags: LaeiUavFlags, battery: i8) -> MavMessage {
+    MavMessage::LAEI_UAV_STATE(LAEI_UAV_STATE_DATA {
+        time_boot_ms: 0,
+        x,
+        y,
+        vx: 0.0,
+        vy: 0.0,
+        goal_x: 0.0,
+        goal_y: 0.0,
+        term: 1,
+        epoch: 0,
+        flags,
+        guidance_age_ds: 0,
+        uav_id: id,
+        goal_id: 0,
+        phase: LaeiPhase::LAEI_PHASE_MISSION,
+        battery_remaining: battery,
+        link_quality: 100,
+    })
+}
+
+fn flying() -> LaeiUavFlags {
+    LaeiUavFlags::LAEI_UAV_FLAGS_OPERATIONAL | LaeiUavFlags::LAEI_UAV_FLAGS_PX4_LINK_OK
+}
+
+/// Every UAV reports at its start, every 100 ms, from `from` to `to` (ms); `skip` stays silent
+/// after `silent_after`.
+fn feed(
+    s: &mut Supervisor,
+    f: &Fleet,
+    from: u64,
+    to: u64,
+    skip: Option<(u8, u64)>,
+) -> Vec<(Duration, Output)> {
+    let mut out = Vec::new();
+    let mut t = from;
+    while t <= to {
+        for u in &f.uavs {
+            let id = u.id as u8;
+            if skip.is_some_and(|(k, after)| k == id && t > after) {
+                continue;
+            }
+            let st = u.start();
+            for o in s.on_message(
+                ms(t),
+                id,
+                &state(id, st.x as f32, st.y as f32, flying(), 90),
+            ) {
+                out.push((ms(t), o));
+            }
+        }
+        for o in s.tick(ms(t)) {
+            out.push((ms(t), o));
+        }
+        t += 100;
+    }
+    out
+}
+
+fn events(out: &[(Duration, Output)]) -> Vec<(Duration, SupervisorEvent)> {
+    out.iter()
+        .filter_map(|(t, o)| match o {
+            Output::Event(e) => Some((*t, e.clone())),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_silent_uav_is_failed_within_the_timeout_and_recovery_is_journalled_before_it_is_sent() {
+    let f = fleet();
+    let mut s = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Primary));
+    let out = feed(&mut s, &f, 0, 5000, Some((3, 2000)));
+    let ev = events(&out);
+    let (t, _) = ev
+        .iter()
+        .find(|(_, e)| matches!(e, SupervisorEvent::UavFailed { id: 3, .. }))
+        .expect("detected");
+    // Last state at 2.0 s, timeout 1.0 s, ticks every 100 ms.
+    assert!(*t > ms(3000) && *t <= ms(3200), "{t:?}");
+    assert!(s.failed().contains(&3));
+    assert_eq!(s.goals().len(), 4, "four goals for four survivors");
+    // The snapshot with the new epoch comes before the first assignment of that epoch.
+    let epoch = s.epoch();
+    let first_send = out
+        .iter()
+        .position(|(_, o)| matches!(o, Output::Send(MavMessage::LAEI_GOAL_ASSIGNMENT(a)) if a.epoch == epoch))
+        .expect("recovery goals sent");
+    let journal = out
+        .iter()
+        .position(
+            |(_, o)| matches!(o, Output::Journal(j) if j.epoch == epoch && j.failed.contains(&3)),
+        )
+        .expect("journalled");
+    assert!(journal < first_send);
+}
+
+#[test]
+fn failsafe_and_critical_battery_fail_at_once() {
+    let f = fleet();
+    let mut s = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Primary));
+    feed(&mut s, &f, 0, 500, None);
+    let o = s.on_message(
+        ms(600),
+        2,
+        &state(2, -1.2, -0.5, LaeiUavFlags::LAEI_UAV_FLAGS_FAILSAFE, 80),
+    );
+    assert!(
+        o.iter()
+            .any(|x| matches!(x, Output::Event(SupervisorEvent::UavFailed { id: 2, .. })))
+    );
+    let o = s.on_message(ms(700), 4, &state(4, -1.2, 0.5, flying(), 10));
+    assert!(o.iter().any(|x| matches!(x, Output::Event(SupervisorEvent::UavFailed { id: 4, reason, .. }) if reason.contains("battery"))));
+    assert_eq!(s.failed().iter().copied().collect::<Vec<_>>(), vec![2, 4]);
+}
+
+/// Goals equal at the wire's f32 precision.
+fn same_goals(a: &Supervisor, b: &Supervisor) -> bool {
+    a.goals().len() == b.goals().len()
+        && a.goals().iter().zip(b.goals()).all(|((i, g), (j, h))| {
+            i == j
+                && g.id == h.id
+                && (g.pos[0] - h.pos[0]).abs() < 1e-6
+                && (g.pos[1] - h.pos[1]).abs() < 1e-6
+        })
+}
+
+fn heartbeat_of(out: &[Output]) -> Option<MavMessage> {
+    out.iter().rev().find_map(|o| match o {
+        Output::Send(m @ MavMessage::LAEI_SUPERVISOR_HEARTBEAT(_)) => Some(m.clone()),
+        _ => None,
+    })
+}
+
+#[test]
+fn the_backup_mirrors_takes_over_with_a_higher_term_and_the_old_primary_steps_down() {
+    let f = fleet();
+    let mut p = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Primary));
+    let mut b = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Backup));
+    let (pid, bid) = (p.sysid(), b.sysid());
+    assert!(p.active() && !b.active());
+    // 3 s together: the backup mirrors the primary's heartbeats and assignments.
+    let mut t = 0;
+    while t <= 3000 {
+        let out = p.tick(ms(t));
+        for o in &out {
+            if let Output::Send(m) = o {
+                b.on_message(ms(t), pid, m);
+            }
+        }
+        b.tick(ms(t));
+        t += 20;
+    }
+    assert!(!b.active());
+    assert_eq!(b.term(), 1);
+    assert!(same_goals(&b, &p));
+    // The primary dies at 3 s: the backup takes over after takeover_s (1.5 s).
+    let mut took = None;
+    while t <= 6000 {
+        for o in b.tick(ms(t)) {
+            if let Output::Event(SupervisorEvent::TookOver { term, .. }) = o {
+                took = Some((ms(t), term));
+            }
+        }
+        t += 20;
+    }
+    let (at, term) = took.expect("took over");
+    assert_eq!(term, 2);
+    assert!(at <= ms(3000 + 1500 + 40), "{at:?}");
+    assert!(same_goals(&b, &p), "assignments preserved");
+    // The old primary comes back (still term 1, active): it hears term 2 and steps down.
+    let hb = heartbeat_of(&b.tick(ms(t + 300))).expect("heartbeat");
+    let out = p.on_message(ms(t), bid, &hb);
+    assert!(out.iter().any(|o| matches!(
+        o,
+        Output::Event(SupervisorEvent::SteppedDown { term: 2, .. })
+    )));
+    assert!(!p.active());
+    assert_eq!(p.term(), 2);
+    // In standby it sends no guidance.
+    let out = p.tick(ms(t + 400));
+    assert!(
+        !out.iter()
+            .any(|o| matches!(o, Output::Send(MavMessage::LAEI_GOAL_ASSIGNMENT(_))))
+    );
+}
+
+#[test]
+fn a_restarted_supervisor_resumes_its_journal_in_standby_then_takes_over_with_a_new_term() {
+    let f = fleet();
+    let mut s = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Primary));
+    feed(&mut s, &f, 0, 4000, Some((3, 1000)));
+    let snap = s.snapshot();
+    assert!(snap.failed.contains(&3) && snap.epoch >= 1);
+    let text = serde_json::to_string(&snap).expect("json");
+    let back: laei_mothership::supervisor::Snapshot = serde_json::from_str(&text).expect("parse");
+    let mut r = Supervisor::resume(SupervisorConfig::from_fleet(&f, Role::Primary), back);
+    assert!(!r.active(), "listens first");
+    assert_eq!(r.epoch(), snap.epoch);
+    assert_eq!(r.failed(), s.failed());
+    assert_eq!(r.goals(), s.goals());
+    let mut took = false;
+    for t in (0..=2000).step_by(20) {
+        took |= r
+            .tick(ms(t))
+            .iter()
+            .any(|o| matches!(o, Output::Event(SupervisorEvent::TookOver { .. })));
+    }
+    assert!(took && r.active());
+    assert_eq!(r.term(), snap.term + 1);
+}
+
+#[test]
+fn operator_requests_are_checked() {
+    let f = fleet();
+    let mut s = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Primary));
+    feed(&mut s, &f, 0, 300, None);
+    assert!(
+        s.assign(ms(400), 3, 9.0, 0.0).is_err(),
+        "outside the geofence"
+    );
+    assert!(s.assign(ms(400), 3, f64::NAN, 0.0).is_err());
+    assert!(s.assign(ms(400), 42, 0.0, 0.0).is_err(), "no such UAV");
+    let before = s.epoch();
+    let out = s.assign(ms(400), 3, 0.5, 0.5).expect("ok");
+    assert_eq!(s.epoch(), before + 1);
+    assert!(matches!(out[0], Output::Journal(_)));
+    let mut e = f.guidance;
+    e.v_max = 7.0;
+    let err = s.set_eta(None, e).expect_err("v_max out of range");
+    assert!(err.to_string().contains("v_max"), "{err}");
+    let mut b = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Backup));
+    assert!(b.assign(ms(0), 1, 0.0, 0.0).is_err(), "standby refuses");
+}

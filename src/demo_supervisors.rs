@@ -1,0 +1,223 @@
+//! The demo's motherships: a primary and a backup `laei mothership` process on the relay, the
+//! `--kill-mothership` fault (SIGKILL of the primary) and its optional restart from its journal.
+
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+use tokio::process::{Child, Command};
+
+/// What a `laei mothership` child prints once bound.
+#[derive(Debug, Clone, Deserialize)]
+pub struct MothershipReady {
+    pub admin: Option<String>,
+}
+
+#[derive(Debug)]
+pub struct Supervisors {
+    exe: PathBuf,
+    fleet: PathBuf,
+    out: PathBuf,
+    relay: String,
+    pub primary: Option<Child>,
+    pub backup: Option<Child>,
+    pub primary_ready: Option<MothershipReady>,
+    pub backup_ready: Option<MothershipReady>,
+    pub killed_at: Option<f64>,
+    pub restarted_at: Option<f64>,
+    restarts: u32,
+}
+
+/// The motherships' part of `summary.json`.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct SupervisionSummary {
+    pub primary: Option<serde_json::Value>,
+    pub backup: Option<serde_json::Value>,
+    /// Every primary run before the last (killed ones leave no summary; restarted ones do).
+    pub primary_killed_at_s: Option<f64>,
+    pub primary_restarted_at_s: Option<f64>,
+    pub detections: u64,
+    pub recoveries: u64,
+    pub takeovers: u64,
+    pub step_downs: u64,
+    /// Coverage before → after of each recovery.
+    pub coverage: Vec<[f64; 2]>,
+    /// One line per supervisor event, for the table.
+    pub events: Vec<String>,
+}
+
+impl Supervisors {
+    pub async fn start(exe: &Path, fleet: &Path, out: &Path, relay: &str) -> Result<Self> {
+        for role in ["primary", "backup"] {
+            let _ = std::fs::remove_file(out.join(format!("{role}.journal.json")));
+        }
+        let mut s = Self {
+            exe: exe.to_path_buf(),
+            fleet: fleet.to_path_buf(),
+            out: out.to_path_buf(),
+            relay: relay.to_string(),
+            primary: None,
+            backup: None,
+            primary_ready: None,
+            backup_ready: None,
+            killed_at: None,
+            restarted_at: None,
+            restarts: 0,
+        };
+        let (c, r) = s.spawn("primary").await?;
+        s.primary = Some(c);
+        s.primary_ready = Some(r);
+        let (c, r) = s.spawn("backup").await?;
+        s.backup = Some(c);
+        s.backup_ready = Some(r);
+        Ok(s)
+    }
+
+    async fn spawn(&mut self, role: &str) -> Result<(Child, MothershipReady)> {
+        let log = if role == "primary" && self.restarts > 0 {
+            self.out
+                .join(format!("mothership-primary-{}.log", self.restarts + 1))
+        } else {
+            self.out.join(format!("mothership-{role}.log"))
+        };
+        let mut cmd = Command::new(&self.exe);
+        cmd.arg("mothership")
+            .arg("--fleet")
+            .arg(&self.fleet)
+            .args([
+                "--role",
+                role,
+                "--bind",
+                "127.0.0.1:0",
+                "--admin",
+                "127.0.0.1:0",
+            ])
+            .args(["--endpoint", &self.relay])
+            .arg("--journal")
+            .arg(self.out.join(format!("{role}.journal.json")))
+            .arg("--summary")
+            .arg(self.out.join(format!("mothership-{role}.json")))
+            .stdout(std::process::Stdio::piped());
+        let mut child = crate::demo::spawn_logged(&mut cmd, &log)?;
+        let ready: MothershipReady = crate::demo::read_ready(&mut child, Duration::from_secs(20))
+            .await
+            .with_context(|| {
+                format!(
+                    "the {role} mothership did not get ready (see {})",
+                    log.display()
+                )
+            })?;
+        Ok((child, ready))
+    }
+
+    /// SIGKILL of the primary: no summary, no clean shutdown; its journal stays.
+    pub async fn kill_primary(&mut self, t: f64) {
+        if let Some(mut c) = self.primary.take() {
+            let _ = c.start_kill();
+            let _ = c.wait().await;
+            self.killed_at = Some(t);
+            let _ = std::fs::remove_file(self.out.join("mothership-primary.json"));
+        }
+    }
+
+    /// Starts the primary again on its journal (it resumes, hears the backup's higher term and
+    /// steps down).
+    pub async fn restart_primary(&mut self, t: f64) -> Result<()> {
+        self.restarts += 1;
+        let (c, r) = self.spawn("primary").await?;
+        self.primary = Some(c);
+        self.primary_ready = Some(r);
+        self.restarted_at = Some(t);
+        Ok(())
+    }
+
+    /// The admin address of whichever supervisor is running (primary first).
+    pub fn admin(&self) -> Option<String> {
+        self.primary
+            .as_ref()
+            .and(self.primary_ready.as_ref())
+            .or(self.backup_ready.as_ref())
+            .and_then(|r| r.admin.clone())
+    }
+
+    /// SIGTERM to both, so they write their summaries; then the summary.
+    pub async fn stop(&mut self, demo_start_unix: f64) -> SupervisionSummary {
+        for c in [self.primary.as_mut(), self.backup.as_mut()]
+            .into_iter()
+            .flatten()
+        {
+            if let Some(pid) = c.id() {
+                let _ = std::process::Command::new("kill")
+                    .args(["-TERM", &pid.to_string()])
+                    .status();
+            }
+        }
+        let deadline = Instant::now() + Duration::from_secs(5);
+        for c in [self.primary.as_mut(), self.backup.as_mut()]
+            .into_iter()
+            .flatten()
+        {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if tokio::time::timeout(left, c.wait()).await.is_err() {
+                let _ = c.start_kill();
+            }
+        }
+        let read = |role: &str| -> Option<serde_json::Value> {
+            let p = self.out.join(format!("mothership-{role}.json"));
+            std::fs::read(&p)
+                .ok()
+                .and_then(|b| serde_json::from_slice(&b).ok())
+        };
+        let mut s = SupervisionSummary {
+            primary: read("primary"),
+            backup: read("backup"),
+            primary_killed_at_s: self.killed_at,
+            primary_restarted_at_s: self.restarted_at,
+            ..Default::default()
+        };
+        for (role, v) in [("primary", &s.primary), ("backup", &s.backup)] {
+            let Some(v) = v else { continue };
+            let st = &v["stats"];
+            let n = |k: &str| st[k].as_u64().unwrap_or(0);
+            s.detections += n("detections");
+            s.recoveries += n("recoveries");
+            s.takeovers += n("takeovers");
+            s.step_downs += n("step_downs");
+            for e in v["events"].as_array().into_iter().flatten() {
+                let t = e["unix_s"].as_f64().map_or(0.0, |u| u - demo_start_unix);
+                let line = match e["event"].as_str().unwrap_or("") {
+                    "uav_failed" => format!(
+                        "{role} at {t:.1} s: UAV {} failed ({})",
+                        e["id"],
+                        e["reason"].as_str().unwrap_or("")
+                    ),
+                    "recovery" => {
+                        let b = e["coverage_before"].as_f64().unwrap_or(0.0);
+                        let a = e["coverage_after"].as_f64().unwrap_or(0.0);
+                        s.coverage.push([b, a]);
+                        format!(
+                            "{role} at {t:.1} s: recovery with UAVs {}, coverage {:.1} % -> {:.1} %",
+                            e["operational"],
+                            100.0 * b,
+                            100.0 * a
+                        )
+                    }
+                    "took_over" => format!("{role} at {t:.1} s: took over with term {}", e["term"]),
+                    "stepped_down" => format!(
+                        "{role} at {t:.1} s: stepped down (supervisor {} has term {})",
+                        e["by"], e["term"]
+                    ),
+                    "reassigned" => format!(
+                        "{role} at {t:.1} s: pairwise exchange, {} swap(s), distance {:.3} -> {:.3}",
+                        e["swaps"],
+                        e["cost_before"].as_f64().unwrap_or(0.0),
+                        e["cost_after"].as_f64().unwrap_or(0.0)
+                    ),
+                    _ => continue,
+                };
+                s.events.push(line);
+            }
+        }
+        s
+    }
+}
