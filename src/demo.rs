@@ -165,7 +165,7 @@ async fn send_rogue_guidance(fleet: &Fleet, relay: SocketAddr) -> Result<()> {
 }
 
 /// Passes each swarm datagram to every other bridge that has spoken.
-async fn relay(sock: UdpSocket) {
+pub(crate) async fn relay(sock: UdpSocket) {
     let mut peers: Vec<SocketAddr> = Vec::new();
     let mut buf = vec![0u8; 4096];
     while let Ok((n, from)) = sock.recv_from(&mut buf).await {

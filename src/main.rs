@@ -48,6 +48,12 @@ enum Cmd {
     Mothership(mothership_cmd::MothershipArgs),
     /// The operator's console: status, watch, assign, fail, params, goals, start, hold, land, rtl.
     Fleet(fleet_cmd::FleetArgs),
+    /// A swarm-link relay: passes every datagram to every other endpoint that has sent one (the
+    /// broadcast medium `laei demo` uses, for setups without a broadcast network).
+    Relay {
+        #[arg(long, default_value = "0.0.0.0:15500")]
+        bind: String,
+    },
     /// Write a new swarm-link signing key.
     Keygen(mothership_cmd::KeygenArgs),
     /// Paper Table 1 reproduced: coverage before/after recovery and the pairwise-exchange example.
@@ -386,6 +392,17 @@ fn main() -> std::process::ExitCode {
             Cmd::Mothership(a) => mothership_cmd::run(a).await,
             Cmd::Fleet(a) => fleet_cmd::run(a).await,
             Cmd::Keygen(a) => mothership_cmd::keygen(a),
+            Cmd::Relay { bind } => {
+                let sock = tokio::net::UdpSocket::bind(&bind)
+                    .await
+                    .with_context(|| format!("bind {bind}"))?;
+                tracing::info!("swarm relay on {}", sock.local_addr()?);
+                tokio::select! {
+                    _ = demo::relay(sock) => {}
+                    _ = tokio::signal::ctrl_c() => {}
+                }
+                Ok(())
+            }
             Cmd::Table1 { cases, seed } => {
                 let md = laei_mothership::report::table1_markdown(cases, seed)?;
                 println!("{md}");

@@ -151,6 +151,10 @@ fn render_svg(fleet: &Fleet, notes: &Notes, report: &WorldReport, v: &View) -> S
             sy - 9.0,
             u.id
         );
+        let killed = report.vehicles.iter().any(|x| x.id == u.id && x.killed);
+        if killed {
+            continue; // a lost UAV has no goal any more
+        }
         let _ = writeln!(
             s,
             r#"<circle cx="{gx:.1}" cy="{gy:.1}" r="{:.1}" fill="none" stroke="{color}" stroke-width="2"/><text x="{:.1}" y="{:.1}" fill="{color}">goal {}</text>"#,
@@ -210,6 +214,9 @@ fn render_png(
             ))?;
         }
         root.draw(&Circle::new(p(u.start[0], u.start[1]), 5, c.filled()))?;
+        if report.vehicles.iter().any(|x| x.id == u.id && x.killed) {
+            continue;
+        }
         root.draw(&Circle::new(
             p(u.goal[0], u.goal[1]),
             ((fleet.mission.goal_radius * v.scale) as i32).max(5),

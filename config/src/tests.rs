@@ -57,6 +57,12 @@ fn every_invalid_fixture_is_refused_naming_the_field() {
         ("invalid-truncated.toml", "invalid-truncated.toml"),
         ("invalid-controller.toml", "magic"),
         ("invalid-empty-model.toml", "policy.model"),
+        ("invalid-mothership-sysid.toml", "mothership.primary_sysid"),
+        ("invalid-mothership-admin.toml", "mothership.admin"),
+        (
+            "invalid-mothership-timeout.toml",
+            "mothership.state_timeout_s",
+        ),
     ];
     let mut seen = 0;
     for (name, path) in fixtures("invalid-") {

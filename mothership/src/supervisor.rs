@@ -215,6 +215,9 @@ pub struct Supervisor {
     next_reassign: Duration,
     next_resend: Duration,
     recovering_until: Option<Duration>,
+    /// Resumed from a journal and not yet leading or following: hearing a higher term now is
+    /// this supervisor stepping down.
+    resumed: bool,
     rng: ChaCha8Rng,
     stats: SupervisorStats,
 }
@@ -281,6 +284,7 @@ impl Supervisor {
             next_reassign: Duration::ZERO,
             next_resend: Duration::ZERO,
             recovering_until: None,
+            resumed: false,
             stats: SupervisorStats::default(),
             cfg,
         }
@@ -293,6 +297,7 @@ impl Supervisor {
     pub fn resume(cfg: SupervisorConfig, snap: Snapshot) -> Self {
         let mut s = Self::new(cfg);
         s.active = false;
+        s.resumed = true;
         s.term = snap.term;
         s.epoch = snap.epoch;
         s.goals = snap.goals;
@@ -484,6 +489,17 @@ impl Supervisor {
             return;
         }
         let higher = h.term > self.term || (h.term == self.term && from < self.cfg.sysid);
+        if self.resumed {
+            self.resumed = false;
+            if h.term > self.term {
+                // Back from a restart to find a higher term: it steps down (it never led again).
+                self.stats.step_downs += 1;
+                out.push(Output::Event(SupervisorEvent::SteppedDown {
+                    term: h.term,
+                    by: from,
+                }));
+            }
+        }
         if self.active {
             if higher {
                 self.active = false;
@@ -606,6 +622,7 @@ impl Supervisor {
 
     fn take_over(&mut self, now: Duration, silent: Duration, out: &mut Vec<Output>) {
         self.active = true;
+        self.resumed = false;
         self.term = self.term.max(self.peer.map(|p| p.1).unwrap_or(0)) + 1;
         self.peer = None;
         self.stats.takeovers += 1;

@@ -97,7 +97,12 @@ fn synthetic_fleet(n: usize) -> Fleet {
         px4: Default::default(),
         swarm: Default::default(),
         policy: Default::default(),
-        mothership: Default::default(),
+        // Ids 1..=250 may all be vehicles: the supervisors take the two ids above them.
+        mothership: laei_config::MothershipConfig {
+            primary_sysid: 252,
+            backup_sysid: 253,
+            ..Default::default()
+        },
         uavs,
         obstacles: Vec::new(),
     }
