@@ -31,6 +31,7 @@ fn invalid_fleet_files_exit_non_zero_naming_the_field() {
             &["bridge", "--uav", "1", "--fleet", file][..],
             &["mock-px4", "--fleet", file][..],
             &["demo", "--fleet", file][..],
+            &["mothership", "--fleet", file][..],
         ] {
             let out = laei().args(sub).output().expect("run");
             let err = String::from_utf8_lossy(&out.stderr);
@@ -39,6 +40,49 @@ fn invalid_fleet_files_exit_non_zero_naming_the_field() {
             assert!(!err.contains("panicked"), "{err}");
         }
     }
+}
+
+#[test]
+fn the_console_says_when_the_mothership_is_unreachable_and_a_damaged_key_is_refused() {
+    // Port 1 on loopback: nothing listens there.
+    let out = laei()
+        .args(["fleet", "status", "--admin", "127.0.0.1:1"])
+        .output()
+        .expect("run");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("unreachable at 127.0.0.1:1"), "{err}");
+    // A truncated key file is a start-up error naming the file, and never printed.
+    let dir = tempfile::tempdir().expect("tmp");
+    let key = dir.path().join("swarm.key");
+    std::fs::write(&key, "0123456789abcdef").expect("write");
+    let text = std::fs::read_to_string("fleet.toml")
+        .expect("fleet")
+        .replace(
+            "key_file = \"\"",
+            &format!("key_file = {:?}", key.display().to_string()),
+        );
+    let fleet = dir.path().join("fleet.toml");
+    std::fs::write(&fleet, text).expect("write");
+    let out = laei()
+        .args([
+            "mothership",
+            "--admin",
+            "off",
+            "--bind",
+            "127.0.0.1:0",
+            "--fleet",
+        ])
+        .arg(&fleet)
+        .output()
+        .expect("run");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("swarm.key") && err.contains("64 hex digits"),
+        "{err}"
+    );
+    assert!(!err.contains("0123456789abcdef"), "{err}");
 }
 
 #[test]

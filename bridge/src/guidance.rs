@@ -279,14 +279,7 @@ impl GuidanceState {
             return Outcome::Refused(r);
         }
         self.last_from_leader = Some(now);
-        let v = Guidance {
-            alpha_safe: f64::from(e.alpha_safe),
-            alpha_avoid: f64::from(e.alpha_avoid),
-            v_max: f64::from(e.v_max),
-            tau_comm: f64::from(e.tau_comm),
-            tau_reassign: f64::from(e.tau_reassign),
-            rho_recover: f64::from(e.rho_recover),
-        };
+        let v = laei_proto::eta::from_wire(e);
         if let Err(why) = v.check_bounds() {
             self.stats.refused_invalid += 1;
             return Outcome::Refused(Refusal::Invalid(why));

@@ -18,6 +18,7 @@ mod generated {
     include!(concat!(env!("OUT_DIR"), "/generated/mod.rs"));
 }
 pub mod codec;
+pub mod eta;
 pub mod key;
 
 pub use codec::{Codec, CodecStats, Frame, Rejected, signing_timestamp, signing_timestamp_now};

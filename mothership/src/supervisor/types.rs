@@ -1,0 +1,172 @@
+//! The supervisor's inputs, outputs and state records.
+
+use crate::eta::Eta;
+use laei_config::{Fleet, MothershipConfig};
+use laei_proto::dialect::*;
+use laei_transforms::VmasPos;
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, BTreeSet};
+use std::time::Duration;
+
+/// Configured role.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Role {
+    Primary,
+    Backup,
+}
+
+/// A goal: its id and position (VMAS).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Goal {
+    pub id: u8,
+    pub pos: [f64; 2],
+}
+
+impl Goal {
+    pub fn vmas(&self) -> VmasPos {
+        VmasPos::new(self.pos[0], self.pos[1])
+    }
+}
+
+/// What a restarted supervisor resumes from (and what the backup mirrors).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Snapshot {
+    pub format: String,
+    pub term: u32,
+    pub epoch: u32,
+    /// Goal of each UAV id.
+    pub goals: BTreeMap<u8, Goal>,
+    pub failed: BTreeSet<u8>,
+    pub eta: BTreeMap<u8, Eta>,
+    pub recoveries: u32,
+    pub command_seq: u32,
+    /// (term, epoch) each UAV acknowledged for its assignment.
+    pub acked: BTreeMap<u8, (u32, u32)>,
+}
+
+pub const SNAPSHOT_FORMAT: &str = "laei-journal/1";
+
+/// Something worth logging or counting.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum SupervisorEvent {
+    UavFailed {
+        id: u8,
+        reason: String,
+        /// Seconds since the last state from it.
+        silent_s: f64,
+    },
+    Recovery {
+        failed: Vec<u8>,
+        operational: Vec<u8>,
+        coverage_before: f64,
+        coverage_after: f64,
+        goals: BTreeMap<u8, Goal>,
+    },
+    Reassigned {
+        swaps: usize,
+        cost_before: f64,
+        cost_after: f64,
+    },
+    TookOver {
+        term: u32,
+        silent_s: f64,
+    },
+    SteppedDown {
+        term: u32,
+        by: u8,
+    },
+    Mirrored {
+        term: u32,
+        from: u8,
+    },
+}
+
+/// A message to broadcast, a snapshot to persist, or an event.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    Send(MavMessage),
+    Journal(Snapshot),
+    Event(SupervisorEvent),
+}
+
+/// The last state of one UAV as the supervisor knows it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UavRecord {
+    pub id: u8,
+    pub state: Option<LAEI_UAV_STATE_DATA>,
+    pub last_heard: Option<Duration>,
+    /// Distance to the goal when it was (re)assigned, for progress.
+    pub assigned_distance: f64,
+    pub(super) last_sent: Option<Duration>,
+}
+
+/// Counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SupervisorStats {
+    pub detections: u64,
+    pub recoveries: u64,
+    pub reassignments: u64,
+    pub takeovers: u64,
+    pub step_downs: u64,
+    pub assignments_sent: u64,
+    pub eta_sent: u64,
+    pub acks: u64,
+    pub refused_by_uav: u64,
+}
+
+/// Validation of an operator request.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RequestError {
+    #[error("no UAV {0} in the fleet")]
+    NoSuchUav(u8),
+    #[error("{0} is not finite")]
+    NotFinite(&'static str),
+    #[error("goal ({x}, {y}) is outside the geofence {bounds:?}")]
+    OutOfGeofence { x: f64, y: f64, bounds: [f64; 4] },
+    #[error("this supervisor is in standby; send requests to the active one (term {0})")]
+    Standby(u32),
+    #[error("UAV {0} is failed")]
+    Failed(u8),
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// Supervisor parameters, from `fleet.toml`.
+#[derive(Debug, Clone)]
+pub struct SupervisorConfig {
+    pub sysid: u8,
+    pub role: Role,
+    pub ms: MothershipConfig,
+    pub base_eta: Eta,
+    pub bounds: [f64; 4],
+    pub goal_radius: f64,
+    /// UAV ids and their fleet-file goals, in fleet order.
+    pub uavs: Vec<(u8, VmasPos)>,
+    pub seed: u64,
+}
+
+impl SupervisorConfig {
+    pub fn from_fleet(fleet: &Fleet, role: Role) -> Self {
+        let sysid = match role {
+            Role::Primary => fleet.mothership.primary_sysid,
+            Role::Backup => fleet.mothership.backup_sysid,
+        };
+        Self {
+            sysid,
+            role,
+            ms: fleet.mothership.clone(),
+            base_eta: fleet.guidance,
+            bounds: fleet.mission.bounds,
+            goal_radius: fleet.mission.goal_radius,
+            uavs: fleet
+                .uavs
+                .iter()
+                .filter_map(|u| u8::try_from(u.id).ok().map(|id| (id, u.goal())))
+                .collect(),
+            seed: 2024,
+        }
+    }
+}
