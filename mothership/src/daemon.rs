@@ -140,6 +140,7 @@ pub async fn run(
     let mut buf = vec![0u8; 2048];
     let mut events = Vec::new();
     let mut next_gcs_heartbeat = Duration::ZERO;
+    let mut pending_reply = None;
     tokio::pin!(stop);
     loop {
         let now = start.elapsed();
@@ -172,7 +173,8 @@ pub async fn run(
             Some((req, reply)) = rx.recv() => {
                 let now = start.elapsed();
                 let (answer, o) = handle(&mut sup, now, req, codec.signing(), fingerprint.clone(), codec.stats());
-                let _ = reply.send(answer);
+                // Answered only once what it changed is journalled and sent (below).
+                pending_reply = Some((reply, answer));
                 o
             }
         };
@@ -202,6 +204,9 @@ pub async fn run(
                     });
                 }
             }
+        }
+        if let Some((reply, answer)) = pending_reply.take() {
+            let _ = reply.send(answer);
         }
     }
     let stats = codec.stats();
