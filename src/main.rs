@@ -5,6 +5,7 @@ mod bench_policy;
 mod demo;
 mod demo_supervisors;
 mod eval;
+mod eval_plot;
 mod fleet_cmd;
 mod mothership_cmd;
 mod plot;

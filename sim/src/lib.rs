@@ -8,7 +8,11 @@
 //! bridge one setpoint period later, as through the relay.
 
 pub mod compare;
+pub mod coverage_raster;
+pub mod episode;
+pub mod methods;
 pub mod scenario;
+pub mod table2;
 
 use laei_bridge::offboard::{ONBOARD_COMPONENT, Output};
 use laei_bridge::{Bridge, BridgeConfig, BridgeError};
@@ -29,6 +33,8 @@ pub enum SimError {
     Mock(#[from] MockError),
     #[error(transparent)]
     Policy(#[from] PolicyError),
+    #[error("{method} diverged at step {step}: a position is not finite")]
+    Diverged { method: String, step: u32 },
 }
 
 /// Knobs of an in-process run.
