@@ -14,6 +14,7 @@ use laei_sim::methods::astar::AStar;
 use laei_sim::methods::gwo::Gwo;
 use laei_sim::methods::learned::Learned;
 use laei_sim::methods::orca::Orca;
+use laei_sim::methods::remote::{RemoteStats, median_p99};
 use laei_sim::methods::{Method, NAMES};
 use laei_sim::table2::{self, Row};
 use std::path::PathBuf;
@@ -51,13 +52,34 @@ pub struct EvalArgs {
     /// Worker threads (default: every core).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Run LAEI's inference on the `laei policy-serve` at this address (the edge device in the
+    /// loop): its actions are flown, local inference checks each, round trips are timed.
+    #[arg(long)]
+    pub remote_policy: Option<String>,
+    /// The transfer check: also fly the canonical scenario with the real processes (`laei
+    /// demo`: mock PX4, a bridge per UAV, primary and backup motherships), once whole and once
+    /// losing `--fail-uav` at `--transfer-kill-at`, and report them beside the in-process rows.
+    #[arg(long)]
+    pub transfer: bool,
+    /// Seconds into the demo at which the transfer check's degraded run loses the UAV.
+    #[arg(long, default_value_t = 10.0)]
+    pub transfer_kill_at: f64,
     /// Where the results and figures go.
     #[arg(long, default_value = "out/eval")]
     pub out: PathBuf,
 }
 
-fn make(name: &str, laei: &Model, ppo: &Model, sensing_r: f64) -> Result<Box<dyn Method + Send>> {
+fn make(
+    name: &str,
+    laei: &Model,
+    ppo: &Model,
+    sensing_r: f64,
+    remote: Option<std::net::SocketAddr>,
+) -> Result<Box<dyn Method + Send>> {
     Ok(match name {
+        "LAEI" if remote.is_some() => {
+            Box::new(Learned::laei(laei.clone()).with_remote(remote.context("remote address")?))
+        }
         "GWO" => Box::new(Gwo::new()),
         "A*" => Box::new(AStar::new()),
         "IG-A*" => Box::new(AStar::information_gain(sensing_r)),
@@ -97,13 +119,22 @@ pub fn run(a: EvalArgs) -> Result<()> {
         a.methods.clone()
     };
     for m in &methods {
-        make(m, &laei, &ppo, a.sensing_r)?;
+        make(m, &laei, &ppo, a.sensing_r, None)?;
     }
     let fail_index = base
         .uavs
         .iter()
         .position(|u| u.id == a.fail_uav)
         .with_context(|| format!("--fail-uav {}: the fleet has no such UAV", a.fail_uav))?;
+    let remote: Option<std::net::SocketAddr> = match &a.remote_policy {
+        Some(s) => Some(
+            std::net::ToSocketAddrs::to_socket_addrs(s)
+                .with_context(|| format!("--remote-policy {s}: not an address"))?
+                .next()
+                .with_context(|| format!("--remote-policy {s}: resolves to nothing"))?,
+        ),
+        None => None,
+    };
     let physics = laei.metadata().physics;
     std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
     let scenarios: Vec<Scenario> =
@@ -162,10 +193,11 @@ pub fn run(a: EvalArgs) -> Result<()> {
                         sensing_r: a.sensing_r,
                         failure: job.failure.then_some((fail_index, a.fail_step)),
                     };
-                    let outcome = make(&job.method, &laei, &ppo, a.sensing_r).and_then(|mut m| {
-                        episode::run(scn, m.as_mut(), &opts)
-                            .with_context(|| format!("{} on {}", job.method, scn.name))
-                    });
+                    let outcome =
+                        make(&job.method, &laei, &ppo, a.sensing_r, remote).and_then(|mut m| {
+                            episode::run(scn, m.as_mut(), &opts)
+                                .with_context(|| format!("{} on {}", job.method, scn.name))
+                        });
                     match outcome {
                         Ok(ep) => {
                             if let Ok(mut r) = results.lock() {
@@ -208,7 +240,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
     let rows_canonical = table2::rows(&canonical);
     let rows_seeds = table2::rows(&seeded);
     let rows_failure = table2::rows(&failed_runs);
-    let report = report_markdown(
+    let mut report = report_markdown(
         &a,
         &rows_canonical,
         &rows_seeds,
@@ -216,6 +248,25 @@ pub fn run(a: EvalArgs) -> Result<()> {
         wall,
         threads,
     );
+    let edge = remote.map(|_| {
+        let mut total = RemoteStats::default();
+        for e in runs.iter().chain(&failed_runs) {
+            if let Some(r) = &e.remote {
+                total.merge(r);
+            }
+        }
+        total
+    });
+    if let Some(t) = &edge {
+        report.push_str(&edge_markdown(t));
+    }
+    let transfer = if a.transfer {
+        let t = transfer_check(&a, &base, &canonical, &failed_runs, physics.dt)?;
+        report.push_str(&t.0);
+        t.1
+    } else {
+        Vec::new()
+    };
     println!("{report}");
     let write = |name: &str, data: &[u8]| -> Result<()> {
         let p = a.out.join(name);
@@ -246,6 +297,15 @@ pub fn run(a: EvalArgs) -> Result<()> {
             "sensing_r": a.sensing_r,
             "failure": { "uav": a.fail_uav, "step": a.fail_step },
             "wall_s": wall,
+            "edge": edge.as_ref().map(|t| {
+                let (m, p) = median_p99(&t.round_trip_us);
+                let (im, ip) = median_p99(&t.infer_us);
+                serde_json::json!({
+                    "server": t.server, "round_trips": t.round_trip_us.len(), "retries": t.retries,
+                    "rtt_median_us": m, "rtt_p99_us": p, "infer_median_us": im, "infer_p99_us": ip,
+                    "max_abs_diff": t.max_abs_diff, "mismatches": t.mismatches,
+                })
+            }),
             "threads": threads,
             "canonical": rows_canonical,
             "seeds_table": rows_seeds,
@@ -253,6 +313,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
             "canonical_runs": strip(&canonical),
             "failure_runs": failed_runs,
             "seed_runs": strip(&seeded),
+            "transfer_runs": strip(&transfer),
         }))?,
     )?;
     let by_method = |es: &[Episode]| -> Vec<Episode> {
@@ -327,6 +388,138 @@ fn coverage_panel(base: &Fleet, fail_index: usize, failed: &[Episode]) -> Option
         coverage_before: *coverage_before,
         coverage_after: *coverage_after,
     })
+}
+
+/// Flies the canonical scenario through `laei demo` (whole, then losing a UAV) and measures both
+/// as the in-process runs are measured; returns the report section and the episodes.
+fn transfer_check(
+    a: &EvalArgs,
+    base: &Fleet,
+    canonical: &[Episode],
+    failed: &[Episode],
+    dt: f64,
+) -> Result<(String, Vec<Episode>)> {
+    let exe = std::env::current_exe().context("find the laei executable")?;
+    let mut out = Vec::new();
+    let kill_at = format!("{}", a.transfer_kill_at);
+    let fail_uav = a.fail_uav.to_string();
+    let cases: [(&str, &str, Vec<&str>); 2] = [
+        ("transfer", "LAEI via mock PX4", vec![]),
+        (
+            "transfer-degraded",
+            "LAEI via mock PX4, UAV lost",
+            vec!["--kill-uav", &fail_uav, "--at", &kill_at],
+        ),
+    ];
+    for (dir, name, extra) in cases {
+        let d = a.out.join(dir);
+        eprintln!(
+            "transfer check: laei demo {} → {}",
+            extra.join(" "),
+            d.display()
+        );
+        let status = std::process::Command::new(&exe)
+            .arg("demo")
+            .arg("--fleet")
+            .arg(&a.fleet)
+            .arg("--out")
+            .arg(&d)
+            .args(&extra)
+            .stdout(std::process::Stdio::null())
+            .status()
+            .context("start laei demo")?;
+        let world = d.join("world.json");
+        let text = std::fs::read_to_string(&world)
+            .with_context(|| format!("laei demo ({status}) left no {}", world.display()))?;
+        let report: laei_mock_px4::WorldReport = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not a world report", world.display()))?;
+        let summary: serde_json::Value = std::fs::read_to_string(d.join("summary.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default();
+        let goals: Vec<laei_transforms::VmasPos> = summary["final_goals"]
+            .as_array()
+            .map(|gs| {
+                gs.iter()
+                    .filter_map(|g| {
+                        Some(laei_transforms::VmasPos::new(
+                            g[0].as_f64()?,
+                            g[1].as_f64()?,
+                        ))
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        let mut ep = laei_sim::transfer::episode_from_report(
+            name,
+            "canonical",
+            base,
+            &report,
+            &goals,
+            a.sensing_r,
+            dt,
+        );
+        if !status.success() {
+            ep.notes.push(format!("laei demo exited with {status}"));
+        }
+        out.push(ep);
+    }
+    let in_process: Vec<Episode> = canonical
+        .iter()
+        .filter(|e| e.method == "LAEI")
+        .cloned()
+        .map(|mut e| {
+            e.method = "LAEI in process".into();
+            e
+        })
+        .chain(
+            failed
+                .iter()
+                .filter(|e| e.method == "LAEI")
+                .cloned()
+                .map(|mut e| {
+                    e.method = "LAEI in process, UAV lost".into();
+                    e
+                }),
+        )
+        .collect();
+    let mut side: Vec<Episode> = Vec::new();
+    for (k, e) in in_process.into_iter().enumerate() {
+        side.push(e);
+        if let Some(t) = out.get(k) {
+            side.push(t.clone());
+        }
+    }
+    let md = format!(
+        "\n## Transfer check: the canonical scenario through mock PX4 with the real processes\n\n\
+         In process: the 2-D training physics. Via mock PX4: `laei demo` (multicopter dynamics, \
+         MAVLink, bridges, primary and backup motherships over UDP), the UAV lost at {} s of the \
+         demo; steps = seconds from the first take-off / 0.1 s.\n\n{}",
+        a.transfer_kill_at,
+        table2::markdown(&table2::rows(&side))
+    );
+    Ok((md, out))
+}
+
+fn edge_markdown(t: &RemoteStats) -> String {
+    let (m, p) = median_p99(&t.round_trip_us);
+    let (im, ip) = median_p99(&t.infer_us);
+    format!(
+        "\n## Edge device in the loop (LAEI's policy at {})\n\n\
+         | round trips | retries | round trip median (ms) | p99 (ms) | server inference median (ms) | p99 (ms) | max abs action diff vs local | mismatches (> {:e}) |\n\
+         | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n\
+         | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.2e} | {} |\n",
+        t.server,
+        laei_sim::methods::remote::TOLERANCE,
+        t.round_trip_us.len(),
+        t.retries,
+        m / 1e3,
+        p / 1e3,
+        im / 1e3,
+        ip / 1e3,
+        t.max_abs_diff,
+        t.mismatches
+    )
 }
 
 fn verdicts(rows: &[Row]) -> Vec<String> {

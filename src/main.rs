@@ -9,6 +9,7 @@ mod eval_plot;
 mod fleet_cmd;
 mod mothership_cmd;
 mod plot;
+mod policy_serve;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
@@ -40,9 +41,12 @@ enum Cmd {
     MockPx4(mock::MockArgs),
     /// Fly the whole mission of fleet.toml on loopback: the mock world, one bridge per UAV.
     Demo(demo::DemoArgs),
-    /// The learned policy and the fallback controller side by side, in process, on the canonical
-    /// scenario and on random ones.
+    /// Paper Table 2: GWO, A*, IG-A*, ORCA, PPO and LAEI on the canonical scenario and random
+    /// ones (mean and 95 % interval), a lost-UAV case, figures; optionally the policy on a remote
+    /// edge device, and the transfer check through the real processes.
     Eval(eval::EvalArgs),
+    /// The policy on the companion computer: answers observations with actions over UDP.
+    PolicyServe(policy_serve::PolicyServeArgs),
     /// Measure the bridge loop, setpoint jitter, CPU and memory, and the mock's real-time factor.
     Bench(bench::BenchArgs),
     /// The supervisor: failure detection, recovery, reassignment, η guidance; primary or backup.
@@ -390,6 +394,7 @@ fn main() -> std::process::ExitCode {
             Cmd::Demo(a) => demo::run(a).await,
             Cmd::Bench(a) => bench::run(a).await,
             Cmd::Eval(a) => eval::run(a),
+            Cmd::PolicyServe(a) => policy_serve::run(a).await,
             Cmd::Mothership(a) => mothership_cmd::run(a).await,
             Cmd::Fleet(a) => fleet_cmd::run(a).await,
             Cmd::Keygen(a) => mothership_cmd::keygen(a),

@@ -12,6 +12,7 @@ pub struct Learned {
     policy: Policy,
     builder: ObservationBuilder,
     obs: [f64; OBS_DIM],
+    last: Option<laei_policy::Action>,
 }
 
 impl Learned {
@@ -21,6 +22,7 @@ impl Learned {
             policy,
             builder,
             obs: [0.0; OBS_DIM],
+            last: None,
         }
     }
 
@@ -31,6 +33,11 @@ impl Learned {
     /// The last observation built (for logs and tests).
     pub fn observation(&self) -> &[f64; OBS_DIM] {
         &self.obs
+    }
+
+    /// The policy's last action (`None` before the first, or after a failed inference).
+    pub fn last_action(&self) -> Option<laei_policy::Action> {
+        self.last
     }
 
     /// The velocity setpoint (VMAS units) the policy asks for, before the safety filter.
@@ -51,7 +58,9 @@ impl Learned {
             eta,
             &mut self.obs,
         );
+        self.last = None;
         let action = self.policy.act(&self.obs)?;
+        self.last = Some(action);
         let physics = self.policy.metadata().physics;
         Ok(dynamics::velocity_after_step(&physics, vel, action.force))
     }

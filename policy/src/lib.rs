@@ -13,6 +13,7 @@ pub mod dynamics;
 pub mod metadata;
 pub mod model;
 pub mod observation;
+pub mod serve;
 
 pub use metadata::Metadata;
 pub use model::{Action, Model, Policy};

@@ -136,6 +136,8 @@ pub struct Episode {
     pub notes: Vec<String>,
     /// The supervisor's events with their times (s), for methods that fly with one.
     pub supervisor_events: Vec<(f64, SupervisorEvent)>,
+    /// Round trips to the remote policy (`laei eval --remote-policy`).
+    pub remote: Option<crate::methods::remote::RemoteStats>,
     pub tracks: Vec<Track>,
 }
 
@@ -347,6 +349,7 @@ pub fn run(
         goal_changes,
         notes: method.notes(),
         supervisor_events: method.supervisor_events(),
+        remote: method.remote_stats(),
         tracks,
     })
 }

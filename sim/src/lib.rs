@@ -13,6 +13,7 @@ pub mod episode;
 pub mod methods;
 pub mod scenario;
 pub mod table2;
+pub mod transfer;
 
 use laei_bridge::offboard::{ONBOARD_COMPONENT, Output};
 use laei_bridge::{Bridge, BridgeConfig, BridgeError};
@@ -33,6 +34,12 @@ pub enum SimError {
     Mock(#[from] MockError),
     #[error(transparent)]
     Policy(#[from] PolicyError),
+    #[error("{what}")]
+    Remote {
+        what: String,
+        #[source]
+        source: Option<std::io::Error>,
+    },
     #[error("{method} diverged at step {step}: a position is not finite")]
     Diverged { method: String, step: u32 },
 }

@@ -181,3 +181,34 @@ fn laei_recovers_a_lost_uav_and_ppo_does_not() {
     assert!(ep.supervisor_events.is_empty());
     assert_eq!(ep.goal_changes, 0);
 }
+
+#[test]
+fn a_mission_through_the_mock_world_is_measured_like_an_in_process_one() {
+    let fleet = Fleet::load(&root().join("fleet.toml")).expect("fleet.toml");
+    let out = laei_sim::fly(
+        &fleet,
+        &laei_sim::SimOptions {
+            policy: Some(model("laei")),
+            supervisor: true,
+            ..Default::default()
+        },
+    )
+    .expect("fly");
+    let ep = laei_sim::transfer::episode_from_report(
+        "LAEI via mock",
+        "canonical",
+        &fleet,
+        &out.report,
+        &out.final_goals,
+        0.1,
+        0.1,
+    );
+    assert!(ep.completed, "{ep:?}");
+    assert_eq!(ep.collisions(), 0);
+    // Take-off and climb are not counted: a few seconds of flight, not the whole run.
+    assert!(ep.steps > 70 && ep.steps < 400, "{}", ep.steps);
+    assert!(f64::from(ep.steps) * 0.1 < out.sim_time.as_secs_f64());
+    assert!(ep.coverage > 1.5 && ep.coverage < 5.0, "{}", ep.coverage);
+    assert!((ep.efficiency - ep.coverage / f64::from(ep.steps)).abs() < 1e-12);
+    assert_eq!(ep.tracks.len(), 5);
+}

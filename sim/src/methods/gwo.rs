@@ -91,8 +91,20 @@ pub fn optimise(
     rng: &mut ChaCha8Rng,
 ) -> (Vec<f64>, (f64, f64)) {
     let dim = 2 * WAYPOINTS;
-    let lo = |d: usize| if d.is_multiple_of(2) { bounds[0] } else { bounds[1] };
-    let hi = |d: usize| if d.is_multiple_of(2) { bounds[2] } else { bounds[3] };
+    let lo = |d: usize| {
+        if d.is_multiple_of(2) {
+            bounds[0]
+        } else {
+            bounds[1]
+        }
+    };
+    let hi = |d: usize| {
+        if d.is_multiple_of(2) {
+            bounds[2]
+        } else {
+            bounds[3]
+        }
+    };
     let fitness = |x: &[f64]| {
         let (l, i) = evaluate(&path_of(start, goal, x), obstacles, keep);
         (l + PENALTY * i, (l, i))

@@ -9,6 +9,7 @@
 //!   link's messages), and the bridge's safety filter after the policy, with the limits the
 //!   bridge derives from `[control]`.
 
+use super::remote::{RemotePolicy, RemoteStats};
 use super::supervised::SupervisedLoop;
 use super::{Method, View};
 use crate::SimError;
@@ -16,8 +17,8 @@ use crate::episode::Scenario;
 use laei_bridge::learned::Learned as Onboard;
 use laei_bridge::safety::{self, SafetyLimits};
 use laei_config::Guidance;
-use laei_policy::Model;
 use laei_policy::observation::Body;
+use laei_policy::{Model, dynamics};
 use laei_transforms::{VmasPos, VmasVel};
 use std::time::Duration;
 
@@ -33,6 +34,8 @@ pub struct Learned {
     sup: Option<SupervisedLoop>,
     failures: u64,
     notes: Vec<String>,
+    remote_addr: Option<std::net::SocketAddr>,
+    remote: Option<RemotePolicy>,
 }
 
 impl Learned {
@@ -58,7 +61,16 @@ impl Learned {
             sup: None,
             failures: 0,
             notes: Vec::new(),
+            remote_addr: None,
+            remote: None,
         }
+    }
+
+    /// Every inference also goes to the `laei policy-serve` at `addr`, whose action is flown
+    /// (the edge device in the loop); local inference checks it.
+    pub fn with_remote(mut self, addr: std::net::SocketAddr) -> Self {
+        self.remote_addr = Some(addr);
+        self
     }
 }
 
@@ -78,6 +90,10 @@ impl Method for Learned {
         self.failures = 0;
         self.notes.clear();
         self.sup = self.supervised.then(|| SupervisedLoop::new(&scn.fleet));
+        self.remote = match self.remote_addr {
+            Some(a) => Some(RemotePolicy::connect(a)?),
+            None => None,
+        };
         self.limits = self.supervised.then(|| {
             let t = &scn.fleet.transform;
             let ts = t.time_scale;
@@ -134,7 +150,17 @@ impl Method for Learned {
                 obstacles,
                 eta.to_array(),
             ) {
-                Ok(v) => v,
+                Ok(v) => match (self.remote.as_mut(), onboard.last_action()) {
+                    (Some(r), Some(local)) => {
+                        let force = r.act(onboard.observation(), local.raw)?;
+                        dynamics::velocity_after_step(
+                            &onboard.policy().metadata().physics,
+                            me.vel,
+                            force,
+                        )
+                    }
+                    _ => v,
+                },
                 Err(e) => {
                     // As the bridge: never a setpoint from a bad output; hold this step.
                     self.failures += 1;
@@ -165,6 +191,10 @@ impl Method for Learned {
 
     fn notes(&self) -> Vec<String> {
         self.notes.clone()
+    }
+
+    fn remote_stats(&self) -> Option<RemoteStats> {
+        self.remote.as_ref().map(|r| r.stats().clone())
     }
 
     fn supervisor_events(&self) -> Vec<(f64, laei_mothership::supervisor::SupervisorEvent)> {

@@ -17,6 +17,7 @@ pub mod follow;
 pub mod gwo;
 pub mod learned;
 pub mod orca;
+pub mod remote;
 mod supervised;
 
 use crate::SimError;
@@ -49,6 +50,10 @@ pub trait Method: std::fmt::Debug {
     /// Anything worth reporting about the last episode (recoveries, planner failures).
     fn notes(&self) -> Vec<String> {
         Vec::new()
+    }
+    /// The remote policy's round trips of the last episode, if it flew with one.
+    fn remote_stats(&self) -> Option<remote::RemoteStats> {
+        None
     }
     /// The supervisor's events of the last episode with their times (s), if one flew along.
     fn supervisor_events(&self) -> Vec<(f64, SupervisorEvent)> {
