@@ -374,8 +374,19 @@ fn coverage_panel(base: &Fleet, fail_index: usize, failed: &[Episode]) -> Option
     else {
         return None;
     };
+    // The goal region, with room for the sensing discs, square.
+    let r = base.mothership.coverage_r;
+    let all: Vec<[f64; 2]> = goals
+        .iter()
+        .chain(after.values().map(|g| &g.pos))
+        .copied()
+        .collect();
+    let lo = |k: usize| all.iter().map(|g| g[k]).fold(f64::INFINITY, f64::min) - 1.5 * r;
+    let hi = |k: usize| all.iter().map(|g| g[k]).fold(f64::NEG_INFINITY, f64::max) + 1.5 * r;
+    let (cx, cy) = ((lo(0) + hi(0)) / 2.0, (lo(1) + hi(1)) / 2.0);
+    let half = ((hi(0) - lo(0)).max(hi(1) - lo(1))) / 2.0;
     Some(CoveragePanel {
-        bounds: base.mission.bounds,
+        bounds: [cx - half, cy - half, cx + half, cy + half],
         r: base.mothership.coverage_r,
         failed_goal: goals.get(fail_index).copied(),
         before: goals
@@ -494,7 +505,7 @@ fn transfer_check(
         "\n## Transfer check: the canonical scenario through mock PX4 with the real processes\n\n\
          In process: the 2-D training physics. Via mock PX4: `laei demo` (multicopter dynamics, \
          MAVLink, bridges, primary and backup motherships over UDP), the UAV lost at {} s of the \
-         demo; steps = seconds from the first take-off / 0.1 s.\n\n{}",
+         demo; steps = seconds from the moment the first UAV leaves its take-off point / 0.1 s (take-off and climb excluded).\n\n{}",
         a.transfer_kill_at,
         table2::markdown(&table2::rows(&side))
     );
