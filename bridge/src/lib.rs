@@ -5,6 +5,8 @@
 //!   Vector, obstacle repulsion), kept as fallback autonomy.
 //! * [`learned`]: the learned policy (observation, ONNX, dynamics step to a velocity setpoint).
 //! * [`planner`] and [`navigator`]: grid A* around the static world, followed by the controller.
+//! * [`terminal`]: the last stretch to the goal flown directly when the way is clear (after the
+//!   learned policy).
 //! * [`safety`]: the safety filter every command passes.
 //! * [`swarm`]: neighbour state exchange and the neighbour table.
 //! * [`daemon`]: the tokio shell.
@@ -18,6 +20,7 @@ pub mod offboard;
 pub mod planner;
 pub mod safety;
 pub mod swarm;
+pub mod terminal;
 
 pub use offboard::{Bridge, BridgeConfig, Phase};
 

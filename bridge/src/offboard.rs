@@ -624,7 +624,17 @@ impl Bridge {
                         &self.cfg.obstacles,
                         g.to_array(),
                     ) {
-                        Ok(v) => v,
+                        // The last stretch flown directly when the way is clear (terminal.rs).
+                        Ok(v) => crate::terminal::approach(
+                            pos,
+                            goal,
+                            &moving,
+                            &self.cfg.obstacles,
+                            g.alpha_safe,
+                            g.v_max,
+                            1.0 / (self.cfg.control.rate_hz * t.time_scale()),
+                        )
+                        .unwrap_or(v),
                         Err(e) => {
                             // Never a setpoint from a bad output: hold this step.
                             self.counters.policy_failures += 1;

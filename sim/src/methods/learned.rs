@@ -6,8 +6,9 @@
 //!   supervisor, no safety filter: the policy alone, as the paper's unsupervised baseline.
 //! * **LAEI** (`models/laei`, η-conditioned): the supervisor core in the loop
 //!   ([`super::supervised`]: reassignment, η rules, failure detection and recovery, over the swarm
-//!   link's messages), and the bridge's safety filter after the policy, with the limits the
-//!   bridge derives from `[control]`.
+//!   link's messages), the bridge's terminal approach (`laei_bridge::terminal`: the last 0.3
+//!   units flown directly when the way is clear) and its safety filter after the policy, with
+//!   the limits the bridge derives from `[control]`.
 
 use super::remote::{RemotePolicy, RemoteStats};
 use super::supervised::SupervisedLoop;
@@ -36,6 +37,7 @@ pub struct Learned {
     notes: Vec<String>,
     remote_addr: Option<std::net::SocketAddr>,
     remote: Option<RemotePolicy>,
+    dt: f64,
 }
 
 impl Learned {
@@ -63,6 +65,7 @@ impl Learned {
             notes: Vec::new(),
             remote_addr: None,
             remote: None,
+            dt: 0.1,
         }
     }
 
@@ -87,6 +90,7 @@ impl Method for Learned {
         }
         self.goals = scn.goals();
         self.eta = scn.eta();
+        self.dt = scn.dt();
         self.failures = 0;
         self.notes.clear();
         self.sup = self.supervised.then(|| SupervisedLoop::new(&scn.fleet));
@@ -169,6 +173,22 @@ impl Method for Learned {
                     }
                     VmasVel::ZERO
                 }
+            };
+            // LAEI's onboard layer flies the last stretch directly when the way is clear, as the
+            // bridge does (laei_bridge::terminal); PPO is the policy alone.
+            let cmd = match self.supervised.then(|| {
+                laei_bridge::terminal::approach(
+                    me.pos,
+                    self.goals[i],
+                    &others,
+                    obstacles,
+                    eta.alpha_safe,
+                    eta.v_max,
+                    self.dt,
+                )
+            }) {
+                Some(Some(direct)) => direct,
+                _ => cmd,
             };
             let cmd = match self.limits {
                 Some(mut lim) => {
