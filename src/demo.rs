@@ -64,6 +64,9 @@ pub struct DemoArgs {
     /// unsigned and signed with a wrong key (with `--sign` both must be refused and counted).
     #[arg(long)]
     pub rogue_at: Option<f64>,
+    /// Impair the swarm link at the relay (loss, latency, jitter, duplication, reordering, a cut).
+    #[command(flatten)]
+    pub impair: crate::impair_cmd::SwarmImpairArgs,
 }
 
 /// One row of the results table and of `summary.json`: the world's ground truth for the UAV and
@@ -89,6 +92,8 @@ struct Summary {
     supervision: Option<crate::demo_supervisors::SupervisionSummary>,
     /// The goal each UAV flew to at the end (its bridge's last assignment), fleet order.
     final_goals: Vec<[f64; 2]>,
+    /// What the relay did to the swarm link (`--swarm-*`), if anything.
+    swarm_impairment: Option<serde_json::Value>,
 }
 
 /// Waits for the `READY {json}` line a `laei mock-px4` child prints once its sockets are bound.
@@ -164,20 +169,6 @@ async fn send_rogue_guidance(fleet: &Fleet, relay: SocketAddr) -> Result<()> {
     Ok(())
 }
 
-/// Passes each swarm datagram to every other bridge that has spoken.
-pub(crate) async fn relay(sock: UdpSocket) {
-    let mut peers: Vec<SocketAddr> = Vec::new();
-    let mut buf = vec![0u8; 4096];
-    while let Ok((n, from)) = sock.recv_from(&mut buf).await {
-        if !peers.contains(&from) {
-            peers.push(from);
-        }
-        for p in peers.iter().filter(|p| **p != from) {
-            let _ = sock.send_to(&buf[..n], p).await;
-        }
-    }
-}
-
 async fn control(addr: SocketAddr, request: &serde_json::Value) -> Result<serde_json::Value> {
     let stream = TcpStream::connect(addr)
         .await
@@ -198,6 +189,7 @@ pub(crate) fn spawn_logged(cmd: &mut Command, log: &Path) -> Result<Child> {
 }
 
 pub async fn run(a: DemoArgs) -> Result<()> {
+    let impair = a.impair.params()?;
     let mut fleet = Fleet::load(&a.fleet)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
     let fleet_path = match a.seed {
@@ -276,7 +268,12 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         .await
         .context("swarm relay")?;
     let relay_addr = relay_sock.local_addr()?;
-    tokio::spawn(relay(relay_sock));
+    let relay_stats = crate::impair_cmd::SharedStats::default();
+    tokio::spawn(crate::impair_cmd::relay(
+        relay_sock,
+        impair,
+        relay_stats.clone(),
+    ));
     let mut supervisors = if a.no_mothership {
         None
     } else {
@@ -506,6 +503,19 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         killed: killed.iter().copied().collect(),
         supervision,
         final_goals: final_goals.iter().map(|g| [g.x, g.y]).collect(),
+        swarm_impairment: (!impair.is_clear()).then(|| {
+            let st = relay_stats.lock().map(|g| *g).unwrap_or_default();
+            serde_json::json!({
+                "loss": impair.loss,
+                "latency_ms": impair.latency.as_secs_f64() * 1e3,
+                "jitter_ms": impair.jitter.as_secs_f64() * 1e3,
+                "duplicate": impair.duplicate,
+                "reorder": impair.reorder,
+                "cut": impair.cut.map(|(a, l)| [a.as_secs_f64(), l.as_secs_f64()]),
+                "received": st.received, "lost": st.lost, "cut_dropped": st.cut,
+                "duplicated": st.duplicated, "reordered": st.reordered, "delivered": st.delivered,
+            })
+        }),
     };
     let json_path = a.json.clone().unwrap_or_else(|| a.out.join("summary.json"));
     std::fs::write(&json_path, serde_json::to_vec_pretty(&summary)?)

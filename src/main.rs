@@ -7,6 +7,7 @@ mod demo_supervisors;
 mod eval;
 mod eval_plot;
 mod fleet_cmd;
+mod impair_cmd;
 mod mothership_cmd;
 mod plot;
 mod policy_serve;
@@ -58,7 +59,12 @@ enum Cmd {
     Relay {
         #[arg(long, default_value = "0.0.0.0:15500")]
         bind: String,
+        #[command(flatten)]
+        impair: impair_cmd::SwarmImpairArgs,
     },
+    /// A two-way UDP proxy that impairs a link (loss, latency, jitter, duplication, reordering, a
+    /// cut): put it between a bridge and PX4, or a bridge and the relay, for chaos runs.
+    Impair(impair_cmd::ImpairProxyArgs),
     /// Write a new swarm-link signing key.
     Keygen(mothership_cmd::KeygenArgs),
     /// Paper Table 1 reproduced: coverage before/after recovery and the pairwise-exchange example.
@@ -398,13 +404,15 @@ fn main() -> std::process::ExitCode {
             Cmd::Mothership(a) => mothership_cmd::run(a).await,
             Cmd::Fleet(a) => fleet_cmd::run(a).await,
             Cmd::Keygen(a) => mothership_cmd::keygen(a),
-            Cmd::Relay { bind } => {
+            Cmd::Impair(a) => impair_cmd::proxy(a).await,
+            Cmd::Relay { bind, impair } => {
+                let params = impair.params()?;
                 let sock = tokio::net::UdpSocket::bind(&bind)
                     .await
                     .with_context(|| format!("bind {bind}"))?;
                 tracing::info!("swarm relay on {}", sock.local_addr()?);
                 tokio::select! {
-                    _ = demo::relay(sock) => {}
+                    _ = impair_cmd::relay(sock, params, Default::default()) => {}
                     _ = tokio::signal::ctrl_c() => {}
                 }
                 Ok(())

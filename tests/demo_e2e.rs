@@ -215,3 +215,27 @@ fn a_rogue_reassignment_is_refused_on_a_signed_link() {
         assert!(!text.contains(key.trim()), "{log} shows the key");
     }
 }
+
+/// Chaos on the swarm link (issue #6): 20 % loss and 200 ± 20 ms latency at the relay. The
+/// mission completes with 0 collisions, and the relay really dropped a fifth.
+#[test]
+fn the_mission_completes_on_a_swarm_link_with_20_percent_loss_and_200_ms_latency() {
+    let (out, summary, _dir) = demo(&[
+        "--swarm-loss",
+        "0.2",
+        "--swarm-latency-ms",
+        "200",
+        "--swarm-jitter-ms",
+        "20",
+    ]);
+    assert_ok(&out);
+    for u in summary["uavs"].as_array().expect("uavs") {
+        assert_eq!(u["reached"], true, "{u}");
+        assert_eq!(u["collisions"], 0, "{u}");
+    }
+    let imp = &summary["swarm_impairment"];
+    let received = imp["received"].as_f64().expect("received");
+    let lost = imp["lost"].as_f64().expect("lost");
+    assert!(received > 1000.0, "{imp}");
+    assert!((lost / received - 0.2).abs() < 0.03, "{imp}");
+}

@@ -13,6 +13,7 @@
 pub mod command;
 pub mod conn;
 pub mod frame;
+pub mod impair;
 pub mod monitor;
 pub mod px4;
 pub mod tlog;
