@@ -269,9 +269,16 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         .context("swarm relay")?;
     let relay_addr = relay_sock.local_addr()?;
     let relay_stats = crate::impair_cmd::SharedStats::default();
+    let cut_only = a.impair.swarm_cut_supervisors.then(|| {
+        vec![
+            fleet.mothership.primary_sysid,
+            fleet.mothership.backup_sysid,
+        ]
+    });
     tokio::spawn(crate::impair_cmd::relay(
         relay_sock,
         impair,
+        cut_only,
         relay_stats.clone(),
     ));
     let mut supervisors = if a.no_mothership {
@@ -512,6 +519,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
                 "duplicate": impair.duplicate,
                 "reorder": impair.reorder,
                 "cut": impair.cut.map(|(a, l)| [a.as_secs_f64(), l.as_secs_f64()]),
+                "cut_supervisors_only": a.impair.swarm_cut_supervisors,
                 "received": st.received, "lost": st.lost, "cut_dropped": st.cut,
                 "duplicated": st.duplicated, "reordered": st.reordered, "delivered": st.delivered,
             })

@@ -33,6 +33,10 @@ pub struct SwarmImpairArgs {
     /// … for this many seconds.
     #[arg(long, requires = "swarm_cut_at")]
     pub swarm_cut_for: Option<f64>,
+    /// The cut applies only to the supervisors' traffic (to and from the motherships' system
+    /// ids); the UAVs keep hearing each other.
+    #[arg(long, requires = "swarm_cut_at")]
+    pub swarm_cut_supervisors: bool,
 }
 
 fn ms(name: &str, v: f64) -> Result<Duration> {
@@ -145,11 +149,28 @@ fn publish(stats: &SharedStats, s: ImpairStats) {
     }
 }
 
-/// Passes each swarm datagram to every other endpoint that has spoken, through `params`.
-pub async fn relay(sock: UdpSocket, params: ImpairParams, stats: SharedStats) {
+/// The MAVLink 2 system id of a datagram, if it is one.
+fn sysid(d: &[u8]) -> Option<u8> {
+    (d.len() > 5 && d[0] == 0xFD).then(|| d[5])
+}
+
+/// Passes each swarm datagram to every other endpoint that has spoken, through `params`. With
+/// `cut_only`, the cut window drops only datagrams from or to endpoints with those system ids.
+pub async fn relay(
+    sock: UdpSocket,
+    params: ImpairParams,
+    cut_only: Option<Vec<u8>>,
+    stats: SharedStats,
+) {
     let start = tokio::time::Instant::now();
-    let mut peers: Vec<SocketAddr> = Vec::new();
-    let mut imp: Impairment<(Vec<u8>, SocketAddr)> = Impairment::new(params, 2024);
+    let mut peers: Vec<(SocketAddr, Option<u8>)> = Vec::new();
+    let selective = cut_only.is_some();
+    let core = ImpairParams {
+        cut: if selective { None } else { params.cut },
+        ..params
+    };
+    let mut imp: Impairment<(Vec<u8>, SocketAddr)> = Impairment::new(core, 2024);
+    let mut cut_dropped = 0u64;
     let mut buf = vec![0u8; 4096];
     loop {
         let due = imp.next_due();
@@ -162,12 +183,23 @@ pub async fn relay(sock: UdpSocket, params: ImpairParams, stats: SharedStats) {
         tokio::select! {
             r = sock.recv_from(&mut buf) => {
                 let Ok((n, from)) = r else { continue };
-                if !peers.contains(&from) {
-                    peers.push(from);
+                let id = sysid(&buf[..n]);
+                match peers.iter_mut().find(|p| p.0 == from) {
+                    Some(p) => p.1 = p.1.or(id),
+                    None => peers.push((from, id)),
                 }
                 let now = start.elapsed();
-                for p in peers.iter().filter(|p| **p != from) {
-                    imp.submit(now, (buf[..n].to_vec(), *p));
+                let in_cut = params.cut.is_some_and(|(a, l)| now >= a && now < a + l);
+                let cut = |other: Option<u8>| match &cut_only {
+                    Some(ids) => in_cut && [id, other].iter().flatten().any(|s| ids.contains(s)),
+                    None => false,
+                };
+                for (p, other) in peers.iter().filter(|p| p.0 != from) {
+                    if cut(*other) {
+                        cut_dropped += 1;
+                    } else {
+                        imp.submit(now, (buf[..n].to_vec(), *p));
+                    }
                 }
             }
             _ = wake => {}
@@ -175,7 +207,10 @@ pub async fn relay(sock: UdpSocket, params: ImpairParams, stats: SharedStats) {
         for (bytes, to) in imp.release(start.elapsed()) {
             let _ = sock.send_to(&bytes, to).await;
         }
-        publish(&stats, imp.stats());
+        let mut st = imp.stats();
+        st.cut += cut_dropped;
+        st.received += cut_dropped;
+        publish(&stats, st);
     }
 }
 

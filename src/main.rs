@@ -412,7 +412,7 @@ fn main() -> std::process::ExitCode {
                     .with_context(|| format!("bind {bind}"))?;
                 tracing::info!("swarm relay on {}", sock.local_addr()?);
                 tokio::select! {
-                    _ = impair_cmd::relay(sock, params, Default::default()) => {}
+                    _ = impair_cmd::relay(sock, params, None, Default::default()) => {}
                     _ = tokio::signal::ctrl_c() => {}
                 }
                 Ok(())

@@ -239,3 +239,30 @@ fn the_mission_completes_on_a_swarm_link_with_20_percent_loss_and_200_ms_latency
     assert!(received > 1000.0, "{imp}");
     assert!((lost / received - 0.2).abs() < 0.03, "{imp}");
 }
+
+/// Chaos (issue #6): the supervisors' links cut for 10 s mid-flight. The bridges fly on in
+/// fallback autonomy, re-associate when the link returns, and no goal, epoch or UAV is lost: the
+/// supervisors do not mistake their own deafness for failures.
+#[test]
+fn a_10_s_cut_of_the_supervisor_links_loses_no_goal_and_fails_no_uav() {
+    let (out, summary, dir) = demo(&[
+        "--swarm-cut-at",
+        "8",
+        "--swarm-cut-for",
+        "10",
+        "--swarm-cut-supervisors",
+    ]);
+    assert_ok(&out);
+    let sup = &summary["supervision"];
+    assert_eq!(sup["detections"], 0, "{sup}");
+    assert_eq!(sup["recoveries"], 0, "{sup}");
+    assert!(summary["swarm_impairment"]["cut_dropped"].as_u64() > Some(100));
+    for (k, u) in summary["uavs"].as_array().expect("uavs").iter().enumerate() {
+        assert_eq!(u["reached"], true, "{u}");
+        assert_eq!(u["collisions"], 0, "{u}");
+        let b = read_json(&dir.path().join(format!("bridge-{}.json", k + 1)));
+        assert!(b["guidance"]["fallbacks"].as_u64() >= Some(1), "{b}");
+        assert!(b["guidance"]["reassociations"].as_u64() >= Some(2), "{b}");
+        assert_eq!(b["final_epoch"], 1, "the assignment survived: {b}");
+    }
+}

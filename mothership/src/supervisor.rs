@@ -55,6 +55,10 @@ pub struct Supervisor {
     next_reassign: Duration,
     next_resend: Duration,
     recovering_until: Option<Duration>,
+    /// Deaf to the whole swarm since (see the silence check in `tick`), and when it last heard
+    /// the swarm again: silence is counted from then, so no UAV is failed for the outage.
+    deaf_since: Option<Duration>,
+    heard_again: Option<Duration>,
     /// Resumed from a journal and not yet leading or following: hearing a higher term now is
     /// this supervisor stepping down.
     resumed: bool,
@@ -124,6 +128,8 @@ impl Supervisor {
             next_reassign: Duration::ZERO,
             next_resend: Duration::ZERO,
             recovering_until: None,
+            deaf_since: None,
+            heard_again: None,
             resumed: false,
             stats: SupervisorStats::default(),
             cfg,
@@ -393,22 +399,48 @@ impl Supervisor {
                 return out;
             }
         }
-        // Failure by silence.
+        // Failure by silence, but only while the others are heard: when even the freshest state
+        // is older than half the timeout, this supervisor has lost the swarm link (a partition,
+        // its own network). Failing everyone in turn would plan recoveries for no one and leave
+        // the swarm marked failed when the link comes back, so it waits, and once it hears the
+        // swarm again counts each UAV's silence from then.
         let timeout = Duration::from_secs_f64(self.cfg.ms.state_timeout_s);
-        let silent: Vec<(u8, Duration)> = self
+        let live = |r: &&UavRecord| !self.failed.contains(&r.id) && r.last_heard.is_some();
+        let tracked = self.uavs.values().filter(live).count();
+        let freshest = self
             .uavs
             .values()
-            .filter(|r| !self.failed.contains(&r.id))
-            .filter_map(|r| {
-                let heard = r.last_heard?;
-                let landed = r.state.as_ref().is_some_and(|s| {
-                    s.flags.contains(LaeiUavFlags::LAEI_UAV_FLAGS_LANDED)
-                        || s.phase == LaeiPhase::LAEI_PHASE_LANDING
-                });
-                let age = now.saturating_sub(heard);
-                (!landed && age > timeout).then_some((r.id, age))
-            })
-            .collect();
+            .filter(live)
+            .filter_map(|r| r.last_heard.map(|h| now.saturating_sub(h)))
+            .min();
+        let deaf = tracked >= 2 && freshest.is_some_and(|f| f > timeout / 2);
+        match (deaf, self.deaf_since) {
+            (true, None) => self.deaf_since = Some(now),
+            (false, Some(_)) => {
+                self.deaf_since = None;
+                self.heard_again = Some(now);
+            }
+            _ => {}
+        }
+        let heard_again = self.heard_again;
+        let silent: Vec<(u8, Duration)> = if deaf {
+            Vec::new()
+        } else {
+            self.uavs
+                .values()
+                .filter(|r| !self.failed.contains(&r.id))
+                .filter_map(|r| {
+                    let heard = r.last_heard?;
+                    let landed = r.state.as_ref().is_some_and(|s| {
+                        s.flags.contains(LaeiUavFlags::LAEI_UAV_FLAGS_LANDED)
+                            || s.phase == LaeiPhase::LAEI_PHASE_LANDING
+                    });
+                    let age = now.saturating_sub(heard);
+                    let counted = now.saturating_sub(heard.max(heard_again.unwrap_or(heard)));
+                    (!landed && counted > timeout).then_some((r.id, age))
+                })
+                .collect()
+        };
         for (id, age) in silent {
             self.fail(
                 now,

@@ -252,3 +252,31 @@ fn operator_requests_are_checked() {
     let mut b = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Backup));
     assert!(b.assign(ms(0), 1, 0.0, 0.0).is_err(), "standby refuses");
 }
+
+#[test]
+fn losing_every_uav_at_once_is_a_lost_link_not_a_swarm_of_failures() {
+    let f = fleet();
+    let mut s = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Primary));
+    let mut out = feed(&mut s, &f, 0, 2000, None);
+    // The supervisor hears nobody for 5 s (its link is cut) …
+    for t in (2100..7000).step_by(100) {
+        out.extend(s.tick(ms(t)).into_iter().map(|o| (ms(t), o)));
+    }
+    assert!(
+        events(&out)
+            .iter()
+            .all(|(_, e)| !matches!(e, SupervisorEvent::UavFailed { .. })),
+        "no UAV is failed for the supervisor's own silence"
+    );
+    assert!(s.failed().is_empty());
+    // … then hears them again, all but UAV 3, which is failed by its silence as usual.
+    let out = feed(&mut s, &f, 7000, 9000, Some((3, 7000)));
+    let failed: Vec<u8> = events(&out)
+        .iter()
+        .filter_map(|(_, e)| match e {
+            SupervisorEvent::UavFailed { id, .. } => Some(*id),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(failed, vec![3]);
+}
