@@ -10,6 +10,13 @@
 //!   coverage-improvement test still resolves single moves, while the coverage estimate's
 //!   standard error stays ≈ 0.2 pp. Lloyd is capped at 20 iterations and the perturbation at 20
 //!   rounds (each round is |U'| proposals, so 2 × 20 × 999 ≈ 40 000 proposals at N = 1000).
+//!
+//! Target: `recover/5` (the Table 1 recovery) under 1 ms. Measured 2026-12-12 on the shared
+//! 2-vCPU VM with another build running (medians of six runs, each alternated with one of the
+//! previous build, 88e8d9b): `recover/5` 0.67 ms (was 1.53 ms), `recover/100` 13.1 ms (was
+//! 18.1 ms), `recover/1000` 621 ms (was 655 ms; about 0.4 s of it is `lsap`), `exchange_round`
+//! unchanged (0.39 µs, 306 µs, 32.5 ms). The speed-up changes no result: see
+//! `docs/benchmarks.md`.
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use laei_mothership::{
     RecoveryParams, VmasPos, optimal_assignment, pairwise_exchange_round, recover,

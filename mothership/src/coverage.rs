@@ -21,6 +21,7 @@
 //!   union. Deterministic, no randomness used.
 
 use crate::grid::{Grid, Radius, bbox};
+pub(crate) use crate::tracker::CoverTracker;
 use crate::{MothershipError, Result, check_finite, check_positive};
 use laei_transforms::VmasPos;
 use rand::Rng;
@@ -30,15 +31,26 @@ use rand_chacha::ChaCha8Rng;
 const SMALL_GOAL_SET: usize = 16;
 /// Upper bound on lattice points [`CandidateSampling::Grid`] may generate.
 pub const MAX_GRID_POINTS: usize = 4_000_000;
-/// The perturbation tracker buckets the candidate points in cells of side `r / 4`, so a query
-/// for a disc of radius `r` scans little more than the disc itself (see [`Grid::for_each_run`]).
-const TRACKER_CELLS_PER_R: f64 = 4.0;
 
 /// Number of `goals` within `r` of `p` (exactly `p.distance(g) <= r`), by a loop for small goal
 /// sets and through `grid` (bucketed goals, cell `r / 2`) otherwise.
 fn goals_within(p: VmasPos, goals: &[VmasPos], grid: Option<&Grid>, rad: &Radius) -> usize {
     match grid {
-        None => goals.iter().filter(|g| rad.within(p, **g)).count(),
+        None => {
+            // Branch-free from the squared distances; exactly only when one is undecided.
+            let (mut m, mut undecided) = (0, false);
+            for g in goals {
+                let (dx, dy) = (p.x - g.x, p.y - g.y);
+                let (sure_in, ambiguous) = rad.classify(dx * dx + dy * dy);
+                m += usize::from(sure_in);
+                undecided |= ambiguous;
+            }
+            if undecided {
+                goals.iter().filter(|g| rad.within(p, **g)).count()
+            } else {
+                m
+            }
+        }
         Some(grid) => {
             let mut m = 0;
             grid.for_each_run(p, rad.r(), |run| {
@@ -57,7 +69,8 @@ fn goal_grid(goals: &[VmasPos], r: f64) -> Option<Grid> {
     (goals.len() > SMALL_GOAL_SET).then(|| Grid::new(goals, r / 2.0, None))
 }
 
-fn validate(points: &[VmasPos], goals: &[VmasPos], r: f64) -> Result<()> {
+/// The input checks of [`coverage`], in its order.
+pub(crate) fn validate(points: &[VmasPos], goals: &[VmasPos], r: f64) -> Result<()> {
     check_positive("r", r)?;
     check_finite("points", points)?;
     check_finite("goals", goals)?;
@@ -185,176 +198,6 @@ pub fn candidate_points(
     }
 }
 
-/// [`CoverTracker`] tag of a point no goal covers.
-const UNCOVERED: u32 = u32::MAX;
-/// [`CoverTracker`] tag of a point two or more goals cover.
-const SHARED: u32 = u32::MAX - 1;
-
-/// The tag of a point covered by `count` goals whose indices XOR to `owner`.
-fn tag_of(count: u32, owner: u32) -> u32 {
-    match count {
-        0 => UNCOVERED,
-        1 => owner,
-        _ => SHARED,
-    }
-}
-
-/// Incremental coverage for perturbation (§3.2.3): the candidate points bucketed once (cells of
-/// `r / 4`, stored cell-sorted), how many goals cover each point, which goal covers a point when
-/// exactly one does (the XOR of the covering goals' indices), and per goal how many points only it
-/// covers. Then the change in covered points when goal `g` moves to `new` is
-/// `|{p ∈ B(new) : uncovered, or covered by g alone}| − exclusive(g)`: one scan of the points near
-/// `new`, exact integer counts.
-#[derive(Debug)]
-pub(crate) struct CoverTracker {
-    grid: Grid,
-    rad: Radius,
-    /// Per sorted point: number of goals within `r`.
-    counts: Vec<u32>,
-    /// Per sorted point: XOR of the indices of the goals within `r`.
-    owner: Vec<u32>,
-    /// Per sorted point: [`UNCOVERED`], the one covering goal's index, or [`SHARED`].
-    tag: Vec<u32>,
-    /// Per goal: points covered by that goal and no other.
-    exclusive: Vec<u32>,
-    goals: Vec<VmasPos>,
-    covered: usize,
-}
-
-impl CoverTracker {
-    /// `points` non-empty and finite, goals finite (fewer than 2³² − 2), `r > 0` finite (validated by
-    /// the caller).
-    pub(crate) fn new(points: &[VmasPos], goals: &[VmasPos], r: f64) -> Self {
-        let grid = Grid::new(points, r / TRACKER_CELLS_PER_R, None);
-        let mut t = Self {
-            grid,
-            rad: Radius::new(r),
-            counts: vec![0; points.len()],
-            owner: vec![0; points.len()],
-            tag: vec![UNCOVERED; points.len()],
-            exclusive: vec![0; goals.len()],
-            goals: goals.to_vec(),
-            covered: 0,
-        };
-        for (g, p) in goals.iter().enumerate() {
-            t.add(g, *p);
-        }
-        t
-    }
-
-    fn add(&mut self, g: usize, at: VmasPos) {
-        let Self {
-            grid,
-            rad,
-            counts,
-            owner,
-            tag,
-            exclusive,
-            covered,
-            ..
-        } = self;
-        let pts = grid.pts();
-        grid.for_each_run(at, rad.r(), |run| {
-            for k in run {
-                if rad.within(pts[k], at) {
-                    match counts[k] {
-                        0 => {
-                            *covered += 1;
-                            exclusive[g] += 1;
-                        }
-                        1 => exclusive[owner[k] as usize] -= 1,
-                        _ => {}
-                    }
-                    counts[k] += 1;
-                    owner[k] ^= g as u32;
-                    tag[k] = tag_of(counts[k], owner[k]);
-                }
-            }
-        });
-    }
-
-    fn remove(&mut self, g: usize, at: VmasPos) {
-        let Self {
-            grid,
-            rad,
-            counts,
-            owner,
-            tag,
-            exclusive,
-            covered,
-            ..
-        } = self;
-        let pts = grid.pts();
-        grid.for_each_run(at, rad.r(), |run| {
-            for k in run {
-                if counts[k] > 0 && rad.within(pts[k], at) {
-                    counts[k] -= 1;
-                    owner[k] ^= g as u32;
-                    match counts[k] {
-                        0 => {
-                            *covered -= 1;
-                            exclusive[g] -= 1;
-                        }
-                        1 => exclusive[owner[k] as usize] += 1,
-                        _ => {}
-                    }
-                    tag[k] = tag_of(counts[k], owner[k]);
-                }
-            }
-        });
-    }
-
-    /// The tracked position of goal `g` (`g < goals.len()`).
-    pub(crate) fn goal(&self, g: usize) -> VmasPos {
-        self.goals[g]
-    }
-
-    /// Covered points gained minus lost if goal `g` moved to `new`.
-    pub(crate) fn delta(&self, g: usize, new: VmasPos) -> i64 {
-        let pts = self.grid.pts();
-        let gid = g as u32;
-        let rad = &self.rad;
-        let mut gain = 0i64;
-        self.grid.for_each_run(new, rad.r(), |run| {
-            let (ps, ts) = (&pts[run.clone()], &self.tag[run]);
-            // Only points the goal would newly or still alone cover count. Branch-free (so it
-            // vectorises); the rare squared distances too close to r² to decide are counted and
-            // then settled exactly in a second pass over the run.
-            let (mut inside_n, mut ambiguous_n) = (0u32, 0u32);
-            for (p, &t) in ps.iter().zip(ts) {
-                let eligible = (t == UNCOVERED) | (t == gid);
-                let (dx, dy) = (p.x - new.x, p.y - new.y);
-                let (inside, ambiguous) = rad.classify(dx * dx + dy * dy);
-                inside_n += u32::from(eligible & inside);
-                ambiguous_n += u32::from(eligible & ambiguous);
-            }
-            gain += i64::from(inside_n);
-            if ambiguous_n > 0 {
-                for (p, &t) in ps.iter().zip(ts) {
-                    let eligible = (t == UNCOVERED) | (t == gid);
-                    let (dx, dy) = (p.x - new.x, p.y - new.y);
-                    let (_, ambiguous) = rad.classify(dx * dx + dy * dy);
-                    gain += i64::from(eligible & ambiguous && rad.within(*p, new));
-                }
-            }
-        });
-        gain - i64::from(self.exclusive[g])
-    }
-
-    /// Moves goal `g` to `new`, updating the counts.
-    pub(crate) fn apply_move(&mut self, g: usize, new: VmasPos) {
-        let old = self.goals[g];
-        self.remove(g, old);
-        self.add(g, new);
-        self.goals[g] = new;
-    }
-
-    /// Covered share of the points.
-    pub(crate) fn ratio(&self) -> f64 {
-        self.covered as f64 / self.counts.len() as f64
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -439,6 +282,21 @@ mod tests {
             prop_assert_eq!(fast, slow);
             let t = CoverTracker::new(&points, &goals, r);
             prop_assert_eq!(t.ratio(), slow);
+        }
+
+        #[test]
+        fn goals_within_counts_exactly(
+            p in pos(3.0),
+            goals in prop::collection::vec(pos(3.0), 0..40),
+            r in 0.05..3.0f64,
+        ) {
+            let rad = Radius::new(r);
+            let plain = goals.iter().filter(|g| p.distance(**g) <= r).count();
+            prop_assert_eq!(goals_within(p, &goals, None, &rad), plain);
+            let grid = Grid::new(&goals, r / 2.0, None);
+            if !goals.is_empty() {
+                prop_assert_eq!(goals_within(p, &goals, Some(&grid), &rad), plain);
+            }
         }
 
         #[test]

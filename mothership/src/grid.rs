@@ -39,6 +39,11 @@ impl Radius {
         self.r
     }
 
+    /// False when every test takes the exact path (squares of `r` too small or large).
+    pub(crate) fn decides_by_squares(&self) -> bool {
+        !self.exact_only
+    }
+
     /// `(sure_inside, ambiguous)` from the squared distance `s`: when `ambiguous` is false,
     /// `sure_inside` is exactly `distance <= r`; otherwise call [`Radius::within`].
     #[inline]
@@ -160,14 +165,25 @@ impl Grid {
         g
     }
 
+    /// `floor((x − origin.x) / cell)` clamped to the columns (NaN → 0). For `t ≥ 0` the
+    /// truncating cast is the floor, and it saturates, so no libm `floor` call is needed.
     fn ix(&self, x: f64) -> usize {
-        let f = ((x - self.origin.x) * self.inv).floor();
-        f.clamp(0.0, (self.nx - 1) as f64) as usize
+        let t = (x - self.origin.x) * self.inv;
+        if t >= 0.0 {
+            (t as usize).min(self.nx - 1)
+        } else {
+            0
+        }
     }
 
+    /// The row of `y`, as [`Grid::ix`].
     fn iy(&self, y: f64) -> usize {
-        let f = ((y - self.origin.y) * self.inv).floor();
-        f.clamp(0.0, (self.ny - 1) as f64) as usize
+        let t = (y - self.origin.y) * self.inv;
+        if t >= 0.0 {
+            (t as usize).min(self.ny - 1)
+        } else {
+            0
+        }
     }
 
     fn cell_of(&self, p: VmasPos) -> usize {
@@ -194,6 +210,41 @@ impl Grid {
         r: f64,
         mut f: impl FnMut(std::ops::Range<usize>),
     ) {
+        self.for_each_row(q, r, |row, cols| {
+            let run = self.run(row, cols);
+            if !run.is_empty() {
+                f(run);
+            }
+        });
+    }
+
+    /// Number of cells (row-major indices `0..cells()`).
+    pub(crate) fn cells(&self) -> usize {
+        self.nx * self.ny
+    }
+
+    /// Columns per row: cell `(row, col)` has index `row · nx + col`.
+    pub(crate) fn nx(&self) -> usize {
+        self.nx
+    }
+
+    /// Sorted positions of the items in columns `cols` of row `row`.
+    #[inline]
+    pub(crate) fn run(&self, row: usize, cols: std::ops::Range<usize>) -> std::ops::Range<usize> {
+        let base = row * self.nx;
+        self.starts[base + cols.start] as usize..self.starts[base + cols.end] as usize
+    }
+
+    /// Calls `f(row, cols)` for each cell row the disc `B(q, r)` may reach, with the columns
+    /// (non-empty, half-open) its chord can reach; the cells visited hold every item within `r`
+    /// of `q`. The ranges of [`Grid::for_each_run`] are these cells' items.
+    #[inline]
+    pub(crate) fn for_each_row(
+        &self,
+        q: VmasPos,
+        r: f64,
+        mut f: impl FnMut(usize, std::ops::Range<usize>),
+    ) {
         let rr = r * (1.0 + 1e-6) + self.pad;
         let (y0, y1) = (q.y - rr, q.y + rr);
         let hi_y = self.origin.y + self.ny as f64 * self.cell;
@@ -217,12 +268,7 @@ impl Grid {
             }
             let w = w2.max(0.0).sqrt() + self.pad;
             let (ca, cb) = (self.ix(q.x - w), self.ix(q.x + w));
-            let base = row * self.nx;
-            let s = self.starts[base + ca] as usize;
-            let e = self.starts[base + cb + 1] as usize;
-            if s < e {
-                f(s..e);
-            }
+            f(row, ca..cb + 1);
         }
     }
 

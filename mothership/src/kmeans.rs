@@ -52,6 +52,63 @@ fn d2(a: VmasPos, b: VmasPos) -> f64 {
     dx * dx + dy * dy
 }
 
+/// Points per block of [`assign_nearest`], so a block's coordinates, distances and labels stay
+/// in the L1 cache across its passes (one per four centroids).
+const ASSIGN_BLOCK: usize = 256;
+
+/// `next[i]` = the nearest of `cs` to point `(xs[i], ys[i])`, exactly [`nearest`]'s answer
+/// (squared distance, strict `<`, so ties go to the lowest index), computed over blocks of
+/// points, up to four centroids per pass, so the comparisons run branch-free and vectorise.
+/// `best` is scratch.
+fn assign_nearest(xs: &[f64], ys: &[f64], cs: &[VmasPos], best: &mut [f64], next: &mut [usize]) {
+    let blocks = xs.chunks(ASSIGN_BLOCK).zip(ys.chunks(ASSIGN_BLOCK)).zip(
+        best.chunks_mut(ASSIGN_BLOCK)
+            .zip(next.chunks_mut(ASSIGN_BLOCK)),
+    );
+    for ((bx, by), (bb, bn)) in blocks {
+        bb.fill(f64::INFINITY);
+        bn.fill(0);
+        for (g, group) in cs.chunks(4).enumerate() {
+            let j0 = 4 * g;
+            match *group {
+                [a, b, c, d] => assign_group(bx, by, [a, b, c, d], j0, bb, bn),
+                [a, b, c] => assign_group(bx, by, [a, b, c], j0, bb, bn),
+                [a, b] => assign_group(bx, by, [a, b], j0, bb, bn),
+                [a] => assign_group(bx, by, [a], j0, bb, bn),
+                _ => {}
+            }
+        }
+    }
+}
+
+/// One pass of [`assign_nearest`]: centroids `cs` (indices `j0..j0 + G`) tested in order
+/// against each point's best so far, kept in registers across the group.
+#[inline]
+fn assign_group<const G: usize>(
+    xs: &[f64],
+    ys: &[f64],
+    cs: [VmasPos; G],
+    j0: usize,
+    best: &mut [f64],
+    next: &mut [usize],
+) {
+    for ((x, y), (b, l)) in xs.iter().zip(ys).zip(best.iter_mut().zip(next.iter_mut())) {
+        let (mut bv, mut lv) = (*b, *l);
+        for (jj, c) in cs.iter().enumerate() {
+            let (dx, dy) = (x - c.x, y - c.y);
+            let d = dx * dx + dy * dy;
+            // Selects, not branches, so the loop vectorises (the label by a mask).
+            let closer = usize::from(d < bv).wrapping_neg();
+            lv ^= (lv ^ (j0 + jj)) & closer;
+            bv = if d < bv { d } else { bv };
+        }
+        *b = bv;
+        *l = lv;
+    }
+}
+
+/// The nearest of `cs` to `p` by a plain scan (the reference for [`assign_nearest`]).
+#[cfg(test)]
 fn nearest(p: VmasPos, cs: &[VmasPos]) -> (usize, f64) {
     let mut best = (0, f64::INFINITY);
     for (j, c) in cs.iter().enumerate() {
@@ -134,43 +191,67 @@ pub fn kmeans(
             ((hi.x - lo.x).max(hi.y - lo.y) / k as f64).max(1e-9)
         }
     };
+    // Structure-of-arrays copies and scratch for the small-k assignment step.
+    let small = k < GRID_FROM_K;
+    let (xs, ys): (Vec<f64>, Vec<f64>) = if small {
+        points.iter().map(|p| (p.x, p.y)).unzip()
+    } else {
+        (Vec::new(), Vec::new())
+    };
+    let (mut best, mut next) = if small {
+        (vec![f64::INFINITY; n], vec![0usize; n])
+    } else {
+        (Vec::new(), Vec::new())
+    };
     while iterations < params.max_iters {
         iterations += 1;
         let mut changed = false;
-        let grid = (k >= GRID_FROM_K).then(|| Grid::new(&centroids, cell, Some(extent)));
-        for (l, p) in labels.iter_mut().zip(points) {
-            let j = match &grid {
-                Some(g) => g.nearest(*p).map_or(0, |(j, _)| j),
-                None => nearest(*p, &centroids).0,
-            };
-            if *l != j {
+        if small {
+            assign_nearest(&xs, &ys, &centroids, &mut best, &mut next);
+            for (l, &j) in labels.iter_mut().zip(&next) {
+                changed |= *l != j;
                 *l = j;
-                changed = true;
             }
-        }
-        // Empty clusters take the farthest point of a cluster that can spare one.
-        sizes.fill(0);
-        for l in &labels {
-            sizes[*l] += 1;
-        }
-        for j in 0..k {
-            if sizes[j] == 0 {
-                let far = (0..n).filter(|&i| sizes[labels[i]] >= 2).max_by(|&a, &b| {
-                    d2(points[a], centroids[labels[a]])
-                        .total_cmp(&d2(points[b], centroids[labels[b]]))
-                });
-                if let Some(i) = far {
-                    sizes[labels[i]] -= 1;
-                    labels[i] = j;
-                    sizes[j] = 1;
+        } else {
+            let grid = Grid::new(&centroids, cell, Some(extent));
+            for (l, p) in labels.iter_mut().zip(points) {
+                let j = grid.nearest(*p).map_or(0, |(j, _)| j);
+                if *l != j {
+                    *l = j;
                     changed = true;
                 }
             }
         }
+        // Sizes and sums in one pass (each waits on its own stores; together they overlap).
+        sizes.fill(0);
         sum.fill((0.0, 0.0));
         for (l, p) in labels.iter().zip(points) {
+            sizes[*l] += 1;
             sum[*l].0 += p.x;
             sum[*l].1 += p.y;
+        }
+        // Empty clusters take the farthest point of a cluster that can spare one.
+        if sizes.contains(&0) {
+            for j in 0..k {
+                if sizes[j] == 0 {
+                    let far = (0..n).filter(|&i| sizes[labels[i]] >= 2).max_by(|&a, &b| {
+                        d2(points[a], centroids[labels[a]])
+                            .total_cmp(&d2(points[b], centroids[labels[b]]))
+                    });
+                    if let Some(i) = far {
+                        sizes[labels[i]] -= 1;
+                        labels[i] = j;
+                        sizes[j] = 1;
+                        changed = true;
+                    }
+                }
+            }
+            // The sums again, in point order, for the labels as they now are.
+            sum.fill((0.0, 0.0));
+            for (l, p) in labels.iter().zip(points) {
+                sum[*l].0 += p.x;
+                sum[*l].1 += p.y;
+            }
         }
         for j in 0..k {
             if sizes[j] > 0 {
@@ -200,7 +281,143 @@ pub fn kmeans(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::collection::vec;
+    use proptest::prelude::{ProptestConfig, any, prop_assert_eq, proptest};
     use rand::SeedableRng;
+
+    /// The plain algorithm the module docs describe (every point scans every centroid, sizes and
+    /// sums in separate passes): [`kmeans`] must give bit-for-bit the same result.
+    fn kmeans_reference(
+        points: &[VmasPos],
+        k: usize,
+        params: &KMeansParams,
+        rng: &mut ChaCha8Rng,
+    ) -> KMeansResult {
+        let n = points.len();
+        let mut centroids = Vec::with_capacity(k);
+        centroids.push(points[rng.gen_range(0..n)]);
+        let mut dist: Vec<f64> = points.iter().map(|p| d2(*p, centroids[0])).collect();
+        while centroids.len() < k {
+            let total: f64 = dist.iter().sum();
+            let pick = if total > 0.0 && total.is_finite() {
+                let mut u = rng.gen_range(0.0..total);
+                let mut pick = n - 1;
+                for (i, d) in dist.iter().enumerate() {
+                    if u < *d {
+                        pick = i;
+                        break;
+                    }
+                    u -= d;
+                }
+                pick
+            } else {
+                rng.gen_range(0..n)
+            };
+            let c = points[pick];
+            centroids.push(c);
+            for (d, p) in dist.iter_mut().zip(points) {
+                *d = d.min(d2(*p, c));
+            }
+        }
+        let (mut labels, mut iterations, mut converged) = (vec![usize::MAX; n], 0, false);
+        let (mut sizes, mut sum) = (vec![0usize; k], vec![(0.0f64, 0.0f64); k]);
+        while iterations < params.max_iters {
+            iterations += 1;
+            let mut changed = false;
+            for (l, p) in labels.iter_mut().zip(points) {
+                let j = nearest(*p, &centroids).0;
+                if *l != j {
+                    *l = j;
+                    changed = true;
+                }
+            }
+            sizes.fill(0);
+            for l in &labels {
+                sizes[*l] += 1;
+            }
+            for j in 0..k {
+                if sizes[j] == 0 {
+                    let far = (0..n).filter(|&i| sizes[labels[i]] >= 2).max_by(|&a, &b| {
+                        d2(points[a], centroids[labels[a]])
+                            .total_cmp(&d2(points[b], centroids[labels[b]]))
+                    });
+                    if let Some(i) = far {
+                        sizes[labels[i]] -= 1;
+                        labels[i] = j;
+                        sizes[j] = 1;
+                        changed = true;
+                    }
+                }
+            }
+            sum.fill((0.0, 0.0));
+            for (l, p) in labels.iter().zip(points) {
+                sum[*l].0 += p.x;
+                sum[*l].1 += p.y;
+            }
+            for j in 0..k {
+                if sizes[j] > 0 {
+                    let m = sizes[j] as f64;
+                    centroids[j] = VmasPos::new(sum[j].0 / m, sum[j].1 / m);
+                }
+            }
+            if !changed {
+                converged = true;
+                break;
+            }
+        }
+        let inertia = labels
+            .iter()
+            .zip(points)
+            .map(|(l, p)| d2(*p, centroids[*l]))
+            .sum();
+        KMeansResult {
+            centroids,
+            labels,
+            iterations,
+            inertia,
+            converged,
+        }
+    }
+
+    /// Every number of the result, floats by their bits.
+    fn bits(r: &KMeansResult) -> Vec<u64> {
+        let c = r
+            .centroids
+            .iter()
+            .flat_map(|c| [c.x.to_bits(), c.y.to_bits()]);
+        let l = r.labels.iter().map(|l| *l as u64);
+        let rest = [
+            r.iterations as u64,
+            r.inertia.to_bits(),
+            u64::from(r.converged),
+        ];
+        c.chain(l).chain(rest).collect()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(96))]
+
+        #[test]
+        fn equals_the_plain_algorithm(
+            spread in vec((-5.0..5.0f64, -5.0..5.0f64), 1..300),
+            lattice in vec((-3i8..3, -3i8..3), 0..100),
+            k in 1usize..32,
+            max_iters in 1usize..40,
+            seed in any::<u64>(),
+        ) {
+            // Lattice points repeat, so ties and empty clusters happen.
+            let points: Vec<VmasPos> = spread
+                .iter()
+                .map(|&(x, y)| VmasPos::new(x, y))
+                .chain(lattice.iter().map(|&(x, y)| VmasPos::new(f64::from(x), f64::from(y))))
+                .collect();
+            let k = k.min(points.len());
+            let params = KMeansParams { max_iters };
+            let fast = kmeans(&points, k, &params, &mut ChaCha8Rng::seed_from_u64(seed)).expect("ok");
+            let slow = kmeans_reference(&points, k, &params, &mut ChaCha8Rng::seed_from_u64(seed));
+            prop_assert_eq!(bits(&fast), bits(&slow));
+        }
+    }
 
     fn blob(rng: &mut ChaCha8Rng, c: VmasPos, n: usize, s: f64) -> Vec<VmasPos> {
         (0..n)

@@ -33,6 +33,7 @@ pub mod report;
 pub mod scenario;
 pub mod status;
 pub mod supervisor;
+mod tracker;
 
 pub use assign::{
     ExchangeStats, MAX_EXCHANGE_ROUNDS, brute_force_assignment, optimal_assignment,

@@ -18,7 +18,7 @@
 //! 6. **Assignment**: [`optimal_assignment`] of the operational UAVs to `D*` (square, `|U'|`).
 
 use crate::assign::optimal_assignment;
-use crate::coverage::{CandidateSampling, CoverTracker, candidate_points, coverage};
+use crate::coverage::{CandidateSampling, CoverTracker, candidate_points, coverage, validate};
 use crate::kmeans::{KMeansParams, kmeans};
 use crate::{MothershipError, Result, check_finite, check_positive};
 use laei_transforms::VmasPos;
@@ -114,6 +114,13 @@ pub fn perturb_goals(
     tries_per_goal: usize,
     rng: &mut ChaCha8Rng,
 ) -> Result<PerturbStats> {
+    check_perturb(points, goals, r, sigma)?;
+    let mut t = CoverTracker::new(points, goals, r);
+    Ok(perturb_tracked(&mut t, goals, sigma, tries_per_goal, rng))
+}
+
+/// The input checks of [`perturb_goals`], in its order.
+fn check_perturb(points: &[VmasPos], goals: &[VmasPos], r: f64, sigma: f64) -> Result<()> {
     check_positive("r", r)?;
     check_positive("sigma", sigma)?;
     check_finite("points", points)?;
@@ -121,7 +128,17 @@ pub fn perturb_goals(
     if points.is_empty() {
         return Err(MothershipError::Empty("candidate points"));
     }
-    let mut t = CoverTracker::new(points, goals, r);
+    Ok(())
+}
+
+/// [`perturb_goals`] on a tracker that holds `goals` (checked inputs).
+fn perturb_tracked(
+    t: &mut CoverTracker,
+    goals: &mut [VmasPos],
+    sigma: f64,
+    tries_per_goal: usize,
+    rng: &mut ChaCha8Rng,
+) -> PerturbStats {
     let before = t.ratio();
     let (mut tried, mut accepted) = (0, 0);
     for _ in 0..tries_per_goal {
@@ -132,19 +149,19 @@ pub fn perturb_goals(
                 old.y + sigma * std_normal(rng),
             );
             tried += 1;
-            if new.is_finite() && t.delta(i, new) > 0 {
+            if new.is_finite() && t.improves(i, new) {
                 t.apply_move(i, new);
                 *g = new;
                 accepted += 1;
             }
         }
     }
-    Ok(PerturbStats {
+    PerturbStats {
         tried,
         accepted,
         before,
         after: t.ratio(),
-    })
+    }
 }
 
 /// Plans recovery for the operational UAVs at `operational_positions` (`|U'| ≥ 1`) given the
@@ -189,39 +206,44 @@ pub fn recover(
         .collect();
 
     let points = candidate_points(original_goals, params.r, params.sampling, rng)?;
-    let coverage_before = coverage(&points, &remaining, params.r)?;
+    // One tracker (one bucketing of the points) serves both perturbation runs, and its exact
+    // counts give the coverage figures the plain `coverage` calls would (same inputs checked in
+    // the same order, so the same errors).
+    let second_run = params.start_from_best && remaining.len() == k;
+    validate(&points, &remaining, params.r)?;
+    let coverage_before = if second_run {
+        None
+    } else {
+        Some(coverage(&points, &remaining, params.r)?)
+    };
     let km = kmeans(&points, k, &params.kmeans, rng)?;
-    let coverage_after_kmeans = coverage(&points, &km.centroids, params.r)?;
+    validate(&points, &km.centroids, params.r)?;
 
     let sigma = params.step_over_r * params.r;
     let mut goals = km.centroids;
-    let mut stats = perturb_goals(
-        &points,
-        &mut goals,
-        params.r,
-        sigma,
-        params.tries_per_goal,
-        rng,
-    )?;
+    check_perturb(&points, &goals, params.r, sigma)?;
+    let mut t = CoverTracker::new(&points, &goals, params.r);
+    let coverage_after_kmeans = t.ratio();
+    let mut stats = perturb_tracked(&mut t, &mut goals, sigma, params.tries_per_goal, rng);
     let mut start = RecoveryStart::KMeans;
     let mut tried = stats.tried;
-    if params.start_from_best && remaining.len() == k {
-        let mut alt = remaining;
-        let s2 = perturb_goals(
-            &points,
-            &mut alt,
-            params.r,
-            sigma,
-            params.tries_per_goal,
-            rng,
-        )?;
-        tried += s2.tried;
-        if s2.after > stats.after {
-            goals = alt;
-            stats = s2;
-            start = RecoveryStart::Remaining;
+    let coverage_before = match coverage_before {
+        Some(c) => c,
+        None => {
+            let mut alt = remaining;
+            check_perturb(&points, &alt, params.r, sigma)?;
+            t.reset(&alt);
+            let before = t.ratio();
+            let s2 = perturb_tracked(&mut t, &mut alt, sigma, params.tries_per_goal, rng);
+            tried += s2.tried;
+            if s2.after > stats.after {
+                goals = alt;
+                stats = s2;
+                start = RecoveryStart::Remaining;
+            }
+            before
         }
-    }
+    };
     let assignment = optimal_assignment(operational_positions, &goals)?;
     Ok(RecoveryPlan {
         goals,
