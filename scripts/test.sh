@@ -42,5 +42,6 @@ echo "== aarch64: the laei binary cross-builds; the policy tests run under qemu-
 cargo build --profile cross --target "$aarch64" -p laei --quiet
 cargo test --profile cross --target "$aarch64" -p laei-policy --no-fail-fast 2>&1 | tee target/test-output-aarch64.txt
 echo "== aarch64: the edge device in the loop (policy-serve under qemu-aarch64, laei eval --remote-policy) =="
-cargo build --quiet -p laei
+# target/debug/laei is the binary cargo test built (building `-p laei` alone would unify other
+# features and rebuild tract).
 ./scripts/edge-in-the-loop.sh target/aarch64-unknown-linux-gnu/cross/laei target/debug/laei target/edge
