@@ -84,6 +84,20 @@ type Chart<'a, DB> = ChartContext<
     Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
 >;
 
+/// A chart over `b` with room above for the SVG caption, framed.
+fn map_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    b: [f64; 4],
+) -> Result<Chart<'a, DB>> {
+    let mut chart = ChartBuilder::on(area)
+        .margin(10)
+        .margin_top(28)
+        .build_cartesian_2d(b[0]..b[2], b[1]..b[3])
+        .map_err(err)?;
+    frame(&mut chart, b)?;
+    Ok(chart)
+}
+
 fn frame<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, b: [f64; 4]) -> Result<()> {
     chart
         .draw_series(std::iter::once(PathElement::new(
@@ -105,13 +119,7 @@ fn map_panel<DB: DrawingBackend>(
     scn: &Scenario,
     ep: &Episode,
 ) -> Result<()> {
-    let b = scn.bounds();
-    let mut chart = ChartBuilder::on(area)
-        .margin(10)
-        .margin_top(28)
-        .build_cartesian_2d(b[0]..b[2], b[1]..b[3])
-        .map_err(err)?;
-    frame(&mut chart, b)?;
+    let mut chart = map_chart(area, scn.bounds())?;
     for o in scn.obstacles() {
         chart
             .draw_series(std::iter::once(Polygon::new(
@@ -228,13 +236,7 @@ fn coverage_draw<DB: DrawingBackend>(
     let halves = root.split_evenly((1, 2));
     for (k, area) in halves.iter().enumerate() {
         let goals = if k == 0 { &p.before } else { &p.after };
-        let b = p.bounds;
-        let mut chart = ChartBuilder::on(area)
-            .margin(10)
-            .margin_top(28)
-            .build_cartesian_2d(b[0]..b[2], b[1]..b[3])
-            .map_err(err)?;
-        frame(&mut chart, b)?;
+        let mut chart = map_chart(area, p.bounds)?;
         if let Some(f) = p.failed_goal {
             chart
                 .draw_series(std::iter::once(Polygon::new(

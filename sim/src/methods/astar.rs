@@ -1,7 +1,7 @@
 //! A* and Information-Gain A* on an 8-connected grid (cell 0.02 units) over the mission bounds,
 //! with every obstacle inflated by `uav_radius + α_safe` (cells whose centre lies inside are
 //! forbidden; diagonal moves may not cut a forbidden corner). Each UAV plans once, from its
-//! start to its goal, and [`Follower`] flies the path at ≤ `v_max`.
+//! start to its goal, and [`Followers`] flies the path at ≤ `v_max`.
 //!
 //! **A\***: step cost = step length; heuristic = octile distance (admissible and consistent).
 //!
@@ -12,7 +12,7 @@
 //! octile heuristic stays admissible and A* optimal for this cost; a path then prefers ground no
 //! earlier UAV will sense, spreading the swarm's coverage at the price of length.
 
-use super::follow::Follower;
+use super::follow::Followers;
 use super::{Method, View};
 use crate::SimError;
 use crate::episode::Scenario;
@@ -200,10 +200,8 @@ pub struct AStar {
     name: &'static str,
     /// Sensing radius for the information gain; `None` is plain A*.
     info_r: Option<f64>,
-    followers: Vec<Follower>,
+    followers: Followers,
     goals: Vec<VmasPos>,
-    v_max: f64,
-    dt: f64,
     unplanned: usize,
 }
 
@@ -221,16 +219,14 @@ impl AStar {
         Self {
             name,
             info_r,
-            followers: Vec::new(),
+            followers: Followers::default(),
             goals: Vec::new(),
-            v_max: 0.0,
-            dt: 0.1,
             unplanned: 0,
         }
     }
 
     pub fn paths(&self) -> Vec<&[VmasPos]> {
-        self.followers.iter().map(|f| f.path()).collect()
+        self.followers.paths()
     }
 }
 
@@ -248,10 +244,8 @@ impl Method for AStar {
     fn reset(&mut self, scn: &Scenario) -> Result<(), SimError> {
         let grid = Grid::new(scn);
         self.goals = scn.goals();
-        self.v_max = scn.eta().v_max;
-        self.dt = scn.dt();
         self.unplanned = 0;
-        self.followers.clear();
+        self.followers = Followers::new(scn.eta().v_max, scn.dt());
         let starts = scn.starts();
         let mut seen = vec![false; grid.blocked.len()];
         if let Some(r) = self.info_r {
@@ -274,17 +268,13 @@ impl Method for AStar {
             if !ok {
                 self.unplanned += 1;
             }
-            self.followers.push(Follower::new(path));
+            self.followers.push(path);
         }
         Ok(())
     }
 
     fn command(&mut self, view: &View<'_>, out: &mut [VmasVel]) -> Result<(), SimError> {
-        for (i, f) in self.followers.iter_mut().enumerate() {
-            if let (Some(b), Some(o)) = (view.bodies.get(i), out.get_mut(i)) {
-                *o = f.command(b.pos, self.v_max, self.dt);
-            }
-        }
+        self.followers.command(view, out);
         Ok(())
     }
 

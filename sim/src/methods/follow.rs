@@ -98,6 +98,41 @@ impl Follower {
     }
 }
 
+/// One [`Follower`] per UAV, at the scenario's `v_max`: what the planner methods fly.
+#[derive(Debug, Clone, Default)]
+pub struct Followers {
+    pub followers: Vec<Follower>,
+    pub v_max: f64,
+    pub dt: f64,
+}
+
+impl Followers {
+    pub fn new(v_max: f64, dt: f64) -> Self {
+        Self {
+            followers: Vec::new(),
+            v_max,
+            dt,
+        }
+    }
+
+    pub fn push(&mut self, path: Vec<VmasPos>) {
+        self.followers.push(Follower::new(path));
+    }
+
+    pub fn paths(&self) -> Vec<&[VmasPos]> {
+        self.followers.iter().map(Follower::path).collect()
+    }
+
+    /// Every UAV's velocity toward its path.
+    pub fn command(&mut self, view: &super::View<'_>, out: &mut [laei_transforms::VmasVel]) {
+        for (i, f) in self.followers.iter_mut().enumerate() {
+            if let (Some(b), Some(o)) = (view.bodies.get(i), out.get_mut(i)) {
+                *o = f.command(b.pos, self.v_max, self.dt);
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -10,10 +10,10 @@
 //! with `a` falling linearly from 2 to 0 and `α, β, δ` the three best wolves so far, every
 //! coordinate of every wolf moves to `(X₁ + X₂ + X₃)/3` where `X_k = X_leader − A·|C·X_leader − X|`,
 //! `A = 2a·r₁ − a`, `C = 2·r₂`, `r₁, r₂ ~ U(0, 1)` drawn per coordinate; positions are clamped
-//! to the bounds. The best wolf seen is flown by [`Follower`] at ≤ `v_max`. The random stream is
+//! to the bounds. The best wolf seen is flown by [`Followers`] at ≤ `v_max`. The random stream is
 //! ChaCha8 seeded from the scenario seed and the UAV index, so runs repeat exactly.
 
-use super::follow::Follower;
+use super::follow::Followers;
 use super::{Method, View};
 use crate::SimError;
 use crate::episode::Scenario;
@@ -30,10 +30,8 @@ const SAMPLE: f64 = 0.03;
 
 #[derive(Debug, Clone, Default)]
 pub struct Gwo {
-    followers: Vec<Follower>,
+    followers: Followers,
     goals: Vec<VmasPos>,
-    v_max: f64,
-    dt: f64,
     intruding: usize,
 }
 
@@ -43,7 +41,7 @@ impl Gwo {
     }
 
     pub fn paths(&self) -> Vec<&[VmasPos]> {
-        self.followers.iter().map(|f| f.path()).collect()
+        self.followers.paths()
     }
 }
 
@@ -169,11 +167,9 @@ impl Method for Gwo {
 
     fn reset(&mut self, scn: &Scenario) -> Result<(), SimError> {
         let eta = scn.eta();
-        self.v_max = eta.v_max;
-        self.dt = scn.dt();
         self.goals = scn.goals();
         self.intruding = 0;
-        self.followers.clear();
+        self.followers = Followers::new(eta.v_max, scn.dt());
         let obstacles = scn.obstacles();
         let keep = scn.uav_radius() + eta.alpha_safe;
         for (i, (s, g)) in scn.starts().iter().zip(&self.goals).enumerate() {
@@ -183,17 +179,13 @@ impl Method for Gwo {
             if intrusion > 1e-4 {
                 self.intruding += 1;
             }
-            self.followers.push(Follower::new(path_of(*s, *g, &x)));
+            self.followers.push(path_of(*s, *g, &x));
         }
         Ok(())
     }
 
     fn command(&mut self, view: &View<'_>, out: &mut [VmasVel]) -> Result<(), SimError> {
-        for (i, f) in self.followers.iter_mut().enumerate() {
-            if let (Some(b), Some(o)) = (view.bodies.get(i), out.get_mut(i)) {
-                *o = f.command(b.pos, self.v_max, self.dt);
-            }
-        }
+        self.followers.command(view, out);
         Ok(())
     }
 
