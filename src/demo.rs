@@ -50,9 +50,14 @@ pub struct DemoArgs {
     /// Fly without the motherships (the bridges' own fleet-file goals, fallback autonomy).
     #[arg(long)]
     pub no_mothership: bool,
-    /// Kill the primary mothership (SIGKILL) at `--at` seconds: the backup takes over.
-    #[arg(long, requires = "at", conflicts_with = "no_mothership")]
+    /// Kill the primary mothership (SIGKILL) at `--at` seconds (or `--kill-mothership-at`): the
+    /// backup takes over. A tap on the relay then audits the journal the kill left and the
+    /// backup's takeover against everything the UAVs acknowledged (`journal_audit`).
+    #[arg(long, conflicts_with = "no_mothership")]
     pub kill_mothership: bool,
+    /// When to kill the primary, if not at `--at` (so a UAV can be killed at another time).
+    #[arg(long, requires = "kill_mothership")]
+    pub kill_mothership_at: Option<f64>,
     /// Start the killed primary again this many seconds after the kill, on its journal: it
     /// resumes, hears the backup's higher term and steps down.
     #[arg(long, requires = "kill_mothership")]
@@ -67,6 +72,9 @@ pub struct DemoArgs {
     /// Impair the swarm link at the relay (loss, latency, jitter, duplication, reordering, a cut).
     #[command(flatten)]
     pub impair: crate::impair_cmd::SwarmImpairArgs,
+    /// Cut a UAV's PX4 link; spray garbage at every socket.
+    #[command(flatten)]
+    pub chaos: crate::demo_chaos::ChaosArgs,
 }
 
 /// One row of the results table and of `summary.json`: the world's ground truth for the UAV and
@@ -94,6 +102,12 @@ struct Summary {
     final_goals: Vec<[f64; 2]>,
     /// What the relay did to the swarm link (`--swarm-*`), if anything.
     swarm_impairment: Option<serde_json::Value>,
+    /// `--cut-px4`: the cut, and how the cut UAV's bridge ended.
+    px4_cut: Option<serde_json::Value>,
+    /// `--garbage-at`: what was sprayed and what each process counted and dropped.
+    garbage: Option<serde_json::Value>,
+    /// `--kill-mothership`: the journal and the backup checked against what was acknowledged.
+    journal_audit: Option<crate::demo_journal::Audit>,
 }
 
 /// Waits for the `READY {json}` line a `laei mock-px4` child prints once its sockets are bound.
@@ -169,7 +183,10 @@ async fn send_rogue_guidance(fleet: &Fleet, relay: SocketAddr) -> Result<()> {
     Ok(())
 }
 
-async fn control(addr: SocketAddr, request: &serde_json::Value) -> Result<serde_json::Value> {
+pub(crate) async fn control(
+    addr: SocketAddr,
+    request: &serde_json::Value,
+) -> Result<serde_json::Value> {
     let stream = TcpStream::connect(addr)
         .await
         .context("mock control socket")?;
@@ -190,7 +207,13 @@ pub(crate) fn spawn_logged(cmd: &mut Command, log: &Path) -> Result<Child> {
 
 pub async fn run(a: DemoArgs) -> Result<()> {
     let impair = a.impair.params()?;
+    a.chaos.check()?;
+    let kill_mothership_at = a.kill_mothership_at.or(a.at);
+    if a.kill_mothership && kill_mothership_at.is_none() {
+        bail!("--kill-mothership needs --at or --kill-mothership-at");
+    }
     let mut fleet = Fleet::load(&a.fleet)?;
+    let px4_cut = a.chaos.px4_cut(&fleet)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
     let fleet_path = match a.seed {
         Some(seed) => {
@@ -259,6 +282,11 @@ pub async fn run(a: DemoArgs) -> Result<()> {
             .with_context(|| format!("--kill-uav {id}: no such UAV in the fleet"))?;
         mock_cmd.arg("--kill").arg(format!("{id}@{at}"));
     }
+    if let Some(cut) = &px4_cut {
+        mock_cmd
+            .arg("--cut")
+            .arg(crate::demo_chaos::ChaosArgs::mock_cut_arg(cut));
+    }
     let mut mock = spawn_logged(&mut mock_cmd, &a.out.join("mock-px4.log"))?;
     let ready: laei_mock_px4::Ready = read_ready(&mut mock, Duration::from_secs(20))
         .await
@@ -275,11 +303,21 @@ pub async fn run(a: DemoArgs) -> Result<()> {
             fleet.mothership.backup_sysid,
         ]
     });
+    let wire_log = crate::demo_journal::SharedWireLog::default();
+    let tap = if a.kill_mothership {
+        let (tx, rx) = tokio::sync::mpsc::unbounded_channel();
+        let key = crate::swarm_key(&fleet_path, &fleet)?;
+        tokio::spawn(crate::demo_journal::tap(rx, key, wire_log.clone()));
+        Some(tx)
+    } else {
+        None
+    };
     tokio::spawn(crate::impair_cmd::relay(
         relay_sock,
         impair,
         cut_only,
         relay_stats.clone(),
+        tap,
     ));
     let mut supervisors = if a.no_mothership {
         None
@@ -341,10 +379,11 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     let mut last_log = Instant::now();
     let mut timed_out = false;
     let mut rogue_sent = false;
+    let mut spray: Option<tokio::task::JoinHandle<crate::demo_chaos::GarbageSent>> = None;
     loop {
         tokio::time::sleep(Duration::from_millis(500)).await;
         let t = started.elapsed().as_secs_f64();
-        if let (Some(s), Some(at)) = (supervisors.as_mut(), a.at) {
+        if let (Some(s), Some(at)) = (supervisors.as_mut(), kill_mothership_at) {
             if a.kill_mothership && s.killed_at.is_none() && t >= at {
                 s.kill_primary(t).await;
                 eprintln!("[{t:5.1} s] killed the primary mothership (SIGKILL)");
@@ -364,6 +403,36 @@ pub async fn run(a: DemoArgs) -> Result<()> {
             rogue_sent = true;
             send_rogue_guidance(&fleet, relay_addr).await?;
             eprintln!("[{t:5.1} s] a rogue endpoint sent unsigned and forged reassignments");
+        }
+        if let Some(at) = a.chaos.garbage_at
+            && spray.is_none()
+            && t >= at
+        {
+            let mut targets = crate::demo_chaos::GarbageTargets::default();
+            targets.udp.extend(ready.vehicles.iter().map(|v| v.listen));
+            targets.udp.extend(bridges.iter().filter_map(|(id, _)| {
+                crate::demo_chaos::bridge_px4_port(&a.out.join(format!("bridge-{id}.log")))
+            }));
+            targets.udp.push(relay_addr);
+            if let Some(s) = &supervisors {
+                targets.admin.extend(
+                    s.admins()
+                        .iter()
+                        .filter_map(|a| a.parse::<SocketAddr>().ok()),
+                );
+            }
+            eprintln!(
+                "[{t:5.1} s] spraying garbage at {} UDP sockets and {} admin APIs for {} s",
+                targets.udp.len(),
+                targets.admin.len(),
+                a.chaos.garbage_for
+            );
+            spray = Some(tokio::spawn(crate::demo_chaos::spray(
+                targets,
+                a.chaos.garbage_for,
+                a.chaos.garbage_rate,
+                7,
+            )));
         }
         poll_exits(&mut bridges, &mut exits);
         let status = control(ready.control, &serde_json::json!({"cmd": "status"})).await?;
@@ -431,6 +500,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
 
+    let final_status = control(ready.control, &serde_json::json!({"cmd": "status"})).await?;
     let report_json = control(ready.control, &serde_json::json!({"cmd": "report"})).await?;
     let report: WorldReport = serde_json::from_value(report_json).context("mock report")?;
     let _ = control(ready.control, &serde_json::json!({"cmd": "shutdown"})).await;
@@ -448,11 +518,62 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     };
     let final_goals = final_goals(&fleet, &a.out);
     let results = evaluate(&fleet, &report, &exits, &final_goals);
+    let cut_uav = px4_cut.map(|c| c.uav);
     let ok = !timed_out
         && results.iter().all(|r| {
             let m = &r.metrics;
+            // The cut UAV belongs to PX4's failsafe: it must not collide, its bridge must have
+            // yielded (exit 3) and PX4 must have landed it; it need not reach its goal.
+            if Some(m.id) == cut_uav {
+                return m.collisions == 0 && r.bridge_exit == Some(3);
+            }
             m.collisions == 0 && (m.reached || m.killed) && (m.killed || r.bridge_exit == Some(0))
         });
+    let px4_cut_json = px4_cut.map(|c| crate::demo_chaos::cut_report(&c, &a.out, &final_status));
+    let garbage_json = match spray {
+        Some(h) => Some(crate::demo_chaos::garbage_report(
+            h.await.unwrap_or_default(),
+            &fleet,
+            &a.out,
+            &final_status,
+            supervision.as_ref(),
+        )),
+        None => None,
+    };
+    let journal_audit = match (&supervision, a.kill_mothership) {
+        (Some(s), true) => s.primary_killed_at_unix.map(|k| {
+            let log = wire_log
+                .lock()
+                .map(|mut g| std::mem::take(&mut *g))
+                .unwrap_or_default();
+            crate::demo_journal::audit(
+                &log,
+                fleet.mothership.primary_sysid,
+                k,
+                &a.out.join("primary.journal.at-kill.json"),
+                s.backup.as_ref(),
+            )
+        }),
+        _ => None,
+    };
+    if let Some(j) = &journal_audit {
+        println!(
+            "journal audit: acknowledged epoch {} before the kill; journal epoch {:?}, backup took over at epoch {:?}; {}",
+            j.acked_epoch,
+            j.journal_epoch,
+            j.backup_epoch,
+            if j.ok {
+                "nothing lost".to_string()
+            } else {
+                format!("LOST: {}", j.losses.join("; "))
+            }
+        );
+    }
+    let ok = ok
+        && journal_audit.as_ref().is_none_or(|j| j.ok)
+        && garbage_json
+            .as_ref()
+            .is_none_or(|g| g["every_process_survived"].as_bool() == Some(true));
     print_table(&fleet, &results);
     if let Some(s) = &supervision {
         println!(
@@ -466,9 +587,13 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     }
     let ok = ok
         && (!a.kill_mothership || supervision.as_ref().is_some_and(|s| s.takeovers >= 1))
-        && (a.kill_uav.is_none()
+        && ((a.kill_uav.is_none() && cut_uav.is_none())
             || a.no_mothership
-            || supervision.as_ref().is_some_and(|s| s.recoveries >= 1));
+            || supervision.as_ref().is_some_and(|s| s.recoveries >= 1)
+            // A primary killed after its recovery leaves no summary, only its journal.
+            || journal_audit
+                .as_ref()
+                .is_some_and(|j| !j.journal_failed.is_empty()));
     if timed_out {
         println!("timed out after {:.0} s", a.timeout);
     }
@@ -524,6 +649,9 @@ pub async fn run(a: DemoArgs) -> Result<()> {
                 "duplicated": st.duplicated, "reordered": st.reordered, "delivered": st.delivered,
             })
         }),
+        px4_cut: px4_cut_json,
+        garbage: garbage_json,
+        journal_audit,
     };
     let json_path = a.json.clone().unwrap_or_else(|| a.out.join("summary.json"));
     std::fs::write(&json_path, serde_json::to_vec_pretty(&summary)?)

@@ -24,6 +24,7 @@ pub struct Supervisors {
     pub primary_ready: Option<MothershipReady>,
     pub backup_ready: Option<MothershipReady>,
     pub killed_at: Option<f64>,
+    pub killed_at_unix: Option<f64>,
     pub restarted_at: Option<f64>,
     restarts: u32,
 }
@@ -35,6 +36,8 @@ pub struct SupervisionSummary {
     pub backup: Option<serde_json::Value>,
     /// Every primary run before the last (killed ones leave no summary; restarted ones do).
     pub primary_killed_at_s: Option<f64>,
+    /// The same instant as Unix time (for the journal audit).
+    pub primary_killed_at_unix: Option<f64>,
     pub primary_restarted_at_s: Option<f64>,
     pub detections: u64,
     pub recoveries: u64,
@@ -61,6 +64,7 @@ impl Supervisors {
             primary_ready: None,
             backup_ready: None,
             killed_at: None,
+            killed_at_unix: None,
             restarted_at: None,
             restarts: 0,
         };
@@ -116,6 +120,17 @@ impl Supervisors {
             let _ = c.start_kill();
             let _ = c.wait().await;
             self.killed_at = Some(t);
+            self.killed_at_unix = Some(
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map(|d| d.as_secs_f64())
+                    .unwrap_or(0.0),
+            );
+            // The journal exactly as the kill left it (a restart overwrites it), for the audit.
+            let _ = std::fs::copy(
+                self.out.join("primary.journal.json"),
+                self.out.join("primary.journal.at-kill.json"),
+            );
             let _ = std::fs::remove_file(self.out.join("mothership-primary.json"));
         }
     }
@@ -138,6 +153,15 @@ impl Supervisors {
             .and(self.primary_ready.as_ref())
             .or(self.backup_ready.as_ref())
             .and_then(|r| r.admin.clone())
+    }
+
+    /// Both supervisors' admin addresses.
+    pub fn admins(&self) -> Vec<String> {
+        [self.primary_ready.as_ref(), self.backup_ready.as_ref()]
+            .into_iter()
+            .flatten()
+            .filter_map(|r| r.admin.clone())
+            .collect()
     }
 
     /// SIGTERM to both, so they write their summaries; then the summary.
@@ -172,6 +196,7 @@ impl Supervisors {
             primary: read("primary"),
             backup: read("backup"),
             primary_killed_at_s: self.killed_at,
+            primary_killed_at_unix: self.killed_at_unix,
             primary_restarted_at_s: self.restarted_at,
             ..Default::default()
         };

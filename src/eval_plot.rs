@@ -8,7 +8,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
-const COLORS: [RGBColor; 8] = [
+pub(crate) const COLORS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -19,7 +19,7 @@ const COLORS: [RGBColor; 8] = [
     RGBColor(23, 190, 207),
 ];
 
-fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
+pub(crate) fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
     anyhow::anyhow!("{e}")
 }
 
@@ -34,7 +34,7 @@ fn disc(c: [f64; 2], r: f64) -> Vec<(f64, f64)> {
 
 /// A caption at a pixel position. Plotters here has no font engine, so captions go into the SVG
 /// as text elements; the PNG is the same drawing without them.
-type Label = (i32, i32, String);
+pub(crate) type Label = (i32, i32, String);
 
 fn escape(s: &str) -> String {
     s.replace('&', "&amp;")
@@ -43,7 +43,7 @@ fn escape(s: &str) -> String {
 }
 
 /// Writes `stem.png` and `stem.svg` of `draw`, the SVG with `labels`.
-fn both(
+pub(crate) fn both(
     stem: &Path,
     size: (u32, u32),
     labels: &[Label],
@@ -78,7 +78,7 @@ fn both(
     Ok(())
 }
 
-type Chart<'a, DB> = ChartContext<
+pub(crate) type Chart<'a, DB> = ChartContext<
     'a,
     DB,
     Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
@@ -98,7 +98,7 @@ fn map_chart<'a, DB: DrawingBackend>(
     Ok(chart)
 }
 
-fn frame<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, b: [f64; 4]) -> Result<()> {
+pub(crate) fn frame<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, b: [f64; 4]) -> Result<()> {
     chart
         .draw_series(std::iter::once(PathElement::new(
             vec![

@@ -71,13 +71,17 @@ pub enum FleetCmd {
     Rtl { uav: Option<u8> },
 }
 
-struct Client {
+pub(crate) struct Client {
     addr: String,
     token: Option<String>,
 }
 
 impl Client {
-    async fn call(
+    pub(crate) fn new(addr: String, token: Option<String>) -> Self {
+        Self { addr, token }
+    }
+
+    pub(crate) async fn call(
         &self,
         method: &str,
         path: &str,

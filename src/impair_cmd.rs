@@ -161,6 +161,7 @@ pub async fn relay(
     params: ImpairParams,
     cut_only: Option<Vec<u8>>,
     stats: SharedStats,
+    tap: Option<tokio::sync::mpsc::UnboundedSender<(std::time::SystemTime, Vec<u8>)>>,
 ) {
     let start = tokio::time::Instant::now();
     let mut peers: Vec<(SocketAddr, Option<u8>)> = Vec::new();
@@ -183,6 +184,9 @@ pub async fn relay(
         tokio::select! {
             r = sock.recv_from(&mut buf) => {
                 let Ok((n, from)) = r else { continue };
+                if let Some(t) = &tap {
+                    let _ = t.send((std::time::SystemTime::now(), buf[..n].to_vec()));
+                }
                 let id = sysid(&buf[..n]);
                 match peers.iter_mut().find(|p| p.0 == from) {
                     Some(p) => p.1 = p.1.or(id),

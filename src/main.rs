@@ -3,6 +3,8 @@
 mod bench;
 mod bench_policy;
 mod demo;
+mod demo_chaos;
+mod demo_journal;
 mod demo_supervisors;
 mod eval;
 mod eval_plot;
@@ -11,6 +13,8 @@ mod impair_cmd;
 mod mothership_cmd;
 mod plot;
 mod policy_serve;
+mod soak;
+mod soak_plot;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
@@ -42,6 +46,9 @@ enum Cmd {
     MockPx4(mock::MockArgs),
     /// Fly the whole mission of fleet.toml on loopback: the mock world, one bridge per UAV.
     Demo(demo::DemoArgs),
+    /// Fly for a long time with repeated missions, recording each process's CPU and RSS, the
+    /// bridges' loop latency and the drops per minute; plot them; judge RSS growth.
+    Soak(soak::SoakArgs),
     /// Paper Table 2: GWO, A*, IG-A*, ORCA, PPO and LAEI on the canonical scenario and random
     /// ones (mean and 95 % interval), a lost-UAV case, figures; optionally the policy on a remote
     /// edge device, and the transfer check through the real processes.
@@ -208,6 +215,9 @@ mod mock {
         /// Stop after this many seconds.
         #[arg(long)]
         pub duration: Option<f64>,
+        /// Battery drain, fraction of a full battery per second (default 0.001: ~17 min).
+        #[arg(long)]
+        pub battery_drain_per_s: Option<f64>,
     }
 
     fn parse_at(s: &str) -> Result<(u32, f64, Option<f64>)> {
@@ -240,6 +250,7 @@ mod mock {
             loss_pct: a.loss,
             latency_ms: a.latency_ms,
             seed: a.seed,
+            battery_drain_per_s: a.battery_drain_per_s,
             ..Default::default()
         };
         for k in &a.kill {
@@ -376,8 +387,17 @@ async fn run_bridge(a: BridgeArgs) -> Result<()> {
         std::fs::write(&p, serde_json::to_vec_pretty(&summary)?)
             .with_context(|| format!("write {}", p.display()))?;
     }
-    Ok(())
+    match summary.yielded_reason {
+        Some(reason) => Err(BridgeYielded(reason).into()),
+        None => Ok(()),
+    }
 }
+
+/// The bridge ended its run having yielded control (PX4 failsafe, pilot, operator RTL): exit
+/// status 3, so a supervisor script can tell it from a mission flown (0) and an error (1).
+#[derive(Debug, thiserror::Error)]
+#[error("the bridge yielded control to PX4 and did not take it back: {0}")]
+struct BridgeYielded(String);
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
@@ -398,6 +418,7 @@ fn main() -> std::process::ExitCode {
             Cmd::Bridge(a) => run_bridge(a).await,
             Cmd::MockPx4(a) => mock::run(a).await,
             Cmd::Demo(a) => demo::run(a).await,
+            Cmd::Soak(a) => soak::run(a).await,
             Cmd::Bench(a) => bench::run(a).await,
             Cmd::Eval(a) => eval::run(a),
             Cmd::PolicyServe(a) => policy_serve::run(a).await,
@@ -412,7 +433,7 @@ fn main() -> std::process::ExitCode {
                     .with_context(|| format!("bind {bind}"))?;
                 tracing::info!("swarm relay on {}", sock.local_addr()?);
                 tokio::select! {
-                    _ = impair_cmd::relay(sock, params, None, Default::default()) => {}
+                    _ = impair_cmd::relay(sock, params, None, Default::default(), None) => {}
                     _ = tokio::signal::ctrl_c() => {}
                 }
                 Ok(())
@@ -426,6 +447,10 @@ fn main() -> std::process::ExitCode {
     });
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) if e.downcast_ref::<BridgeYielded>().is_some() => {
+            eprintln!("{e:#}");
+            std::process::ExitCode::from(3)
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             std::process::ExitCode::FAILURE

@@ -266,3 +266,76 @@ fn a_10_s_cut_of_the_supervisor_links_loses_no_goal_and_fails_no_uav() {
         assert_eq!(b["final_epoch"], 1, "the assignment survived: {b}");
     }
 }
+
+/// Chaos (issue #6): UAV 2's PX4 link cut both ways for 5 s mid-flight. PX4 (the mock) loses the
+/// setpoint stream and flies its offboard-loss failsafe (AUTO.RTL after COM_OF_LOSS_T = 1 s, then
+/// lands and disarms); the bridge reports the lost link, yields to the failsafe, never asks for
+/// OFFBOARD again nor streams to the vehicle in RTL, and exits with status 3 once PX4 has landed
+/// it. The mothership fails UAV 2 and the other four fly recovery goals with 0 collisions.
+#[test]
+fn a_5_s_px4_link_cut_lets_the_failsafe_fly_and_the_swarm_recovers_without_it() {
+    let (out, summary, _dir) = demo(&["--cut-px4", "2@10:5"]);
+    assert_ok(&out);
+    let cut = &summary["px4_cut"];
+    assert_eq!(cut["bridge_reported_link_lost"], true, "{cut}");
+    assert_eq!(cut["px4_failsafe_rtl_seen"], true, "{cut}");
+    assert_eq!(cut["bridge_final_phase"], "yielded", "{cut}");
+    assert!(
+        cut["bridge_yielded_reason"]
+            .as_str()
+            .is_some_and(|r| r.contains("failsafe")),
+        "{cut}"
+    );
+    assert_eq!(cut["bridge_set_mode_after_failsafe"], 0, "{cut}");
+    assert_eq!(cut["bridge_setpoints_after_failsafe"], 0, "{cut}");
+    assert_eq!(cut["px4_final"]["armed"], false, "PX4 landed it: {cut}");
+    for u in summary["uavs"].as_array().expect("uavs") {
+        assert_eq!(u["collisions"], 0, "{u}");
+        if u["id"] == 2 {
+            assert_eq!(u["bridge_exit"], 3, "{u}");
+        } else {
+            assert_eq!(u["reached"], true, "{u}");
+            assert_eq!(u["bridge_exit"], 0, "{u}");
+        }
+    }
+    let sup = &summary["supervision"];
+    assert!(sup["detections"].as_u64() >= Some(1), "{sup}");
+    assert!(sup["recoveries"].as_u64() >= Some(1), "{sup}");
+}
+
+/// Chaos (issue #6): for 5 s mid-flight, garbage (random bytes, truncated and corrupted frames,
+/// runs of start markers) at every UDP socket — each vehicle's PX4 port, each bridge's PX4 port,
+/// the relay and through it every bridge's and mothership's swarm socket — and HTTP junk at the
+/// admin APIs. The mission completes; every process survives and counted what it dropped.
+#[test]
+fn garbage_on_every_socket_while_flying_is_dropped_counted_and_survived() {
+    let (out, summary, _dir) = demo(&["--garbage-at", "8", "--garbage-for", "5"]);
+    assert_ok(&out);
+    let g = &summary["garbage"];
+    assert_eq!(g["every_process_survived"], true, "{g}");
+    assert!(g["sent"]["datagrams"].as_u64() > Some(3000), "{g}");
+    assert!(g["sent"]["udp_targets"].as_u64() >= Some(11), "{g}");
+    assert!(g["sent"]["admin_requests"].as_u64() >= Some(20), "{g}");
+    assert_eq!(
+        g["sent"]["admin_requests"], g["sent"]["admin_answered"],
+        "{g}"
+    );
+    for v in g["mock"].as_array().expect("mock") {
+        assert!(v["rx_garbage_bytes"].as_u64() > Some(0), "{v}");
+    }
+    for b in g["bridges"].as_array().expect("bridges") {
+        assert!(b["px4_garbage_bytes"].as_u64() > Some(0), "{b}");
+        assert!(b["swarm_rejected"].as_u64() > Some(0), "{b}");
+    }
+    for m in g["motherships"].as_array().expect("motherships") {
+        let rejected: u64 = m["swarm_rejected"]
+            .as_object()
+            .map(|o| o.values().filter_map(|v| v.as_u64()).sum())
+            .unwrap_or(0);
+        assert!(rejected > 0, "{m}");
+    }
+    for u in summary["uavs"].as_array().expect("uavs") {
+        assert_eq!(u["reached"], true, "{u}");
+        assert_eq!(u["collisions"], 0, "{u}");
+    }
+}

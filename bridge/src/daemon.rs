@@ -1,6 +1,7 @@
 //! The tokio shell around [`Bridge`]: owns the PX4 link, the swarm socket and the loop timer.
 
 use crate::BridgeError;
+use crate::latency::{LatencyHistogram, LatencySummary};
 use crate::offboard::GuidanceEvent;
 use crate::offboard::{Bridge, Event, ONBOARD_COMPONENT, Output};
 use laei_link::{ConnectionSpec, Encoder, Link};
@@ -49,9 +50,17 @@ pub struct RunSummary {
     pub controller: String,
     pub policy_steps: u64,
     pub policy_failures: u64,
+    /// Loop latency over the run: from the instant a setpoint tick was due to the instant its
+    /// outputs were on the sockets (timer lateness + control step + encoding + sending).
+    pub loop_latency: LatencySummary,
 }
 
-/// Runs the bridge until the mission is over (with `exit_after_landing`) or `stop` resolves.
+/// How often the daemon logs its `loop stats` line (latency quantiles and counters of the last
+/// period), for soak runs and for an operator tailing the log.
+pub const STATS_PERIOD: Duration = Duration::from_secs(60);
+
+/// Runs the bridge until the mission is over (with `exit_after_landing`: landed by the bridge,
+/// or landed and disarmed by PX4 after the bridge yielded) or `stop` resolves.
 pub async fn run(
     mut bridge: Bridge,
     opts: DaemonOptions,
@@ -109,11 +118,17 @@ pub async fn run(
     timer.set_missed_tick_behavior(MissedTickBehavior::Skip);
     let mut buf = vec![0u8; 2048];
     let mut warned_silent = false;
+    let (mut run_hist, mut period_hist) =
+        (LatencyHistogram::default(), LatencyHistogram::default());
+    let mut next_stats = Instant::now() + STATS_PERIOD;
+    let mut period_base = (0u64, 0u64, 0u64, 0u64);
     tokio::pin!(stop);
     loop {
+        let mut due: Option<Instant> = None;
         let outputs = tokio::select! {
             _ = &mut stop => break,
-            _ = timer.tick() => {
+            scheduled = timer.tick() => {
+                due = Some(scheduled);
                 let now = start.elapsed();
                 if !warned_silent && now > Duration::from_secs(5) && bridge.px4().mode.is_none() {
                     warned_silent = true;
@@ -156,7 +171,38 @@ pub async fn run(
                 Output::Event(ev) => log_event(id, &ev),
             }
         }
-        if opts.exit_after_landing && bridge.finished() {
+        if let Some(due) = due {
+            let now = Instant::now();
+            run_hist.record(now.saturating_duration_since(due));
+            period_hist.record(now.saturating_duration_since(due));
+            if now >= next_stats {
+                next_stats = now + STATS_PERIOD;
+                let stats = link.stats();
+                let c = bridge.counters();
+                let counters = (
+                    c.setpoints,
+                    laei_link::LinkStats::get(&stats.frames_in),
+                    laei_link::LinkStats::get(&stats.bad_frames),
+                    bridge.neighbors().rejected() + codec.stats().rejected_total(),
+                );
+                let p = LatencySummary::from(&period_hist);
+                tracing::info!(
+                    uav = id,
+                    ticks = p.samples,
+                    p50_us = p.p50_us,
+                    p99_us = p.p99_us,
+                    max_us = p.max_us,
+                    setpoints = counters.0 - period_base.0,
+                    px4_frames_in = counters.1 - period_base.1,
+                    px4_bad_frames = counters.2 - period_base.2,
+                    swarm_rejected = counters.3 - period_base.3,
+                    "loop stats"
+                );
+                period_base = counters;
+                period_hist.clear();
+            }
+        }
+        if opts.exit_after_landing && (bridge.finished() || bridge.yielded_and_down()) {
             break;
         }
     }
@@ -183,6 +229,7 @@ pub async fn run(
         controller: bridge.controller_name().to_string(),
         policy_steps: c.policy_steps,
         policy_failures: c.policy_failures,
+        loop_latency: LatencySummary::from(&run_hist),
     })
 }
 

@@ -9,11 +9,12 @@
 //!   learned policy).
 //! * [`safety`]: the safety filter every command passes.
 //! * [`swarm`]: neighbour state exchange and the neighbour table.
-//! * [`daemon`]: the tokio shell.
+//! * [`daemon`]: the tokio shell; [`latency`]: its constant-memory loop-latency histogram.
 
 pub mod controller;
 pub mod daemon;
 pub mod guidance;
+pub mod latency;
 pub mod learned;
 pub mod navigator;
 pub mod offboard;

@@ -265,6 +265,16 @@ impl Bridge {
         matches!(self.phase, Phase::Landed)
     }
 
+    /// The bridge yielded (PX4 failsafe, pilot, operator RTL) and PX4 has since landed and
+    /// disarmed the vehicle: nothing is left for this bridge to do in this mission. It never
+    /// takes control back by itself; flying again is a new mission (a new bridge run).
+    pub fn yielded_and_down(&self) -> bool {
+        matches!(self.phase, Phase::Yielded { .. })
+            && self.px4.mode.is_some()
+            && !self.px4.armed
+            && self.px4.landed == Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND)
+    }
+
     /// A MAVLink message from the PX4 link.
     pub fn on_mavlink(
         &mut self,

@@ -133,7 +133,11 @@ pub async fn run(
 ) -> Result<WorldReport, MockError> {
     check_options(&opts)?;
     opts.fleet.validate()?;
-    let world = World::from_fleet(&opts.fleet, &VehicleParams::default())?;
+    let mut params = VehicleParams::default();
+    if let Some(d) = opts.faults.battery_drain_per_s {
+        params.battery_drain_per_s = d;
+    }
+    let world = World::from_fleet(&opts.fleet, &params)?;
     let remote_ip = resolve(&opts.remote_host).await?;
     let (in_tx, mut in_rx) = mpsc::channel::<Datagram>(4096);
     let mut tasks = Tasks(Vec::new());

@@ -35,6 +35,9 @@ pub struct WorldConfig {
     pub trajectory_hz: f64,
 }
 
+/// Samples kept per vehicle trajectory (at 5 Hz: the first 27 min in full, then thinned).
+pub const MAX_TRAJECTORY: usize = 8192;
+
 /// One trajectory sample: world NED and the VMAS position.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TrajSample {
@@ -116,6 +119,10 @@ pub struct World {
     collisions: u64,
     now: Duration,
     next_sample: Duration,
+    /// Trajectory samples are taken every `stride / trajectory_hz`; the stride doubles (and
+    /// every other sample is dropped) whenever a trajectory reaches [`MAX_TRAJECTORY`], so a
+    /// long flight keeps its whole path in bounded memory.
+    traj_stride: u32,
     real_elapsed: Option<Duration>,
 }
 
@@ -133,6 +140,7 @@ impl World {
             collisions: 0,
             now: Duration::ZERO,
             next_sample: Duration::ZERO,
+            traj_stride: 1,
             real_elapsed: None,
         }
     }
@@ -318,7 +326,22 @@ impl World {
             }
         }
         if now >= self.next_sample && self.cfg.trajectory_hz > 0.0 {
-            let period = Duration::from_secs_f64(1.0 / self.cfg.trajectory_hz);
+            if self
+                .slots
+                .iter()
+                .any(|s| s.trajectory.len() >= MAX_TRAJECTORY)
+            {
+                for s in &mut self.slots {
+                    let mut k = 0;
+                    s.trajectory.retain(|_| {
+                        k += 1;
+                        k % 2 == 1
+                    });
+                }
+                self.traj_stride = self.traj_stride.saturating_mul(2);
+            }
+            let period =
+                Duration::from_secs_f64(f64::from(self.traj_stride) / self.cfg.trajectory_hz);
             let t = now.as_secs_f64();
             for (s, p) in self.slots.iter_mut().zip(&pos) {
                 let v = self.cfg.frame.to_vmas(*p);

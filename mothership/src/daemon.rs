@@ -363,7 +363,7 @@ fn log_event(e: &SupervisorEvent) {
         } => tracing::info!(
             "pairwise exchange: {swaps} swap(s), total distance {cost_before:.3} -> {cost_after:.3}"
         ),
-        SupervisorEvent::TookOver { term, silent_s } => {
+        SupervisorEvent::TookOver { term, silent_s, .. } => {
             tracing::warn!("no active supervisor for {silent_s:.1} s: taking over with term {term}")
         }
         SupervisorEvent::SteppedDown { term, by } => {

@@ -492,10 +492,14 @@ impl Supervisor {
         self.peer = None;
         self.stats.takeovers += 1;
         // UAV states reach the standby directly, so its failure clocks are already right.
-        out.push(Output::Journal(self.snapshot()));
+        let snapshot = self.snapshot();
+        out.push(Output::Journal(snapshot.clone()));
         out.push(Output::Event(SupervisorEvent::TookOver {
             term: self.term,
             silent_s: silent.as_secs_f64(),
+            epoch: snapshot.epoch,
+            failed: snapshot.failed.iter().copied().collect(),
+            goals: snapshot.goals,
         }));
         self.next_heartbeat = now;
         self.next_resend = now;

@@ -332,3 +332,68 @@ fn an_already_flying_vehicle_is_left_alone() {
     assert!(matches!(b.phase(), Phase::Yielded { .. }));
     assert!(commands(&out).is_empty());
 }
+
+#[test]
+fn a_5_s_px4_link_cut_ends_in_yielding_to_the_failsafe_and_exiting_once_px4_has_landed() {
+    let mut b = bridge();
+    let t = into_mission(&mut b);
+    // The link is cut both ways for 5 s: nothing arrives; what the bridge sends is lost.
+    let mut cut = Vec::new();
+    for now in (t..t + 5000).step_by(20) {
+        cut.extend(b.tick(ms(now)));
+    }
+    assert!(
+        commands(&cut).is_empty(),
+        "no mode or arm command while cut"
+    );
+    let last_sp = cut
+        .iter()
+        .enumerate()
+        .filter(|(_, o)| {
+            matches!(
+                o,
+                Output::Mavlink(MavMessage::SET_POSITION_TARGET_LOCAL_NED(_))
+            )
+        })
+        .map(|(i, _)| i)
+        .last();
+    let lost = cut
+        .iter()
+        .position(|o| matches!(o, Output::Event(Event::Px4Link(LinkEvent::Lost { .. }))));
+    assert!(lost.is_some(), "the bridge reports the lost link");
+    // The stream stops within position_timeout_s + stall_s (1.1 s = 55 ticks at 50 Hz), so PX4's
+    // own offboard-loss failsafe decides, as it would with the link cut.
+    assert!(setpoints(&cut).len() <= 56, "{}", setpoints(&cut).len());
+    assert!(last_sp.is_some());
+    // The link returns: PX4 went to its offboard-loss failsafe (AUTO.RTL, CRITICAL).
+    let mut back = b.on_mavlink(
+        ms(t + 5000),
+        &PX4,
+        &heartbeat(Px4Mode::RTL, true, MavState::MAV_STATE_CRITICAL),
+    );
+    back.extend(run(&mut b, t + 5000, t + 9000, Px4Mode::RTL, true, -5.0));
+    assert!(
+        matches!(b.phase(), Phase::Yielded { reason } if reason.contains("failsafe")),
+        "{:?}",
+        b.phase()
+    );
+    assert!(commands(&back).is_empty(), "does not take control back");
+    assert!(
+        setpoints(&back).is_empty(),
+        "streams nothing to a vehicle in RTL"
+    );
+    assert!(!b.yielded_and_down(), "still flying home");
+    // PX4 lands and disarms: the bridge's part of the mission is over.
+    b.on_mavlink(
+        ms(t + 20_000),
+        &PX4,
+        &MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+            landed_state: MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+            ..Default::default()
+        }),
+    );
+    let out = run(&mut b, t + 20_000, t + 22_000, Px4Mode::RTL, false, 0.0);
+    assert!(commands(&out).is_empty() && setpoints(&out).is_empty());
+    assert!(b.yielded_and_down());
+    assert!(!b.finished(), "landed by PX4, not by the bridge");
+}

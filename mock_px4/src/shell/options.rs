@@ -18,6 +18,10 @@ pub struct Faults {
     pub latency_ms: f64,
     /// Seeds the loss draws.
     pub seed: u64,
+    /// Overrides the simulated battery's drain (fraction of a full battery per second; default
+    /// [`crate::VehicleParams`]' 0.001, empty after ~17 min). Soak runs lower it, as PX4 SITL's
+    /// `SIM_BAT_DRAIN` does, so long flights are not ended by the battery failsafe.
+    pub battery_drain_per_s: Option<f64>,
 }
 
 /// How to run the mock.
@@ -112,6 +116,11 @@ pub(crate) fn check_options(o: &MockOptions) -> Result<(), MockError> {
     let bad = |s: String| Err(MockError::Invalid(s));
     if !(o.physics_hz.is_finite() && o.physics_hz >= 1.0 && o.physics_hz <= 10_000.0) {
         return bad(format!("physics_hz = {}: must be 1..=10000", o.physics_hz));
+    }
+    if let Some(d) = o.faults.battery_drain_per_s
+        && !(d.is_finite() && (0.0..=1.0).contains(&d))
+    {
+        return bad(format!("battery_drain_per_s = {d}: must be 0..=1"));
     }
     if !(0.0..=100.0).contains(&o.faults.loss_pct) {
         return bad(format!("loss_pct = {}: must be 0..=100", o.faults.loss_pct));

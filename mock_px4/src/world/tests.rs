@@ -252,3 +252,24 @@ fn world_from_the_example_fleet() {
     assert_eq!(back.vehicles.len(), 5);
     assert!(json.contains("\"final\""));
 }
+
+#[test]
+fn a_long_flight_keeps_its_whole_trajectory_in_bounded_memory() {
+    // 2 h at 5 Hz would be 36 000 samples; the world thins the record instead of growing it.
+    let mut w = world(&[(0.0, 0.0)], vec![], 5.0);
+    let mut now = Duration::ZERO;
+    let step = Duration::from_millis(100);
+    while now < Duration::from_secs(7200) {
+        w.step(now, step);
+        now += step;
+    }
+    let t = &w.report().vehicles[0].trajectory;
+    assert!(t.len() <= MAX_TRAJECTORY, "{}", t.len());
+    assert!(t.len() > MAX_TRAJECTORY / 4, "{}", t.len());
+    // It still spans the whole flight, evenly.
+    assert!(t[0].t < 1.0, "{}", t[0].t);
+    assert!(t[t.len() - 1].t > 7100.0, "{}", t[t.len() - 1].t);
+    let gaps: Vec<f64> = t.windows(2).map(|p| p[1].t - p[0].t).collect();
+    let max_gap = gaps.iter().copied().fold(0.0, f64::max);
+    assert!(max_gap <= 1.61, "{max_gap}");
+}

@@ -73,6 +73,11 @@ pub enum SupervisorEvent {
     TookOver {
         term: u32,
         silent_s: f64,
+        /// What it took over with (its journal at that instant): the epoch, the failed marks
+        /// and the goals it mirrored from the supervisor it replaces.
+        epoch: u32,
+        failed: Vec<u8>,
+        goals: BTreeMap<u8, Goal>,
     },
     SteppedDown {
         term: u32,

@@ -1,0 +1,618 @@
+//! `laei soak`: the whole system flying for a long time — one mock PX4 world, one bridge process
+//! per UAV, the primary and backup motherships and the relay, as in `laei demo` — with repeated
+//! missions: whenever every UAV holds at its goal, the operator's API sends the swarm back (the
+//! goal set alternates between the fleet's goals and its starts). Every `--sample-s` it records
+//! each process's CPU time and RSS from /proc; the bridges log their loop latency and drop counters
+//! each minute; the mock counts what it dropped. At the end: `soak.csv`, `summary.json`,
+//! `summary.md` and `soak.png`/`.svg` (RSS, CPU, loop p99, drops per minute), and the verdict on
+//! memory: RSS after warm-up flat within 5 %.
+
+use crate::soak_plot::{Panel, panels};
+use anyhow::{Context, Result, bail};
+use laei_config::Fleet;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+use tokio::net::UdpSocket;
+use tokio::process::{Child, Command};
+
+#[derive(clap::Args, Debug)]
+pub struct SoakArgs {
+    #[arg(long, default_value = "fleet.toml")]
+    pub fleet: PathBuf,
+    #[arg(long, default_value = "out/soak")]
+    pub out: PathBuf,
+    /// How long to fly: `30m`, `90s`, `1h` or seconds.
+    #[arg(long, default_value = "30m")]
+    pub duration: String,
+    /// Seconds between /proc samples.
+    #[arg(long, default_value_t = 5.0)]
+    pub sample_s: f64,
+    /// RSS is judged from this many minutes in (allocators and caches settle first).
+    #[arg(long, default_value_t = 5.0)]
+    pub warmup_min: f64,
+    /// Which controller the bridges fly (default: the fleet file's).
+    #[arg(long, value_enum)]
+    pub controller: Option<crate::ControllerArg>,
+}
+
+/// `30m`, `90s`, `1h`, `45` (seconds).
+pub fn parse_duration(s: &str) -> Result<Duration> {
+    let s = s.trim();
+    let (num, unit) = match s.char_indices().find(|(_, c)| c.is_ascii_alphabetic()) {
+        Some((i, _)) => (&s[..i], &s[i..]),
+        None => (s, "s"),
+    };
+    let v: f64 = num
+        .trim()
+        .parse()
+        .with_context(|| format!("--duration {s:?}: expected e.g. 30m, 90s, 1h"))?;
+    let k = match unit {
+        "s" => 1.0,
+        "m" | "min" => 60.0,
+        "h" => 3600.0,
+        _ => bail!("--duration {s:?}: unit must be s, m or h"),
+    };
+    if !(v.is_finite() && v > 0.0) {
+        bail!("--duration {s:?}: must be > 0");
+    }
+    Ok(Duration::from_secs_f64(v * k))
+}
+
+/// One process's CPU time (utime + stime, s) and resident set (KiB), from /proc.
+fn proc_sample(pid: u32) -> Option<(f64, u64)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the command name (which may hold spaces) start after the last ')'.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let rss = status
+        .lines()
+        .find(|l| l.starts_with("VmRSS:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()?;
+    Some((ticks / 100.0, rss))
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct Sample {
+    t_s: f64,
+    process: String,
+    cpu_s: f64,
+    rss_kib: u64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct ProcessVerdict {
+    process: String,
+    rss_after_warmup_mib: f64,
+    rss_last_mib: f64,
+    growth_pct: f64,
+    cpu_pct_mean: f64,
+    flat: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct SoakSummary {
+    duration_s: f64,
+    missions_completed: u64,
+    mission_times_s: Vec<f64>,
+    collisions: u64,
+    detections: u64,
+    processes: Vec<ProcessVerdict>,
+    rss_flat_within_5_pct: bool,
+    /// Per minute, the worst bridge's loop-latency p99 (ms).
+    loop_p99_ms_per_min: Vec<f64>,
+    loop_p99_ms_max: f64,
+    /// Per minute, messages dropped: damaged frames the bridges refused plus datagrams the mock
+    /// dropped (none are expected without injected faults).
+    dropped_per_min: Vec<u64>,
+    /// Per minute, setpoints the bridges sent (all UAVs).
+    setpoints_per_min: Vec<u64>,
+    ok: bool,
+}
+
+/// The bridges' `loop stats` lines: (minute index, uav, p99 µs, dropped, setpoints).
+fn loop_stats(log: &Path) -> Vec<(u64, u64, u64)> {
+    let Ok(text) = std::fs::read_to_string(log) else {
+        return Vec::new();
+    };
+    let field = |l: &str, k: &str| -> Option<u64> {
+        let at = l.find(&format!("{k}="))? + k.len() + 1;
+        l[at..]
+            .split(|c: char| !c.is_ascii_digit())
+            .next()?
+            .parse()
+            .ok()
+    };
+    text.lines()
+        .filter(|l| l.contains("loop stats"))
+        .filter_map(|l| {
+            Some((
+                field(l, "p99_us")?,
+                field(l, "px4_bad_frames")? + field(l, "swarm_rejected")?,
+                field(l, "setpoints")?,
+            ))
+        })
+        .collect()
+}
+
+async fn sigint(child: &mut Child) {
+    if let Some(pid) = child.id() {
+        let _ = Command::new("kill")
+            .args(["-INT", &pid.to_string()])
+            .status()
+            .await;
+    }
+    if tokio::time::timeout(Duration::from_secs(5), child.wait())
+        .await
+        .is_err()
+    {
+        let _ = child.start_kill();
+        let _ = child.wait().await;
+    }
+}
+
+pub async fn run(a: SoakArgs) -> Result<()> {
+    let duration = parse_duration(&a.duration)?;
+    if !(a.sample_s.is_finite() && a.sample_s >= 0.5) {
+        bail!("--sample-s = {}: must be ≥ 0.5", a.sample_s);
+    }
+    let mut fleet = Fleet::load(&a.fleet)?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
+    // Hold at each goal until the next mission is sent, never land on our own.
+    fleet.mission.hold_s = duration.as_secs_f64() + 600.0;
+    fleet.validate().context("soak fleet")?;
+    let fleet_path = a.out.join("fleet.toml");
+    std::fs::write(&fleet_path, fleet.to_toml())
+        .with_context(|| format!("write {}", fleet_path.display()))?;
+    let controller = a
+        .controller
+        .map(laei_config::ControllerKind::from)
+        .unwrap_or(fleet.policy.controller);
+    let model = std::path::absolute(crate::model_dir(&a.fleet, &fleet, None)).context("model")?;
+    let exe = std::env::current_exe().context("own executable")?;
+    let started = Instant::now();
+
+    let mut mock_cmd = Command::new(&exe);
+    mock_cmd
+        .args(["mock-px4", "--fleet"])
+        .arg(&fleet_path)
+        .args([
+            "--listen-base",
+            "0",
+            "--remote-base",
+            "0",
+            "--control",
+            "127.0.0.1:0",
+            // 30 min use 36 % of the battery: the flight is not ended by its failsafe.
+            "--battery-drain-per-s",
+            "0.0002",
+        ])
+        .stdout(Stdio::piped());
+    let mut mock = crate::demo::spawn_logged(&mut mock_cmd, &a.out.join("mock-px4.log"))?;
+    let ready: laei_mock_px4::Ready = crate::demo::read_ready(&mut mock, Duration::from_secs(20))
+        .await
+        .context("mock-px4 did not get ready")?;
+    let relay = UdpSocket::bind("127.0.0.1:0").await.context("relay")?;
+    let relay_addr = relay.local_addr()?;
+    tokio::spawn(crate::impair_cmd::relay(
+        relay,
+        Default::default(),
+        None,
+        Default::default(),
+        None,
+    ));
+    let mut sup = crate::demo_supervisors::Supervisors::start(
+        &exe,
+        &fleet_path,
+        &a.out,
+        &relay_addr.to_string(),
+    )
+    .await?;
+    let admin = sup.admin().context("no admin API")?;
+    let client = crate::fleet_cmd::Client::new(admin.clone(), None);
+    let mut bridges: Vec<(u32, Child)> = Vec::new();
+    for v in &ready.vehicles {
+        let mut cmd = Command::new(&exe);
+        cmd.arg("bridge")
+            .arg("--fleet")
+            .arg(&fleet_path)
+            .args(["--uav", &v.id.to_string()])
+            .args(["--px4", &format!("udpout:{}", v.listen)])
+            .args(["--swarm-bind", "127.0.0.1:0"])
+            .args(["--swarm-endpoint", &relay_addr.to_string()])
+            .arg("--summary")
+            .arg(a.out.join(format!("bridge-{}.json", v.id)))
+            .arg("--controller")
+            .arg(controller.to_string())
+            .arg("--model")
+            .arg(&model)
+            .stdout(Stdio::null());
+        bridges.push((
+            v.id,
+            crate::demo::spawn_logged(&mut cmd, &a.out.join(format!("bridge-{}.log", v.id)))?,
+        ));
+    }
+    eprintln!(
+        "soak for {:.0} min: `laei fleet status --admin {admin}` shows the swarm",
+        duration.as_secs_f64() / 60.0
+    );
+
+    let goal_sets = [
+        fleet.uavs.iter().map(|u| u.goal).collect::<Vec<_>>(),
+        fleet.uavs.iter().map(|u| u.start).collect::<Vec<_>>(),
+    ];
+    let pb = indicatif::ProgressBar::new(duration.as_secs());
+    pb.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {elapsed}/{duration} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut samples: Vec<Sample> = Vec::new();
+    let mut next_sample = Instant::now();
+    let mut mission_started = Instant::now();
+    let mut mission_times = Vec::new();
+    let mut next_set = 1usize;
+    let mut at_goal_since: Option<Instant> = None;
+    let mut mock_dropped: Vec<(f64, u64)> = Vec::new();
+    while started.elapsed() < duration {
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let t = started.elapsed().as_secs_f64();
+        pb.set_position(t as u64);
+        if Instant::now() >= next_sample {
+            next_sample += Duration::from_secs_f64(a.sample_s);
+            let mut procs: Vec<(String, Option<u32>)> = vec![
+                ("mock".into(), mock.id()),
+                ("soak+relay".into(), Some(std::process::id())),
+            ];
+            procs.extend(
+                bridges
+                    .iter()
+                    .map(|(id, c)| (format!("bridge-{id}"), c.id())),
+            );
+            procs.push((
+                "mothership-primary".into(),
+                sup.primary.as_ref().and_then(|c| c.id()),
+            ));
+            procs.push((
+                "mothership-backup".into(),
+                sup.backup.as_ref().and_then(|c| c.id()),
+            ));
+            for (name, pid) in procs {
+                if let Some((cpu_s, rss_kib)) = pid.and_then(proc_sample) {
+                    samples.push(Sample {
+                        t_s: t,
+                        process: name,
+                        cpu_s,
+                        rss_kib,
+                    });
+                }
+            }
+            if let Ok(st) =
+                crate::demo::control(ready.control, &serde_json::json!({"cmd": "status"})).await
+            {
+                let d: u64 = st["vehicles"]
+                    .as_array()
+                    .map(|vs| {
+                        vs.iter()
+                            .map(|v| {
+                                v["rx_dropped"].as_u64().unwrap_or(0)
+                                    + v["lost"].as_u64().unwrap_or(0)
+                            })
+                            .sum()
+                    })
+                    .unwrap_or(0);
+                mock_dropped.push((t, d));
+            }
+        }
+        // The next mission once every operational UAV has held its goal for 2 s.
+        let Ok(status) = client.call("GET", "/status", None).await else {
+            continue;
+        };
+        let uavs = status["uavs"].as_array().cloned().unwrap_or_default();
+        let all_there = !uavs.is_empty()
+            && uavs
+                .iter()
+                .filter(|u| u["failed"] != true)
+                .all(|u| u["at_goal"] == true);
+        if !all_there {
+            at_goal_since = None;
+            continue;
+        }
+        let since = *at_goal_since.get_or_insert_with(Instant::now);
+        if since.elapsed() < Duration::from_secs(2) {
+            continue;
+        }
+        at_goal_since = None;
+        mission_times.push(mission_started.elapsed().as_secs_f64());
+        let goals: Vec<serde_json::Value> = goal_sets[next_set]
+            .iter()
+            .map(|g| serde_json::json!([g[0], g[1]]))
+            .collect();
+        match client
+            .call(
+                "POST",
+                "/goals",
+                Some(serde_json::json!({ "goals": goals })),
+            )
+            .await
+        {
+            Ok(_) => {
+                next_set = 1 - next_set;
+                mission_started = Instant::now();
+                pb.set_message(format!("{} missions", mission_times.len()));
+            }
+            Err(e) => tracing::warn!("could not send the next mission: {e:#}"),
+        }
+    }
+    pb.finish_and_clear();
+
+    let final_status = crate::demo::control(ready.control, &serde_json::json!({"cmd": "status"}))
+        .await
+        .unwrap_or_default();
+    for (_, c) in bridges.iter_mut() {
+        sigint(c).await;
+    }
+    let supervision = sup.stop(0.0).await;
+    let _ = crate::demo::control(ready.control, &serde_json::json!({"cmd": "shutdown"})).await;
+    let _ = tokio::time::timeout(Duration::from_secs(5), mock.wait()).await;
+
+    write_results(
+        &a,
+        duration,
+        &bridges.iter().map(|b| b.0).collect::<Vec<_>>(),
+        samples,
+        mission_times,
+        &mock_dropped,
+        final_status["collisions"].as_u64().unwrap_or(0),
+        supervision.detections,
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_results(
+    a: &SoakArgs,
+    duration: Duration,
+    uavs: &[u32],
+    samples: Vec<Sample>,
+    mission_times: Vec<f64>,
+    mock_dropped: &[(f64, u64)],
+    collisions: u64,
+    detections: u64,
+) -> Result<()> {
+    let mut csv = String::from("t_s,process,cpu_s,rss_kib\n");
+    let mut by_proc: BTreeMap<String, Vec<&Sample>> = BTreeMap::new();
+    for s in &samples {
+        csv.push_str(&format!(
+            "{:.1},{},{:.3},{}\n",
+            s.t_s, s.process, s.cpu_s, s.rss_kib
+        ));
+        by_proc.entry(s.process.clone()).or_default().push(s);
+    }
+    std::fs::write(a.out.join("soak.csv"), csv).context("write soak.csv")?;
+    let warm = a.warmup_min * 60.0;
+    let end = duration.as_secs_f64();
+    let mean = |v: &[f64]| {
+        if v.is_empty() {
+            0.0
+        } else {
+            v.iter().sum::<f64>() / v.len() as f64
+        }
+    };
+    let mut verdicts = Vec::new();
+    for (name, ss) in &by_proc {
+        let window = |from: f64, to: f64| -> Vec<f64> {
+            ss.iter()
+                .filter(|s| s.t_s >= from && s.t_s < to)
+                .map(|s| s.rss_kib as f64 / 1024.0)
+                .collect()
+        };
+        // The minute after warm-up against the last minute.
+        let first = mean(&window(warm, warm + 60.0));
+        let last = mean(&window(end - 60.0, end + 1.0));
+        let growth = if first > 0.0 {
+            (last - first) / first * 100.0
+        } else {
+            0.0
+        };
+        let (c0, c1) = (ss.first(), ss.last());
+        let cpu = match (c0, c1) {
+            (Some(x), Some(y)) if y.t_s > x.t_s => (y.cpu_s - x.cpu_s) / (y.t_s - x.t_s) * 100.0,
+            _ => 0.0,
+        };
+        verdicts.push(ProcessVerdict {
+            process: name.clone(),
+            rss_after_warmup_mib: first,
+            rss_last_mib: last,
+            growth_pct: growth,
+            cpu_pct_mean: cpu,
+            flat: growth <= 5.0,
+        });
+    }
+    // Per-minute bridge figures: the k-th `loop stats` line of each bridge is minute k + 1.
+    let minutes = (end / 60.0).floor() as usize;
+    let mut p99 = vec![0.0f64; minutes];
+    let mut dropped = vec![0u64; minutes];
+    let mut setpoints = vec![0u64; minutes];
+    for id in uavs {
+        for (k, (p, d, sp)) in loop_stats(&a.out.join(format!("bridge-{id}.log")))
+            .into_iter()
+            .enumerate()
+            .take(minutes)
+        {
+            p99[k] = p99[k].max(p as f64 / 1000.0);
+            dropped[k] += d;
+            setpoints[k] += sp;
+        }
+    }
+    for k in 0..minutes {
+        let at = |t: f64| {
+            mock_dropped
+                .iter()
+                .rev()
+                .find(|m| m.0 <= t)
+                .map(|m| m.1)
+                .unwrap_or(0)
+        };
+        dropped[k] += at((k + 1) as f64 * 60.0).saturating_sub(at(k as f64 * 60.0));
+    }
+    let flat = !verdicts.is_empty() && verdicts.iter().all(|v| v.flat);
+    let summary = SoakSummary {
+        duration_s: end,
+        missions_completed: mission_times.len() as u64,
+        mission_times_s: mission_times,
+        collisions,
+        detections,
+        rss_flat_within_5_pct: flat,
+        loop_p99_ms_max: p99.iter().copied().fold(0.0, f64::max),
+        loop_p99_ms_per_min: p99.clone(),
+        dropped_per_min: dropped.clone(),
+        setpoints_per_min: setpoints,
+        ok: flat && collisions == 0,
+        processes: verdicts,
+    };
+    std::fs::write(
+        a.out.join("summary.json"),
+        serde_json::to_vec_pretty(&summary)?,
+    )
+    .context("write summary.json")?;
+    let md = markdown(&summary);
+    std::fs::write(a.out.join("summary.md"), &md).context("write summary.md")?;
+    println!("{md}");
+
+    let series = |f: &dyn Fn(&[&Sample]) -> Vec<(f64, f64)>| -> Vec<(String, Vec<(f64, f64)>)> {
+        by_proc
+            .iter()
+            .filter(|(n, _)| !n.starts_with("bridge-") || n.as_str() == "bridge-1")
+            .map(|(n, ss)| (n.clone(), f(ss)))
+            .collect()
+    };
+    let rss = series(&|ss| {
+        ss.iter()
+            .map(|s| (s.t_s / 60.0, s.rss_kib as f64 / 1024.0))
+            .collect()
+    });
+    let cpu = series(&|ss| {
+        ss.windows(2)
+            .map(|w| {
+                let dt = (w[1].t_s - w[0].t_s).max(1e-6);
+                (w[1].t_s / 60.0, (w[1].cpu_s - w[0].cpu_s) / dt * 100.0)
+            })
+            .collect()
+    });
+    let per_min = |v: &[f64]| {
+        v.iter()
+            .enumerate()
+            .map(|(k, y)| ((k + 1) as f64, *y))
+            .collect()
+    };
+    panels(
+        &a.out.join("soak"),
+        "minutes",
+        &[
+            Panel {
+                title: "RSS (MiB)".into(),
+                series: rss,
+            },
+            Panel {
+                title: "CPU (%)".into(),
+                series: cpu,
+            },
+            Panel {
+                title: "bridge loop latency p99, worst bridge (ms)".into(),
+                series: vec![("p99".into(), per_min(&p99))],
+            },
+            Panel {
+                title: "dropped messages per minute".into(),
+                series: vec![(
+                    "dropped".into(),
+                    per_min(&dropped.iter().map(|d| *d as f64).collect::<Vec<_>>()),
+                )],
+            },
+        ],
+    )?;
+    println!(
+        "wrote {} (soak.csv, summary.json/.md, soak.png/.svg, logs)",
+        a.out.display()
+    );
+    if !summary.ok {
+        bail!("soak failed: see {}", a.out.join("summary.md").display());
+    }
+    Ok(())
+}
+
+fn markdown(s: &SoakSummary) -> String {
+    let mut md = format!(
+        "# Soak: {:.0} min, {} missions, {} collisions, {} detections\n\n",
+        s.duration_s / 60.0,
+        s.missions_completed,
+        s.collisions,
+        s.detections
+    );
+    md.push_str(
+        "| process | RSS after warm-up (MiB) | RSS at the end (MiB) | growth | CPU (mean %) |\n",
+    );
+    md.push_str("| --- | --- | --- | --- | --- |\n");
+    for p in &s.processes {
+        md.push_str(&format!(
+            "| {} | {:.1} | {:.1} | {:+.1} % | {:.1} |\n",
+            p.process, p.rss_after_warmup_mib, p.rss_last_mib, p.growth_pct, p.cpu_pct_mean
+        ));
+    }
+    let mission_mean = if s.mission_times_s.is_empty() {
+        0.0
+    } else {
+        s.mission_times_s.iter().sum::<f64>() / s.mission_times_s.len() as f64
+    };
+    md.push_str(&format!(
+        "\n- RSS flat within 5 % after warm-up: **{}**\n- bridge loop latency p99 (worst bridge, worst minute): {:.2} ms\n- dropped messages: {} in total ({} in the worst minute)\n- mission time: {:.1} s mean\n",
+        if s.rss_flat_within_5_pct { "met" } else { "NOT met" },
+        s.loop_p99_ms_max,
+        s.dropped_per_min.iter().sum::<u64>(),
+        s.dropped_per_min.iter().max().copied().unwrap_or(0),
+        mission_mean,
+    ));
+    md
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn durations_parse_with_units_and_bad_ones_are_named() {
+        assert_eq!(
+            parse_duration("30m").expect("30m"),
+            Duration::from_secs(1800)
+        );
+        assert_eq!(parse_duration("90s").expect("90s"), Duration::from_secs(90));
+        assert_eq!(parse_duration("1h").expect("1h"), Duration::from_secs(3600));
+        assert_eq!(parse_duration("45").expect("45"), Duration::from_secs(45));
+        for bad in ["", "m", "10x", "-5m", "NaNm"] {
+            assert!(parse_duration(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn loop_stats_lines_are_read_from_a_bridge_log() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let p = dir.path().join("b.log");
+        std::fs::write(
+            &p,
+            "x INFO loop stats uav=1 ticks=3000 p50_us=80 p99_us=412 max_us=900 setpoints=3000 px4_frames_in=9000 px4_bad_frames=2 swarm_rejected=1\nother line\n",
+        )
+        .expect("write");
+        assert_eq!(loop_stats(&p), vec![(412, 3, 3000)]);
+    }
+
+    #[test]
+    fn this_process_can_be_sampled() {
+        let (cpu, rss) = proc_sample(std::process::id()).expect("/proc");
+        assert!(cpu >= 0.0 && rss > 0);
+    }
+}
