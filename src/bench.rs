@@ -25,7 +25,10 @@ use std::time::{Duration, Instant};
 use tokio::process::Command;
 
 #[derive(clap::Args, Debug)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct BenchArgs {
+    #[command(subcommand)]
+    pub cmd: Option<BenchCmd>,
     /// Length of the setpoint-jitter run (the issue asks for 60).
     #[arg(long, default_value_t = 60.0)]
     pub seconds: f64,
@@ -46,6 +49,13 @@ pub struct BenchArgs {
     /// The model the policy part times.
     #[arg(long, default_value = "models/laei")]
     pub model: PathBuf,
+}
+
+#[derive(clap::Subcommand, Debug)]
+pub enum BenchCmd {
+    /// `laei bridge` side by side with a MAVSDK-Python script on one mock: CPU, RSS, setpoint
+    /// rate and jitter on the wire (`scripts/bench-peer.sh` makes the venv and runs this).
+    Peer(crate::bench_peer::PeerArgs),
 }
 
 pub(crate) fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -419,6 +429,9 @@ fn world_flat_out(n: usize) -> Result<f64> {
 }
 
 pub async fn run(a: BenchArgs) -> Result<()> {
+    if let Some(BenchCmd::Peer(p)) = a.cmd {
+        return crate::bench_peer::run(p).await;
+    }
     std::fs::create_dir_all(&a.out)?;
     let fleet = fleet_file()?;
     eprintln!("policy per control step: 1, 5, 100 agents, tract and onnxruntime…");

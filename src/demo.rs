@@ -169,7 +169,10 @@ async fn send_rogue_guidance(fleet: &Fleet, relay: SocketAddr) -> Result<()> {
     Ok(())
 }
 
-async fn control(addr: SocketAddr, request: &serde_json::Value) -> Result<serde_json::Value> {
+pub(crate) async fn control(
+    addr: SocketAddr,
+    request: &serde_json::Value,
+) -> Result<serde_json::Value> {
     let stream = TcpStream::connect(addr)
         .await
         .context("mock control socket")?;

@@ -1,6 +1,7 @@
 //! `laei`: the companion bridge, the mock PX4, and the loopback demo.
 
 mod bench;
+mod bench_peer;
 mod bench_policy;
 mod demo;
 mod demo_supervisors;
