@@ -560,8 +560,12 @@ async fn fly(a: &PeerArgs) -> Result<()> {
     );
     anyhow::ensure!(a.script.exists(), "no MAVSDK script {}", a.script.display());
     std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
+    // Nothing of an earlier run may pass for this one's.
     for u in &fleet.uavs {
         let _ = std::fs::remove_file(a.out.join(format!("vehicle-{}.tlog", u.id)));
+    }
+    for f in ["summary.json", "summary.md"] {
+        let _ = std::fs::remove_file(a.out.join(f));
     }
     let bridge_uav = &fleet.uavs[0];
     let rate = fleet.control.setpoint_rate_hz;
