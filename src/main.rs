@@ -11,6 +11,9 @@ mod impair_cmd;
 mod mothership_cmd;
 mod plot;
 mod policy_serve;
+mod scale;
+mod scale_fleet;
+mod scale_plot;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
@@ -67,6 +70,9 @@ enum Cmd {
     Impair(impair_cmd::ImpairProxyArgs),
     /// Write a new swarm-link signing key.
     Keygen(mothership_cmd::KeygenArgs),
+    /// Load: one mothership pair supervising N UAVs (bridge processes) on loopback, for each N;
+    /// mission, supervisor round and console latency, recovery, CPU and RSS; table and figures.
+    Scale(scale::ScaleArgs),
     /// Paper Table 1 reproduced: coverage before/after recovery and the pairwise-exchange example.
     Table1 {
         /// Random failure cases for the mean.
@@ -400,6 +406,7 @@ fn main() -> std::process::ExitCode {
             Cmd::Demo(a) => demo::run(a).await,
             Cmd::Bench(a) => bench::run(a).await,
             Cmd::Eval(a) => eval::run(a),
+            Cmd::Scale(a) => scale::run(a).await,
             Cmd::PolicyServe(a) => policy_serve::run(a).await,
             Cmd::Mothership(a) => mothership_cmd::run(a).await,
             Cmd::Fleet(a) => fleet_cmd::run(a).await,

@@ -59,6 +59,9 @@ pub struct MothershipSummary {
     pub swarm_accepted: u64,
     pub swarm_rejected: std::collections::BTreeMap<String, u64>,
     pub swarm_auth_rejected: u64,
+    /// How long the rounds, messages and admin requests took (median, p99, max), and each
+    /// recovery's compute time.
+    pub timing: crate::timing::Timings,
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -141,13 +144,23 @@ pub async fn run(
     let mut events = Vec::new();
     let mut next_gcs_heartbeat = Duration::ZERO;
     let mut pending_reply = None;
+    let mut timing = crate::timing::TimingStats::default();
+    let mut last_tick: Option<std::time::Instant> = None;
     tokio::pin!(stop);
     loop {
         let now = start.elapsed();
+        let work: Work;
+        let began: std::time::Instant;
         let outputs = tokio::select! {
             _ = &mut stop => break,
             _ = timer.tick() => {
+                work = Work::Tick;
+                began = std::time::Instant::now();
+                if let Some(prev) = last_tick.replace(began) {
+                    timing.tick_period.record(began.duration_since(prev));
+                }
                 let mut o = sup.tick(start.elapsed());
+                timing.tick.record(began.elapsed());
                 if now >= next_gcs_heartbeat {
                     next_gcs_heartbeat = now + Duration::from_secs(1);
                     o.push(Output::Send(gcs_heartbeat(sup.active())));
@@ -155,6 +168,8 @@ pub async fn run(
                 o
             }
             r = swarm.recv_from(&mut buf) => {
+                work = Work::Message;
+                began = std::time::Instant::now();
                 let mut o = Vec::new();
                 if let Ok((n, peer)) = r {
                     for f in codec.decode(&buf[..n], signing_timestamp_now()) {
@@ -171,6 +186,8 @@ pub async fn run(
                 o
             }
             Some((req, reply)) = rx.recv() => {
+                work = Work::Admin;
+                began = std::time::Instant::now();
                 let now = start.elapsed();
                 let (answer, o) = handle(&mut sup, now, req, codec.signing(), fingerprint.clone(), codec.stats());
                 // Answered only once what it changed is journalled and sent (below).
@@ -178,6 +195,10 @@ pub async fn run(
                 o
             }
         };
+        let compute = began.elapsed();
+        let recovery = outputs
+            .iter()
+            .any(|o| matches!(o, Output::Event(SupervisorEvent::Recovery { .. })));
         for o in outputs {
             match o {
                 // Persist first: nothing that is sent can be lost by a crash after it.
@@ -196,10 +217,7 @@ pub async fn run(
                     log_event(&e);
                     events.push(TimedEvent {
                         t: start.elapsed().as_secs_f64(),
-                        unix_s: std::time::SystemTime::now()
-                            .duration_since(std::time::UNIX_EPOCH)
-                            .map(|d| d.as_secs_f64())
-                            .unwrap_or(0.0),
+                        unix_s: unix_now(),
                         event: e,
                     });
                 }
@@ -207,6 +225,19 @@ pub async fn run(
         }
         if let Some((reply, answer)) = pending_reply.take() {
             let _ = reply.send(answer);
+        }
+        let round = began.elapsed();
+        match work {
+            Work::Tick => timing.round.record(round),
+            Work::Message => timing.message.record(round),
+            Work::Admin => timing.admin.record(round),
+        }
+        if recovery {
+            timing.recoveries.push(crate::timing::RecoveryTiming {
+                unix_s: unix_now(),
+                compute_us: compute.as_secs_f64() * 1e6,
+                round_us: round.as_secs_f64() * 1e6,
+            });
         }
     }
     let stats = codec.stats();
@@ -227,7 +258,23 @@ pub async fn run(
             .map(|(k, v)| (k.to_string(), *v))
             .collect(),
         swarm_auth_rejected: stats.auth_rejected(),
+        timing: timing.summary(),
     })
+}
+
+/// What one turn of the loop did, for its timing.
+#[derive(Debug, Clone, Copy)]
+enum Work {
+    Tick,
+    Message,
+    Admin,
+}
+
+fn unix_now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
 }
 
 fn gcs_heartbeat(active: bool) -> ld::MavMessage {

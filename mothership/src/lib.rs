@@ -33,6 +33,7 @@ pub mod report;
 pub mod scenario;
 pub mod status;
 pub mod supervisor;
+pub mod timing;
 mod tracker;
 
 pub use assign::{

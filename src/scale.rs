@@ -1,0 +1,580 @@
+//! `laei scale`: one mothership pair supervising N UAVs on loopback, for each N asked for.
+//!
+//! For each N it generates a fleet of the canonical kind (`scale_fleet`), flies the whole mission
+//! with the real processes (`laei demo` as a child: the mock world, one bridge process per UAV,
+//! a primary and a backup mothership, the relay), kills one UAV mid-flight, and meanwhile
+//!
+//! * probes the console: `GET /status` on the primary's admin API every `--probe-ms`, and the real
+//!   `laei fleet status` every `--cli-every` seconds (wall time of the whole command);
+//! * samples /proc every 0.5 s for the CPU time and peak RSS of every process the demo started.
+//!
+//! Afterwards it reads the demo's `summary.json` (ground truth from the mock: goals reached,
+//! collisions, separation) and the primary's summary (its round timings, the failure and the
+//! recovery), and writes `OUT/summary.json`, `OUT/summary.md` and the figures.
+
+use anyhow::{Context, Result, bail};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
+use tokio::net::TcpStream;
+use tokio::process::Command;
+
+#[derive(clap::Args, Debug)]
+pub struct ScaleArgs {
+    /// The fleet sizes to fly, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "5,20,50")]
+    pub uavs: Vec<usize>,
+    /// The base fleet: its tuning, links, transform and model (its layout is replaced).
+    #[arg(long, default_value = "fleet.toml")]
+    pub fleet: PathBuf,
+    /// Where each run (OUT/n-N/) and the summary, table and figures go.
+    #[arg(long, default_value = "out/scale")]
+    pub out: PathBuf,
+    /// Seeds the layouts (goal order, obstacles).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Fly without killing a UAV mid-flight.
+    #[arg(long)]
+    pub no_kill: bool,
+    /// Which controller the bridges fly (default: the fleet file's).
+    #[arg(long, value_enum)]
+    pub controller: Option<crate::ControllerArg>,
+    /// The model directory, overriding the fleet file's.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Milliseconds between console probes (`GET /status`).
+    #[arg(long, default_value_t = 250)]
+    pub probe_ms: u64,
+    /// Seconds between runs of the real `laei fleet status` (0: never).
+    #[arg(long, default_value_t = 5.0)]
+    pub cli_every: f64,
+    /// A quick check (CI): no kill, no `laei fleet status` runs, no figures.
+    #[arg(long)]
+    pub quick: bool,
+}
+
+/// Latency samples of one kind, in milliseconds.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Latency {
+    pub count: usize,
+    pub failures: usize,
+    pub median_ms: f64,
+    pub p99_ms: f64,
+    pub max_ms: f64,
+}
+
+impl Latency {
+    fn of(samples: &[f64], failures: usize) -> Self {
+        let mut s = samples.to_vec();
+        s.sort_by(f64::total_cmp);
+        let p = |q| crate::bench::percentile(&s, q);
+        Self {
+            count: s.len(),
+            failures,
+            median_ms: p(0.5),
+            p99_ms: p(0.99),
+            max_ms: p(1.0),
+        }
+    }
+}
+
+/// CPU (% of one core over the process's life) and peak RSS (MB) of one kind of process.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Usage {
+    pub processes: usize,
+    /// Summed over the processes of this kind.
+    pub cpu_pct_sum: f64,
+    pub cpu_pct_max: f64,
+    pub peak_rss_mb_sum: f64,
+    pub peak_rss_mb_max: f64,
+}
+
+/// One N's figures.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Row {
+    pub uavs: usize,
+    pub obstacles: usize,
+    pub arena_side: f64,
+    pub controller: String,
+    /// The demo's own verdict (every survivor at its goal, no collision, recovery done).
+    pub ok: bool,
+    pub survivors: usize,
+    pub reached: usize,
+    /// From the first take-off to the last survivor at its goal (s).
+    pub completion_s: Option<f64>,
+    pub wall_s: f64,
+    pub collisions: u64,
+    pub min_separation_m: Option<f64>,
+    pub killed_uav: Option<u32>,
+    pub kill_at_s: Option<f64>,
+    /// Kill → the primary declared the UAV failed (s); includes `state_timeout_s`.
+    pub kill_to_detect_s: Option<f64>,
+    /// Kill → the round that planned and sent the recovery ended (s).
+    pub kill_to_recovery_s: Option<f64>,
+    /// That round's compute in the supervisor core (ms).
+    pub recovery_compute_ms: Option<f64>,
+    /// The primary's timings (`MothershipSummary::timing`): tick, round, message, admin (µs).
+    pub supervisor: serde_json::Value,
+    pub console_api: Latency,
+    pub console_cli: Latency,
+    /// By kind: mothership-primary, mothership-backup, mock-px4, bridge, demo (relay + watcher).
+    pub usage: BTreeMap<String, Usage>,
+    /// The most RSS of all these processes at once (MB).
+    pub peak_total_rss_mb: f64,
+    pub load_avg_1m_before: Option<f64>,
+}
+
+#[derive(Debug, Serialize)]
+struct Summary {
+    command: String,
+    cores: usize,
+    rows: Vec<Row>,
+}
+
+pub async fn run(a: ScaleArgs) -> Result<()> {
+    let base = laei_config::Fleet::load(&a.fleet)?;
+    let model = std::path::absolute(crate::model_dir(&a.fleet, &base, a.model.as_deref()))
+        .context("model path")?;
+    let controller = a
+        .controller
+        .map(laei_config::ControllerKind::from)
+        .unwrap_or(base.policy.controller);
+    if a.uavs.is_empty() {
+        bail!("--uavs: name at least one fleet size");
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
+    let mut rows = Vec::new();
+    for &n in &a.uavs {
+        let mut fleet = crate::scale_fleet::scale_fleet(&base, n, a.seed)
+            .with_context(|| format!("a fleet of {n}"))?;
+        fleet.policy.model = model.display().to_string();
+        let dir = a.out.join(format!("n-{n}"));
+        std::fs::create_dir_all(&dir).with_context(|| format!("create {}", dir.display()))?;
+        let path = dir.join("fleet.toml");
+        std::fs::write(&path, fleet.to_toml())
+            .with_context(|| format!("write {}", path.display()))?;
+        eprintln!(
+            "== {n} UAVs, {} obstacles, arena {:.2} units: flying (logs in {})",
+            fleet.obstacles.len(),
+            crate::scale_fleet::side_for(n),
+            dir.display()
+        );
+        let row = fly(&a, &fleet, &path, &dir, &model, controller).await?;
+        print_row(&row);
+        rows.push(row);
+    }
+    let summary = Summary {
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+        cores: std::thread::available_parallelism().map_or(0, |n| n.get()),
+        rows,
+    };
+    let json = a.out.join("summary.json");
+    std::fs::write(&json, serde_json::to_vec_pretty(&summary)?)
+        .with_context(|| format!("write {}", json.display()))?;
+    let md = crate::scale_plot::markdown(&summary.rows, &summary.command);
+    println!("{md}");
+    std::fs::write(a.out.join("summary.md"), &md).context("write summary.md")?;
+    if !a.quick {
+        crate::scale_plot::figures(&a.out, &summary.rows)?;
+    }
+    println!(
+        "wrote {} (summary.json, summary.md{}, n-N/)",
+        a.out.display(),
+        if a.quick { "" } else { ", scale-*.png/.svg" }
+    );
+    let failed: Vec<usize> = summary
+        .rows
+        .iter()
+        .filter(|r| !r.ok)
+        .map(|r| r.uavs)
+        .collect();
+    if !failed.is_empty() {
+        bail!("the mission failed at N = {failed:?}: see the table and the n-N/ logs");
+    }
+    Ok(())
+}
+
+/// The sampled state of one process the demo started.
+#[derive(Debug, Clone)]
+struct Tracked {
+    kind: String,
+    start_unix: f64,
+    cpu_s: f64,
+    last_unix: f64,
+    hwm_kb: u64,
+}
+
+async fn fly(
+    a: &ScaleArgs,
+    fleet: &laei_config::Fleet,
+    fleet_path: &Path,
+    dir: &Path,
+    model: &Path,
+    controller: laei_config::ControllerKind,
+) -> Result<Row> {
+    let n = fleet.uavs.len();
+    let side = crate::scale_fleet::side_for(n);
+    let crossing_s = 0.8 * side / fleet.guidance.v_max;
+    let startup_s = 3.0 + 0.15 * n as f64;
+    let kill = (!a.no_kill && !a.quick && n >= 2)
+        .then(|| (n.div_ceil(2) as u32, startup_s + 5.0 + 0.35 * crossing_s));
+    let timeout = 60.0 + 2.0 * crossing_s + n as f64;
+    let exe = std::env::current_exe().context("own executable")?;
+    let stdout = std::fs::File::create(dir.join("demo.txt")).context("create demo.txt")?;
+    let mut cmd = Command::new(&exe);
+    cmd.arg("demo")
+        .arg("--fleet")
+        .arg(fleet_path)
+        .arg("--out")
+        .arg(dir)
+        .arg("--model")
+        .arg(model)
+        .args(["--controller", &controller.to_string()])
+        .args(["--timeout", &format!("{timeout:.0}")])
+        .stdin(Stdio::null())
+        .stdout(Stdio::from(stdout))
+        .stderr(Stdio::piped())
+        .kill_on_drop(true);
+    if let Some((id, at)) = kill {
+        cmd.args(["--kill-uav", &id.to_string(), "--at", &format!("{at:.1}")]);
+    }
+    let load_avg_1m_before = std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok());
+    let started = Instant::now();
+    let mut child = cmd.spawn().context("spawn laei demo")?;
+    let demo_pid = child.id().context("the demo has no pid")?;
+    let stderr = child.stderr.take().context("demo stderr is not piped")?;
+    let (admin_tx, mut admin_rx) = tokio::sync::watch::channel(None::<String>);
+    let log_path = dir.join("demo.log");
+    tokio::spawn(async move {
+        let mut log = tokio::fs::File::create(&log_path).await.ok();
+        let mut lines = BufReader::new(stderr).lines();
+        while let Ok(Some(line)) = lines.next_line().await {
+            if let Some(rest) = line.split("--admin ").nth(1) {
+                let addr: String = rest.chars().take_while(|c| *c != '`').collect();
+                let _ = admin_tx.send(Some(addr));
+            }
+            if let Some(f) = log.as_mut() {
+                let _ = f.write_all(format!("{line}\n").as_bytes()).await;
+            }
+        }
+    });
+
+    let btime = boot_time().unwrap_or(0.0);
+    let mut procs: BTreeMap<u32, Tracked> = BTreeMap::new();
+    let mut peak_total_kb = 0u64;
+    let mut api = Vec::new();
+    let mut api_failures = 0;
+    let mut cli = Vec::new();
+    let mut cli_failures = 0;
+    let mut probe = tokio::time::interval(Duration::from_millis(a.probe_ms.max(10)));
+    probe.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut last_sample = Instant::now() - Duration::from_secs(1);
+    let mut last_cli = Instant::now();
+    let cli_every = if a.quick { 0.0 } else { a.cli_every };
+    let status = loop {
+        tokio::select! {
+            st = child.wait() => break st.context("wait for the demo")?,
+            _ = probe.tick() => {}
+        }
+        if last_sample.elapsed() >= Duration::from_millis(500) {
+            last_sample = Instant::now();
+            peak_total_kb = peak_total_kb.max(sample(demo_pid, btime, &mut procs));
+        }
+        let admin = admin_rx.borrow_and_update().clone();
+        let Some(admin) = admin else { continue };
+        match get_status(&admin).await {
+            Ok(d) => api.push(d.as_secs_f64() * 1e3),
+            Err(e) => {
+                api_failures += 1;
+                tracing::debug!("console probe: {e:#}");
+            }
+        }
+        if cli_every > 0.0 && last_cli.elapsed().as_secs_f64() >= cli_every {
+            last_cli = Instant::now();
+            let t = Instant::now();
+            let out = Command::new(&exe)
+                .args(["fleet", "status", "--admin", &admin])
+                .stdin(Stdio::null())
+                .output()
+                .await;
+            match out {
+                Ok(o) if o.status.success() => cli.push(t.elapsed().as_secs_f64() * 1e3),
+                _ => cli_failures += 1,
+            }
+        }
+    };
+    let wall_s = started.elapsed().as_secs_f64();
+    let demo = read_json(&dir.join("summary.json")).with_context(|| {
+        format!(
+            "the demo wrote no summary (exit {status}; see {})",
+            dir.display()
+        )
+    })?;
+    let mut row = Row {
+        uavs: n,
+        obstacles: fleet.obstacles.len(),
+        arena_side: side,
+        controller: controller.to_string(),
+        ok: status.success() && demo["ok"].as_bool().unwrap_or(false),
+        wall_s,
+        collisions: demo["collisions"].as_u64().unwrap_or(0),
+        min_separation_m: demo["min_separation_m"].as_f64(),
+        console_api: Latency::of(&api, api_failures),
+        console_cli: Latency::of(&cli, cli_failures),
+        peak_total_rss_mb: peak_total_kb as f64 / 1024.0,
+        load_avg_1m_before,
+        ..Default::default()
+    };
+    let uavs = demo["uavs"].as_array().cloned().unwrap_or_default();
+    let survivors: Vec<&serde_json::Value> = uavs
+        .iter()
+        .filter(|u| !u["killed"].as_bool().unwrap_or(false))
+        .collect();
+    row.survivors = survivors.len();
+    row.reached = survivors
+        .iter()
+        .filter(|u| u["reached"].as_bool().unwrap_or(false))
+        .count();
+    row.completion_s = (row.reached == row.survivors && row.survivors > 0)
+        .then(|| {
+            survivors
+                .iter()
+                .filter_map(|u| u["time_s"].as_f64())
+                .reduce(f64::max)
+        })
+        .flatten();
+    let primary = &demo["supervision"]["primary"];
+    row.supervisor = primary["timing"].clone();
+    if let Some((id, at)) = kill {
+        row.killed_uav = Some(id);
+        row.kill_at_s = Some(at);
+        let mock_start = procs
+            .values()
+            .find(|p| p.kind == "mock-px4")
+            .map(|p| p.start_unix);
+        let events = primary["events"].as_array().cloned().unwrap_or_default();
+        let failed_at = events
+            .iter()
+            .find(|e| e["event"] == "uav_failed" && e["id"].as_u64() == Some(u64::from(id)))
+            .and_then(|e| e["unix_s"].as_f64());
+        let rec = primary["timing"]["recoveries"]
+            .as_array()
+            .and_then(|r| r.first())
+            .cloned();
+        if let Some(t0) = mock_start.map(|s| s + at) {
+            row.kill_to_detect_s = failed_at.map(|t| t - t0);
+            row.kill_to_recovery_s = rec
+                .as_ref()
+                .and_then(|r| r["unix_s"].as_f64())
+                .map(|t| t - t0);
+        }
+        row.recovery_compute_ms = rec
+            .and_then(|r| r["compute_us"].as_f64())
+            .map(|us| us / 1e3);
+    }
+    for p in procs.values() {
+        let u = row.usage.entry(p.kind.clone()).or_default();
+        let life = (p.last_unix - p.start_unix).max(1e-3);
+        let cpu = 100.0 * p.cpu_s / life;
+        let mb = p.hwm_kb as f64 / 1024.0;
+        u.processes += 1;
+        u.cpu_pct_sum += cpu;
+        u.cpu_pct_max = u.cpu_pct_max.max(cpu);
+        u.peak_rss_mb_sum += mb;
+        u.peak_rss_mb_max = u.peak_rss_mb_max.max(mb);
+    }
+    Ok(row)
+}
+
+/// One look at the demo and its children: updates `procs`, returns their RSS summed (kB).
+fn sample(demo: u32, btime: f64, procs: &mut BTreeMap<u32, Tracked>) -> u64 {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64());
+    let mut pids = vec![demo];
+    if let Ok(rd) = std::fs::read_dir("/proc") {
+        for e in rd.flatten() {
+            let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else {
+                continue;
+            };
+            if stat(pid).is_some_and(|s| s.ppid == demo) {
+                pids.push(pid);
+            }
+        }
+    }
+    let mut total = 0;
+    for pid in pids {
+        let Some(s) = stat(pid) else { continue };
+        let (hwm, rss) = memory(pid);
+        total += rss;
+        let t = procs.entry(pid).or_insert_with(|| Tracked {
+            kind: if pid == demo {
+                "demo".into()
+            } else {
+                kind_of(pid)
+            },
+            start_unix: btime + s.start_ticks / 100.0,
+            cpu_s: 0.0,
+            last_unix: now,
+            hwm_kb: 0,
+        });
+        t.cpu_s = s.cpu_s;
+        t.last_unix = now;
+        t.hwm_kb = t.hwm_kb.max(hwm);
+    }
+    total
+}
+
+struct Stat {
+    ppid: u32,
+    cpu_s: f64,
+    start_ticks: f64,
+}
+
+/// `/proc/PID/stat`: parent, user + system CPU (s), start time (clock ticks since boot; 100 Hz
+/// as everywhere on Linux, as `laei bench` assumes too).
+fn stat(pid: u32) -> Option<Stat> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let f: Vec<&str> = text.rsplit_once(')')?.1.split_whitespace().collect();
+    let num = |k: usize| f.get(k).and_then(|v| v.parse::<f64>().ok());
+    Some(Stat {
+        ppid: f.get(1)?.parse().ok()?,
+        cpu_s: (num(11)? + num(12)?) / 100.0,
+        start_ticks: num(19)?,
+    })
+}
+
+/// (VmHWM, VmRSS) in kB.
+fn memory(pid: u32) -> (u64, u64) {
+    let Ok(status) = std::fs::read_to_string(format!("/proc/{pid}/status")) else {
+        return (0, 0);
+    };
+    let kb = |key: &str| {
+        status
+            .lines()
+            .find(|l| l.starts_with(key))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0)
+    };
+    (kb("VmHWM:"), kb("VmRSS:"))
+}
+
+fn kind_of(pid: u32) -> String {
+    let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+    let args: Vec<String> = cmdline
+        .split(|b| *b == 0)
+        .map(|a| String::from_utf8_lossy(a).into_owned())
+        .collect();
+    let has = |s: &str| args.iter().any(|a| a == s);
+    if has("mock-px4") {
+        "mock-px4".into()
+    } else if has("bridge") {
+        "bridge".into()
+    } else if has("mothership") && has("primary") {
+        "mothership-primary".into()
+    } else if has("mothership") {
+        "mothership-backup".into()
+    } else {
+        "other".into()
+    }
+}
+
+fn boot_time() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/stat").ok()?;
+    s.lines()
+        .find_map(|l| l.strip_prefix("btime "))?
+        .trim()
+        .parse()
+        .ok()
+}
+
+fn read_json(path: &Path) -> Result<serde_json::Value> {
+    let bytes = std::fs::read(path).with_context(|| format!("read {}", path.display()))?;
+    serde_json::from_slice(&bytes).with_context(|| format!("parse {}", path.display()))
+}
+
+/// One `GET /status` on the admin API, as `laei fleet status` makes it: connect, ask, read the
+/// whole answer. Its wall time is the console's latency.
+async fn get_status(addr: &str) -> Result<Duration> {
+    let t = Instant::now();
+    let mut s = tokio::time::timeout(Duration::from_secs(3), TcpStream::connect(addr))
+        .await
+        .context("connect timed out")??;
+    s.write_all(
+        format!("GET /status HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").as_bytes(),
+    )
+    .await?;
+    let mut resp = Vec::new();
+    tokio::time::timeout(Duration::from_secs(5), s.read_to_end(&mut resp))
+        .await
+        .context("no answer in 5 s")??;
+    let d = t.elapsed();
+    if !resp.starts_with(b"HTTP/1.1 200") {
+        bail!(
+            "answered {:?}",
+            String::from_utf8_lossy(&resp[..resp.len().min(40)])
+        );
+    }
+    Ok(d)
+}
+
+fn print_row(r: &Row) {
+    let opt = |x: Option<f64>, unit: &str| x.map_or("-".into(), |v| format!("{v:.2} {unit}"));
+    let us = |k: &str, q: &str| r.supervisor[k][q].as_f64().map(|v| v / 1e3);
+    println!(
+        "\n{} UAVs ({} obstacles, arena {:.2} units, {})",
+        r.uavs, r.obstacles, r.arena_side, r.controller
+    );
+    println!(
+        "  mission ok            {}",
+        if r.ok { "yes" } else { "NO" }
+    );
+    println!(
+        "  at goal               {}/{} survivors, last at {}",
+        r.reached,
+        r.survivors,
+        opt(r.completion_s, "s")
+    );
+    println!(
+        "  collisions            {}, min separation {}",
+        r.collisions,
+        opt(r.min_separation_m, "m")
+    );
+    if let Some(id) = r.killed_uav {
+        println!(
+            "  UAV {id} killed          detected after {}, recovery sent after {}, computed in {}",
+            opt(r.kill_to_detect_s, "s"),
+            opt(r.kill_to_recovery_s, "s"),
+            opt(r.recovery_compute_ms, "ms")
+        );
+    }
+    println!(
+        "  supervisor round      median {} p99 {} max {} (tick compute p99 {}, period p99 {})",
+        opt(us("round", "median_us"), "ms"),
+        opt(us("round", "p99_us"), "ms"),
+        opt(us("round", "max_us"), "ms"),
+        opt(us("tick", "p99_us"), "ms"),
+        opt(us("tick_period", "p99_us"), "ms"),
+    );
+    println!(
+        "  console GET /status   median {:.2} p99 {:.2} max {:.2} ms ({} probes, {} failed); laei fleet status median {:.0} ms",
+        r.console_api.median_ms,
+        r.console_api.p99_ms,
+        r.console_api.max_ms,
+        r.console_api.count,
+        r.console_api.failures,
+        r.console_cli.median_ms
+    );
+    for (k, u) in &r.usage {
+        println!(
+            "  {k:<21} {} proc, CPU {:.1} % (max one {:.1} %), peak RSS {:.1} MB (max one {:.1} MB)",
+            u.processes, u.cpu_pct_sum, u.cpu_pct_max, u.peak_rss_mb_sum, u.peak_rss_mb_max
+        );
+    }
+}
