@@ -13,7 +13,7 @@
 //! recovery), and writes `OUT/summary.json`, `OUT/summary.md` and the figures.
 
 use anyhow::{Context, Result, bail};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
@@ -54,10 +54,14 @@ pub struct ScaleArgs {
     /// A quick check (CI): no kill, no `laei fleet status` runs, no figures.
     #[arg(long)]
     pub quick: bool,
+    /// Fly nothing: redraw the table and the figures from OUT/summary.json.
+    #[arg(long)]
+    pub replot: bool,
 }
 
 /// Latency samples of one kind, in milliseconds.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(default)]
 pub struct Latency {
     pub count: usize,
     pub failures: usize,
@@ -82,7 +86,8 @@ impl Latency {
 }
 
 /// CPU (% of one core over the process's life) and peak RSS (MB) of one kind of process.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(default)]
 pub struct Usage {
     pub processes: usize,
     /// Summed over the processes of this kind.
@@ -93,7 +98,8 @@ pub struct Usage {
 }
 
 /// One N's figures.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(default)]
 pub struct Row {
     pub uavs: usize,
     pub obstacles: usize,
@@ -127,7 +133,7 @@ pub struct Row {
     pub load_avg_1m_before: Option<f64>,
 }
 
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, Deserialize)]
 struct Summary {
     command: String,
     cores: usize,
@@ -135,6 +141,15 @@ struct Summary {
 }
 
 pub async fn run(a: ScaleArgs) -> Result<()> {
+    if a.replot {
+        let json = a.out.join("summary.json");
+        let s: Summary = serde_json::from_value(read_json(&json)?)
+            .with_context(|| format!("{}: not a laei scale summary", json.display()))?;
+        let md = crate::scale_plot::markdown(&s.rows, &s.command);
+        println!("{md}");
+        std::fs::write(a.out.join("summary.md"), &md).context("write summary.md")?;
+        return crate::scale_plot::figures(&a.out, &s.rows);
+    }
     let base = laei_config::Fleet::load(&a.fleet)?;
     let model = std::path::absolute(crate::model_dir(&a.fleet, &base, a.model.as_deref()))
         .context("model path")?;

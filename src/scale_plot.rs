@@ -171,6 +171,7 @@ const W: u32 = 520;
 const H: u32 = 380;
 const MARGIN: i32 = 14;
 const TOP: i32 = 56;
+const BOTTOM: i32 = 30;
 
 fn bounds(p: &Panel) -> (f64, f64) {
     let xmax = p
@@ -198,6 +199,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, panels: &[Panel]) -> 
         let mut chart = ChartBuilder::on(area)
             .margin(MARGIN)
             .margin_top(TOP)
+            .margin_bottom(BOTTOM)
             .build_cartesian_2d(0.0..xmax, 0.0..ymax)
             .map_err(err)?;
         let grey = RGBColor(120, 120, 120);
@@ -237,7 +239,7 @@ fn labels(panels: &[Panel]) -> Vec<(i32, i32, String)> {
         out.push((x0 + MARGIN, 40, names.join(", ")));
         let (pw, ph) = (
             f64::from(W as i32 - 2 * MARGIN),
-            f64::from(H as i32 - TOP - MARGIN),
+            f64::from(H as i32 - TOP - BOTTOM),
         );
         let px = |x: f64, y: f64| {
             (
@@ -259,8 +261,8 @@ fn labels(panels: &[Panel]) -> Vec<(i32, i32, String)> {
         xs.sort_by(f64::total_cmp);
         xs.dedup();
         for x in xs {
-            let (a, b) = px(x, 0.0);
-            out.push((a - 8, b - 4, format!("N={x:.0}")));
+            let (a, _) = px(x, 0.0);
+            out.push((a - 14, H as i32 - 8, format!("N = {x:.0}")));
         }
     }
     out
@@ -314,9 +316,11 @@ pub fn figures(out: &Path, rows: &[Row]) -> Result<()> {
             title: "supervisor, ms per round vs N UAVs".into(),
             unit: "ms".into(),
             series: vec![
-                series("round p99", rows, &|r| ms(r, "round", "p99_us")),
-                series("round max", rows, &|r| ms(r, "round", "max_us")),
+                series("round p99 (tick, journal, sends)", rows, &|r| {
+                    ms(r, "round", "p99_us")
+                }),
                 series("tick compute p99", rows, &|r| ms(r, "tick", "p99_us")),
+                series("admin request p99", rows, &|r| ms(r, "admin", "p99_us")),
             ],
         },
         Panel {
