@@ -14,6 +14,9 @@ mod impair_cmd;
 mod mothership_cmd;
 mod plot;
 mod policy_serve;
+mod scale;
+mod scale_fleet;
+mod scale_plot;
 mod soak;
 mod soak_plot;
 
@@ -75,6 +78,9 @@ enum Cmd {
     Impair(impair_cmd::ImpairProxyArgs),
     /// Write a new swarm-link signing key.
     Keygen(mothership_cmd::KeygenArgs),
+    /// Load: one mothership pair supervising N UAVs (bridge processes) on loopback, for each N;
+    /// mission, supervisor round and console latency, recovery, CPU and RSS; table and figures.
+    Scale(scale::ScaleArgs),
     /// Paper Table 1 reproduced: coverage before/after recovery and the pairwise-exchange example.
     Table1 {
         /// Random failure cases for the mean.
@@ -422,6 +428,7 @@ fn main() -> std::process::ExitCode {
             Cmd::Soak(a) => soak::run(a).await,
             Cmd::Bench(a) => bench::run(a).await,
             Cmd::Eval(a) => eval::run(a),
+            Cmd::Scale(a) => scale::run(a).await,
             Cmd::PolicyServe(a) => policy_serve::run(a).await,
             Cmd::Mothership(a) => mothership_cmd::run(a).await,
             Cmd::Fleet(a) => fleet_cmd::run(a).await,
