@@ -133,7 +133,7 @@ impl std::fmt::Display for Rejected {
 pub struct Frame {
     pub header: MavHeader,
     pub msg: MavMessage,
-    /// Carried a valid signature.
+    /// Carried a valid signature (checked: only a codec with a key reports `true`).
     pub signed: bool,
 }
 
@@ -356,7 +356,9 @@ impl Codec {
             Ok(Frame {
                 header,
                 msg,
-                signed,
+                // Only a codec with a key checked the signature: without one a signed frame is
+                // accepted like any other, and its signature (possibly forged) means nothing.
+                signed: signed && self.signing.is_some(),
             }),
         )
     }

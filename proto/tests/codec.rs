@@ -257,3 +257,30 @@ proptest! {
         prop_assert_eq!(&got[0].as_ref().expect("ok").msg, &msg);
     }
 }
+
+/// Found by `cargo fuzz run dialect_decode` (docs/fuzzing.md): a LAEI_ACK from system 2 with the
+/// SIGNED flag and a garbage signature. An unsigned codec accepts it, as MAVLink says, but used
+/// to report it as carrying a valid signature it never checked.
+#[test]
+fn an_unchecked_signature_is_not_reported_as_valid() {
+    const FUZZ_ACK_FORGED_SIGNATURE: &str =
+        "fd0d01000102bf24cb0021cb00000300000002000000021678000000ffffffffffff9aff993e";
+    let mut rx = Codec::new(1, 191, None);
+    let got = rx.decode(&hex(FUZZ_ACK_FORGED_SIGNATURE), TS);
+    assert_eq!(got.len(), 1);
+    let f = got[0]
+        .as_ref()
+        .expect("an unsigned link accepts signed frames");
+    assert_eq!(f.msg.message_id(), ids::ACK);
+    assert!(!f.signed, "the signature was never checked");
+    // The pymavlink frame, validly signed, is not reported as such by an unsigned codec either.
+    let got = rx.decode(&hex(PYMAVLINK_SIGNED_HEARTBEAT), TS);
+    assert!(matches!(&got[..], [Ok(f)] if !f.signed));
+    // A codec with a key refuses the forged one.
+    let mut signing = Codec::new(1, 191, Some(key()));
+    let got = signing.decode(&hex(FUZZ_ACK_FORGED_SIGNATURE), TS);
+    assert!(
+        matches!(&got[..], [Err(Rejected::BadSignature { .. })]),
+        "{got:?}"
+    );
+}
