@@ -8,6 +8,7 @@ use laei_policy::Metadata;
 use laei_policy::observation::{Body, Disc, OBS_DIM, ObservationBuilder, normalise};
 use laei_transforms::{VmasPos, VmasVel};
 use libfuzzer_sys::fuzz_target;
+use serde_json::Value;
 use std::path::Path;
 
 fuzz_target!(|data: &[u8]| {
@@ -50,5 +51,34 @@ fuzz_target!(|data: &[u8]| {
     let json = serde_json::to_string(&meta).expect("metadata serialises");
     let again = Metadata::parse(&json, Path::new("written.json"))
         .unwrap_or_else(|e| panic!("valid metadata written back does not load: {e}\n{json}"));
-    assert_eq!(again, meta, "metadata changed when written and read back");
+    let (a, b) = (to_value(&meta), to_value(&again));
+    assert!(
+        same(&a, &b),
+        "metadata changed when written and read back:\n{a}\n{b}"
+    );
 });
+
+fn to_value(m: &Metadata) -> Value {
+    serde_json::to_value(m).expect("metadata serialises")
+}
+
+/// Equal, numbers up to a few ULP: serde_json (without its `float_roundtrip` feature, which the
+/// workspace does not enable) may read a decimal back one ULP off (docs/fuzzing.md). Harmless:
+/// the model sees f32.
+fn same(a: &Value, b: &Value) -> bool {
+    match (a, b) {
+        (Value::Number(x), Value::Number(y)) => match (x.as_f64(), y.as_f64()) {
+            (Some(x), Some(y)) => {
+                x == y || (x - y).abs() <= 4.0 * f64::EPSILON * x.abs().max(y.abs())
+            }
+            _ => x == y,
+        },
+        (Value::Array(x), Value::Array(y)) => {
+            x.len() == y.len() && x.iter().zip(y).all(|(x, y)| same(x, y))
+        }
+        (Value::Object(x), Value::Object(y)) => {
+            x.len() == y.len() && x.iter().all(|(k, v)| y.get(k).is_some_and(|w| same(v, w)))
+        }
+        _ => a == b,
+    }
+}
