@@ -461,9 +461,8 @@ impl Fleet {
         let m = &self.mission;
         positive("mission.goal_radius", m.goal_radius)?;
         positive("mission.uav_radius", m.uav_radius)?;
-        positive("mission.hold_s", m.hold_s)
-            .or_else(|e| if m.hold_s == 0.0 { Ok(()) } else { Err(e) })?;
-        positive("mission.timeout_s", m.timeout_s)?;
+        seconds("mission.hold_s", m.hold_s, true)?;
+        seconds("mission.timeout_s", m.timeout_s, false)?;
         for (i, v) in m.bounds.iter().enumerate() {
             finite(&format!("mission.bounds[{i}]"), *v)?;
         }
@@ -478,7 +477,7 @@ impl Fleet {
         positive("guidance.alpha_safe", g.alpha_safe)?;
         non_negative("guidance.alpha_avoid", g.alpha_avoid)?;
         positive("guidance.v_max", g.v_max)?;
-        positive("guidance.tau_comm", g.tau_comm)?;
+        seconds("guidance.tau_comm", g.tau_comm, false)?;
         non_negative("guidance.tau_reassign", g.tau_reassign)?;
         non_negative("guidance.rho_recover", g.rho_recover)?;
         if g.rho_recover > 1.0 {
@@ -489,8 +488,8 @@ impl Fleet {
             ));
         }
         let c = &self.control;
-        positive("control.rate_hz", c.rate_hz)?;
-        positive("control.setpoint_rate_hz", c.setpoint_rate_hz)?;
+        rate("control.rate_hz", c.rate_hz)?;
+        rate("control.setpoint_rate_hz", c.setpoint_rate_hz)?;
         if c.setpoint_rate_hz < 20.0 {
             return Err(invalid(
                 "control.setpoint_rate_hz",
@@ -498,15 +497,16 @@ impl Fleet {
                 "must be at least 20 (PX4 offboard needs a steady stream)",
             ));
         }
-        positive("control.prime_s", c.prime_s)?;
+        seconds("control.prime_s", c.prime_s, false)?;
         positive("control.climb_mps", c.climb_mps)?;
-        positive("control.stall_s", c.stall_s)?;
-        positive("control.neighbor_timeout_s", c.neighbor_timeout_s)?;
+        seconds("control.stall_s", c.stall_s, false)?;
+        seconds("control.neighbor_timeout_s", c.neighbor_timeout_s, false)?;
         positive("control.brake_mps2", c.brake_mps2)?;
         finite("control.reaction_s", c.reaction_s)?;
         if c.reaction_s < 0.0 {
             return Err(invalid("control.reaction_s", c.reaction_s, "must be ≥ 0"));
         }
+        seconds("control.reaction_s", c.reaction_s, true)?;
         let ms = &self.mothership;
         if ms.primary_sysid == 0 || ms.backup_sysid == 0 || ms.primary_sysid == ms.backup_sysid {
             return Err(invalid(
@@ -524,8 +524,8 @@ impl Fleet {
                 ));
             }
         }
-        positive("mothership.heartbeat_hz", ms.heartbeat_hz)?;
-        positive("mothership.state_timeout_s", ms.state_timeout_s)?;
+        rate("mothership.heartbeat_hz", ms.heartbeat_hz)?;
+        seconds("mothership.state_timeout_s", ms.state_timeout_s, false)?;
         finite("mothership.critical_battery_pct", ms.critical_battery_pct)?;
         if !(0.0..=100.0).contains(&ms.critical_battery_pct) {
             return Err(invalid(
@@ -534,9 +534,9 @@ impl Fleet {
                 "must be in [0, 100]",
             ));
         }
-        positive("mothership.takeover_s", ms.takeover_s)?;
-        positive("mothership.reassign_period_s", ms.reassign_period_s)?;
-        positive("mothership.resend_s", ms.resend_s)?;
+        seconds("mothership.takeover_s", ms.takeover_s, false)?;
+        seconds("mothership.reassign_period_s", ms.reassign_period_s, false)?;
+        seconds("mothership.resend_s", ms.resend_s, false)?;
         positive("mothership.coverage_r", ms.coverage_r)?;
         if ms.admin.parse::<std::net::SocketAddr>().is_err() {
             return Err(invalid(
@@ -546,9 +546,9 @@ impl Fleet {
             ));
         }
         let p = &self.px4;
-        positive("px4.heartbeat_timeout_s", p.heartbeat_timeout_s)?;
-        positive("px4.command_timeout_s", p.command_timeout_s)?;
-        positive("px4.position_timeout_s", p.position_timeout_s)?;
+        seconds("px4.heartbeat_timeout_s", p.heartbeat_timeout_s, false)?;
+        seconds("px4.command_timeout_s", p.command_timeout_s, false)?;
+        seconds("px4.position_timeout_s", p.position_timeout_s, false)?;
         if p.command_attempts == 0 {
             return Err(invalid("px4.command_attempts", 0, "must be at least 1"));
         }
@@ -660,8 +660,57 @@ impl Fleet {
                 }
             }
         }
+        // Every UAV's own frame exists (layering can put one below its origin) and holds its
+        // start and goal (a huge scale can overflow).
+        for (i, u) in self.uavs.iter().enumerate() {
+            let t = self.transform_for(i)?;
+            for (name, p) in [("start", u.start()), ("goal", u.goal())] {
+                if !t.to_ned(p).is_finite() {
+                    return Err(invalid(
+                        format!("uav[{i}].{name}"),
+                        format!("{:?}", [p.x, p.y]),
+                        "is not a finite local position with transform.scale_m",
+                    ));
+                }
+            }
+        }
         Ok(())
     }
+}
+
+/// The longest time a fleet file may give, in seconds (about 11.6 days). Longer is a typo; and
+/// the bridge and the mothership turn these numbers into `Duration`s and timer deadlines, which
+/// a value like 1e20 would overflow.
+pub const MAX_SECONDS: f64 = 1e6;
+/// The fastest rate a fleet file may give: a timer period shorter than 1 ms is a typo (and one
+/// that rounds to zero stops the daemons' timers).
+pub const MAX_RATE_HZ: f64 = 1000.0;
+
+fn seconds(field: &str, v: f64, zero_ok: bool) -> Result<(), ConfigError> {
+    if zero_ok && v == 0.0 {
+        return Ok(());
+    }
+    positive(field, v)?;
+    if v > MAX_SECONDS {
+        return Err(invalid(
+            field,
+            v,
+            format!("must be at most {MAX_SECONDS} s"),
+        ));
+    }
+    Ok(())
+}
+
+fn rate(field: &str, hz: f64) -> Result<(), ConfigError> {
+    positive(field, hz)?;
+    if hz > MAX_RATE_HZ || 1.0 / hz > MAX_SECONDS {
+        return Err(invalid(
+            field,
+            hz,
+            format!("must be in [{}, {MAX_RATE_HZ}] Hz", 1.0 / MAX_SECONDS),
+        ));
+    }
+    Ok(())
 }
 
 fn finite(field: &str, v: f64) -> Result<(), ConfigError> {

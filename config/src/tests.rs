@@ -98,3 +98,54 @@ fn serialises_back_to_an_equal_fleet() {
     let again = Fleet::from_toml(&fleet.to_toml(), "round trip").expect("reparse");
     assert_eq!(fleet, again);
 }
+
+/// The example fleet with one `key = old` line changed to `key = new`.
+fn example_with(key: &str, old: &str, new: &str) -> String {
+    let text = std::fs::read_to_string(fixture("valid-example.toml")).expect("read");
+    let line = format!("\n{key} = {old}");
+    assert!(text.contains(&line), "{key} = {old} not in the example");
+    text.replacen(&line, &format!("\n{key} = {new}"), 1)
+}
+
+/// Found with the `fleet_toml` fuzz target (docs/fuzzing.md), which builds and ticks every
+/// validated UAV's bridge: these fleets used to validate, then the bridge panicked turning the
+/// time into a `Duration` ("cannot convert float seconds to Duration: value is either too big
+/// or NaN"), or could not build UAV 2's transform at all.
+#[test]
+fn times_rates_and_layers_that_the_bridge_cannot_use_are_refused() {
+    for (key, old, new, field) in [
+        (
+            "heartbeat_timeout_s",
+            "3.0",
+            "1e20",
+            "px4.heartbeat_timeout_s",
+        ),
+        ("rate_hz", "10.0", "1e-300", "control.rate_hz"),
+        ("tau_comm", "2.0", "1e300", "guidance.tau_comm"),
+        ("timeout_s", "150.0", "1e30", "mission.timeout_s"),
+        (
+            "setpoint_rate_hz",
+            "50.0",
+            "1e12",
+            "control.setpoint_rate_hz",
+        ),
+        ("heartbeat_hz", "5.0", "1e-9", "mothership.heartbeat_hz"),
+        ("layer_step_m", "0.0", "-10.0", "layer_step_m"),
+    ] {
+        let text = example_with(key, old, new);
+        let err = Fleet::from_toml(&text, "fuzz.toml")
+            .expect_err(&format!("{key} = {new} must be refused"))
+            .to_string();
+        assert!(err.contains(field), "{key} = {new}: {err}");
+    }
+    // The limits themselves are fine, and so is a hold of zero.
+    for (key, old, new) in [
+        ("timeout_s", "150.0", "1e6"),
+        ("rate_hz", "10.0", "1000.0"),
+        ("hold_s", "2.0", "0.0"),
+        ("layer_step_m", "0.0", "-1.0"),
+    ] {
+        Fleet::from_toml(&example_with(key, old, new), "ok.toml")
+            .unwrap_or_else(|e| panic!("{key} = {new}: {e}"));
+    }
+}
