@@ -221,6 +221,15 @@ def configs():
     write("fleet_toml", "fleet.toml", (ROOT / "fleet.toml").read_bytes())
     for p in sorted((ROOT / "config/tests/fixtures").glob("*.toml")):
         write("fleet_toml", p.name, p.read_bytes())
+    # fleet.toml with one value at an edge: the inputs that found the Duration overflows and the
+    # missing layer transform (config/src/tests.rs), and the limits that are still valid.
+    text = (ROOT / "fleet.toml").read_text()
+    for key, old, new in [("heartbeat_timeout_s", "3.0", "1e20"), ("rate_hz", "10.0", "1e-300"),
+                          ("layer_step_m", "0.0", "-10.0"), ("timeout_s", "150.0", "1e6"),
+                          ("setpoint_rate_hz", "50.0", "1000.0"), ("hold_s", "2.0", "0.0")]:
+        line = f"\n{key} = {old}"
+        assert line in text, key
+        write("fleet_toml", f"edge-{key}-{new}.toml", text.replace(line, f"\n{key} = {new}", 1).encode())
     for p in sorted((ROOT / "models").glob("*/metadata.json")):
         write("model_metadata", f"{p.parent.name}-metadata.json", p.read_bytes())
 

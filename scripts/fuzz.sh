@@ -48,13 +48,17 @@ for t in "${targets[@]}"; do
     artifacts=$out/artifacts/$t
     log=$out/$t.log
     mkdir -p "$corpus" "$artifacts"
+    dict=()
+    if [ -f "dict/$t.dict" ]; then
+        dict=(-dict="dict/$t.dict")
+    fi
     before=$(find "$artifacts" -type f | wc -l)
     echo "fuzz.sh: $t for ${secs}s" >&2
     # New inputs go to out/fuzz/corpus/$t; the committed seeds in fuzz/corpus/$t are only read.
     # shellcheck disable=SC2086
     cargo +nightly fuzz run "${build_opts[@]}" "$t" "$corpus" "corpus/$t" -- \
         -max_total_time="$secs" -print_final_stats=1 -timeout=10 -rss_limit_mb=2048 \
-        -artifact_prefix="$artifacts/" ${FUZZ_ARGS:-} >"$log" 2>&1 || true
+        -artifact_prefix="$artifacts/" "${dict[@]}" ${FUZZ_ARGS:-} >"$log" 2>&1 || true
     after=$(find "$artifacts" -type f | wc -l)
     crashes=$((after - before))
     total_crashes=$((total_crashes + crashes))
