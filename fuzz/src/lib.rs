@@ -162,6 +162,11 @@ impl ScriptedPx4 {
             self.answer(b, now, &out);
             now += Duration::from_millis(20);
         }
+        assert_eq!(
+            b.phase(),
+            &Phase::Mission,
+            "the scripted PX4 did not fly it in"
+        );
         now
     }
 }
