@@ -358,7 +358,7 @@ mod tests {
     #[test]
     fn cut_px4_parses_and_names_bad_values() {
         let fleet =
-            Fleet::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("fleet.toml")).expect("fleet");
+            Fleet::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("fleet.toml")).expect("fleet");
         let a = |s: &str| ChaosArgs {
             cut_px4: Some(s.into()),
             ..Default::default()

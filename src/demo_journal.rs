@@ -240,7 +240,9 @@ pub fn audit(
                     .as_ref()
                     .and_then(|j| goal_of(&j["goals"][a.uav.to_string()]));
                 // The acknowledged goal, or a newer one the primary had already journaled.
-                let kept = g.is_some_and(|g| close(g, a.goal) || j.is_some_and(|j| close(g, j)));
+                let newer = j.filter(|_| j_epoch.is_some_and(|e| e > a.epoch));
+                let kept =
+                    g.is_some_and(|g| close(g, a.goal) || newer.is_some_and(|j| close(g, j)));
                 if !kept && !b_failed.contains(&a.uav) {
                     losses.push(format!(
                         "the backup took over UAV {} with goal {g:?}, acknowledged {:?} (epoch {})",

@@ -374,6 +374,11 @@ pub async fn run(a: SoakArgs) -> Result<()> {
     )
 }
 
+type Points = Vec<(f64, f64)>;
+type Series = Vec<(String, Points)>;
+/// Turns one process's samples into points.
+type SeriesOf = dyn Fn(&[&Sample]) -> Points;
+
 #[allow(clippy::too_many_arguments)]
 fn write_results(
     a: &SoakArgs,
@@ -450,16 +455,16 @@ fn write_results(
             setpoints[k] += sp;
         }
     }
-    for k in 0..minutes {
-        let at = |t: f64| {
-            mock_dropped
-                .iter()
-                .rev()
-                .find(|m| m.0 <= t)
-                .map(|m| m.1)
-                .unwrap_or(0)
-        };
-        dropped[k] += at((k + 1) as f64 * 60.0).saturating_sub(at(k as f64 * 60.0));
+    let mock_at = |t: f64| {
+        mock_dropped
+            .iter()
+            .rev()
+            .find(|m| m.0 <= t)
+            .map(|m| m.1)
+            .unwrap_or(0)
+    };
+    for (k, d) in dropped.iter_mut().enumerate() {
+        *d += mock_at((k + 1) as f64 * 60.0).saturating_sub(mock_at(k as f64 * 60.0));
     }
     let flat = !verdicts.is_empty() && verdicts.iter().all(|v| v.flat);
     let summary = SoakSummary {
@@ -485,7 +490,7 @@ fn write_results(
     std::fs::write(a.out.join("summary.md"), &md).context("write summary.md")?;
     println!("{md}");
 
-    let series = |f: &dyn Fn(&[&Sample]) -> Vec<(f64, f64)>| -> Vec<(String, Vec<(f64, f64)>)> {
+    let series = |f: &SeriesOf| -> Series {
         by_proc
             .iter()
             .filter(|(n, _)| !n.starts_with("bridge-") || n.as_str() == "bridge-1")

@@ -138,7 +138,13 @@ pub async fn run(
             }
             frame = link.recv() => {
                 let Some(frame) = frame else { return Err(BridgeError::LinkClosed) };
-                bridge.on_mavlink(start.elapsed(), &frame.header, &frame.msg)
+                let now = start.elapsed();
+                let mut outs = bridge.on_mavlink(now, &frame.header, &frame.msg);
+                // The rest of a burst in the same turn of the loop.
+                while let Some(f) = link.try_recv() {
+                    outs.extend(bridge.on_mavlink(now, &f.header, &f.msg));
+                }
+                outs
             }
             r = swarm.recv_from(&mut buf) => {
                 let mut outs = Vec::new();

@@ -162,6 +162,11 @@ impl Link {
         self.rx.recv().await
     }
 
+    /// A frame already received, if any, without waiting.
+    pub fn try_recv(&mut self) -> Option<Received> {
+        self.rx.try_recv().ok()
+    }
+
     pub fn sender(&self) -> LinkSender {
         self.sender.clone()
     }
@@ -204,12 +209,18 @@ async fn udp(sock: UdpSocket, mut remote: Option<SocketAddr>, mut io: TaskIo) {
         tokio::select! {
             r = sock.recv_from(&mut buf) => match r {
                 Ok((n, from)) => {
-                    let frames = framer.push_datagram(&buf[..n]);
-                    if learn && !frames.is_empty() {
-                        remote = Some(from);
-                    }
-                    if !io.deliver(frames, &framer, &mut seen) {
-                        return;
+                    // Then whatever else is already queued, without another trip through the
+                    // reactor: PX4 sends its streams in bursts.
+                    let mut next = Some((n, from));
+                    while let Some((n, from)) = next {
+                        let frames = framer.push_datagram(&buf[..n]);
+                        if learn && !frames.is_empty() {
+                            remote = Some(from);
+                        }
+                        if !io.deliver(frames, &framer, &mut seen) {
+                            return;
+                        }
+                        next = sock.try_recv_from(&mut buf).ok();
                     }
                 }
                 // ICMP port unreachable from an earlier send shows up here on Linux; harmless.

@@ -356,7 +356,7 @@ fn a_5_s_px4_link_cut_ends_in_yielding_to_the_failsafe_and_exiting_once_px4_has_
             )
         })
         .map(|(i, _)| i)
-        .last();
+        .next_back();
     let lost = cut
         .iter()
         .position(|o| matches!(o, Output::Event(Event::Px4Link(LinkEvent::Lost { .. }))));
