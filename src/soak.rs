@@ -165,8 +165,10 @@ pub async fn run(a: SoakArgs) -> Result<()> {
     }
     let mut fleet = Fleet::load(&a.fleet)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
-    // Hold at each goal until the next mission is sent, never land on our own.
+    // Hold at each goal until the next mission is sent, never land on our own (neither after
+    // holding nor at the mission timeout).
     fleet.mission.hold_s = duration.as_secs_f64() + 600.0;
+    fleet.mission.timeout_s = duration.as_secs_f64() + 600.0;
     fleet.validate().context("soak fleet")?;
     let fleet_path = a.out.join("fleet.toml");
     std::fs::write(&fleet_path, fleet.to_toml())
@@ -467,6 +469,7 @@ fn write_results(
         *d += mock_at((k + 1) as f64 * 60.0).saturating_sub(mock_at(k as f64 * 60.0));
     }
     let flat = !verdicts.is_empty() && verdicts.iter().all(|v| v.flat);
+    let last_minute_setpoints = setpoints.last().copied().unwrap_or(0);
     let summary = SoakSummary {
         duration_s: end,
         missions_completed: mission_times.len() as u64,
@@ -478,7 +481,8 @@ fn write_results(
         loop_p99_ms_per_min: p99.clone(),
         dropped_per_min: dropped.clone(),
         setpoints_per_min: setpoints,
-        ok: flat && collisions == 0,
+        // Still flying at the end: every bridge streamed setpoints in the last whole minute.
+        ok: flat && collisions == 0 && last_minute_setpoints >= uavs.len() as u64 * 50 * 50,
         processes: verdicts,
     };
     std::fs::write(
@@ -575,12 +579,14 @@ fn markdown(s: &SoakSummary) -> String {
         s.mission_times_s.iter().sum::<f64>() / s.mission_times_s.len() as f64
     };
     md.push_str(&format!(
-        "\n- RSS flat within 5 % after warm-up: **{}**\n- bridge loop latency p99 (worst bridge, worst minute): {:.2} ms\n- dropped messages: {} in total ({} in the worst minute)\n- mission time: {:.1} s mean\n",
+        "\n- RSS flat within 5 % after warm-up: **{}**\n- bridge loop latency p99 (worst bridge, worst minute): {:.2} ms\n- dropped messages: {} in total ({} in the worst minute)\n- mission time: {:.1} s mean\n- setpoints in the last minute (all UAVs): {} (still flying: {})\n",
         if s.rss_flat_within_5_pct { "met" } else { "NOT met" },
         s.loop_p99_ms_max,
         s.dropped_per_min.iter().sum::<u64>(),
         s.dropped_per_min.iter().max().copied().unwrap_or(0),
         mission_mean,
+        s.setpoints_per_min.last().copied().unwrap_or(0),
+        if s.ok { "yes" } else { "check" },
     ));
     md
 }
