@@ -469,7 +469,8 @@ fn write_results(
         *d += mock_at((k + 1) as f64 * 60.0).saturating_sub(mock_at(k as f64 * 60.0));
     }
     let flat = !verdicts.is_empty() && verdicts.iter().all(|v| v.flat);
-    let last_minute_setpoints = setpoints.last().copied().unwrap_or(0);
+    // The last minute every bridge has reported (its stats line may come after the soak's end).
+    let last_minute_setpoints = setpoints.iter().rev().take(2).copied().max().unwrap_or(0);
     let summary = SoakSummary {
         duration_s: end,
         missions_completed: mission_times.len() as u64,
@@ -585,7 +586,7 @@ fn markdown(s: &SoakSummary) -> String {
         s.dropped_per_min.iter().sum::<u64>(),
         s.dropped_per_min.iter().max().copied().unwrap_or(0),
         mission_mean,
-        s.setpoints_per_min.last().copied().unwrap_or(0),
+        s.setpoints_per_min.iter().rev().take(2).copied().max().unwrap_or(0),
         if s.ok { "yes" } else { "check" },
     ));
     md

@@ -35,8 +35,8 @@ pub struct WorldConfig {
     pub trajectory_hz: f64,
 }
 
-/// Samples kept per vehicle trajectory (at 5 Hz: the first 27 min in full, then thinned).
-pub const MAX_TRAJECTORY: usize = 8192;
+/// Samples kept per vehicle trajectory (at 5 Hz: the first 6.8 min in full, then thinned).
+pub const MAX_TRAJECTORY: usize = 2048;
 
 /// One trajectory sample: world NED and the VMAS position.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -9,9 +9,10 @@
 use serde::Serialize;
 use std::time::Duration;
 
-/// At most this many samples are kept per kind (≈ 9 h of 20 ms ticks); later ones only update
-/// the count, the sum and the maximum.
-pub const MAX_SAMPLES: usize = 1 << 20;
+/// At most this many samples are kept per kind (32 KiB): beyond it the kept ones are a uniform
+/// random sample of all (reservoir sampling), so a daemon that runs for days keeps its memory
+/// flat and its quantiles unbiased; the count, the sum and the maximum stay exact.
+pub const MAX_SAMPLES: usize = 8192;
 
 /// Duration samples of one kind of work, in microseconds.
 #[derive(Debug, Clone, Default)]
@@ -20,6 +21,8 @@ pub struct DurationStats {
     count: u64,
     sum_us: u64,
     max_us: u32,
+    /// xorshift state for the reservoir (deterministic: no clock, no OS randomness).
+    rng: u64,
 }
 
 /// The summary of a [`DurationStats`] (all in microseconds; zero when there were no samples).
@@ -40,6 +43,23 @@ impl DurationStats {
         self.max_us = self.max_us.max(us);
         if self.samples.len() < MAX_SAMPLES {
             self.samples.push(us);
+        } else {
+            // Algorithm R: the count-th sample replaces a kept one with probability MAX/count.
+            let mut x = if self.rng == 0 {
+                0x9E37_79B9_7F4A_7C15
+            } else {
+                self.rng
+            };
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            self.rng = x;
+            let j = x % self.count;
+            if let Ok(j) = usize::try_from(j)
+                && j < MAX_SAMPLES
+            {
+                self.samples[j] = us;
+            }
         }
     }
 
@@ -122,6 +142,21 @@ impl TimingStats {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_long_run_keeps_bounded_memory_and_unbiased_quantiles() {
+        let mut s = DurationStats::default();
+        for k in 0..200_000u64 {
+            // A ramp 0..100 ms: the median of everything is 50 ms, not the early samples' 2 ms.
+            s.record(Duration::from_micros(k / 2));
+        }
+        assert_eq!(s.samples.len(), MAX_SAMPLES);
+        let m = s.summary();
+        assert_eq!(m.count, 200_000);
+        assert_eq!(m.max_us, 99_999.0);
+        assert!((47_000.0..=53_000.0).contains(&m.median_us), "{m:?}");
+        assert!((97_000.0..=100_000.0).contains(&m.p99_us), "{m:?}");
+    }
 
     #[test]
     fn the_summary_has_the_order_statistics_of_the_samples() {

@@ -271,5 +271,7 @@ fn a_long_flight_keeps_its_whole_trajectory_in_bounded_memory() {
     assert!(t[t.len() - 1].t > 7100.0, "{}", t[t.len() - 1].t);
     let gaps: Vec<f64> = t.windows(2).map(|p| p[1].t - p[0].t).collect();
     let max_gap = gaps.iter().copied().fold(0.0, f64::max);
-    assert!(max_gap <= 1.61, "{max_gap}");
+    // At least MAX/2 samples over 7200 s, evenly spaced.
+    let bound = 7200.0 / (MAX_TRAJECTORY as f64 / 2.0) + 0.1;
+    assert!(max_gap <= bound, "{max_gap} > {bound}");
 }
