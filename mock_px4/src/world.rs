@@ -33,6 +33,8 @@ pub struct WorldConfig {
     pub frame: Transform,
     /// Trajectory samples per second.
     pub trajectory_hz: f64,
+    /// Samples kept per trajectory before it is thinned ([`MAX_TRAJECTORY`]).
+    pub max_trajectory: usize,
 }
 
 /// Samples kept per vehicle trajectory (at 5 Hz: the first 6.8 min in full, then thinned).
@@ -174,6 +176,7 @@ impl World {
             obstacles,
             frame,
             trajectory_hz: 5.0,
+            max_trajectory: MAX_TRAJECTORY,
         };
         let mut world = World::new(cfg);
         for (i, uav) in fleet.uavs.iter().enumerate() {
@@ -329,7 +332,7 @@ impl World {
             if self
                 .slots
                 .iter()
-                .any(|s| s.trajectory.len() >= MAX_TRAJECTORY)
+                .any(|s| s.trajectory.len() >= self.cfg.max_trajectory)
             {
                 for s in &mut self.slots {
                     let mut k = 0;

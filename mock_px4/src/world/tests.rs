@@ -10,6 +10,7 @@ fn cfg(obstacles: Vec<ObstacleM>, trajectory_hz: f64) -> WorldConfig {
         obstacles,
         frame: Transform::new(10.0, 0.0, 0.0, 0.0, 5.0, 1.0).expect("transform"),
         trajectory_hz,
+        max_trajectory: MAX_TRAJECTORY,
     }
 }
 
@@ -165,6 +166,7 @@ fn obstacle_collision_and_clearance() {
 fn min_separation_equals_brute_force_over_samples() {
     // Sample every step so the samples hold every position the ground truth saw.
     let mut w = world(&[(0.0, 0.0), (3.0, 12.0), (-2.0, 6.0)], vec![], 100.0);
+    w.cfg.max_trajectory = usize::MAX; // keep every sample: no thinning
     let mut p = Pilot::launch(&mut w);
     p.targets = vec![[0.0, 12.0, -5.0], [-3.0, -12.0, -5.0], [4.0, 0.0, -4.0]];
     p.run(&mut w, 12.0);
