@@ -229,33 +229,6 @@ fn loop_latency(fleet: &Fleet, iterations: usize) -> Result<(f64, f64, f64)> {
     ))
 }
 
-struct ProcStat {
-    cpu_s: f64,
-    rss_kb: u64,
-    hwm_kb: u64,
-}
-
-fn proc_stat(pid: u32) -> Option<ProcStat> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    let after = stat.rsplit_once(')')?.1;
-    let f: Vec<&str> = after.split_whitespace().collect();
-    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let kb = |key: &str| {
-        status
-            .lines()
-            .find(|l| l.starts_with(key))
-            .and_then(|l| l.split_whitespace().nth(1))
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(0)
-    };
-    Some(ProcStat {
-        cpu_s: ticks / 100.0,
-        rss_kb: kb("VmRSS:"),
-        hwm_kb: kb("VmHWM:"),
-    })
-}
-
 struct JitterResult {
     setpoints: usize,
     rate_hz: f64,
@@ -319,16 +292,16 @@ async fn jitter(seconds: f64, out: &Path) -> Result<JitterResult> {
         over
     });
     tokio::time::sleep(Duration::from_secs(1)).await;
-    let before = proc_stat(pid).context("bridge /proc")?;
+    let before = crate::procfs::proc_sample(pid).context("bridge /proc")?;
     let t0 = Instant::now();
     let mut rss_max = 0;
     while t0.elapsed().as_secs_f64() < seconds {
         tokio::time::sleep(Duration::from_millis(500)).await;
-        if let Some(s) = proc_stat(pid) {
+        if let Some(s) = crate::procfs::proc_sample(pid) {
             rss_max = rss_max.max(s.rss_kb);
         }
     }
-    let after = proc_stat(pid).context("bridge /proc")?;
+    let after = crate::procfs::proc_sample(pid).context("bridge /proc")?;
     let wall = t0.elapsed().as_secs_f64();
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let over = baseline.join().unwrap_or_default();
@@ -388,10 +361,10 @@ async fn mock_rtf(vehicles: usize, seconds: f64, out: &Path) -> Result<(f64, f64
     let _: laei_mock_px4::Ready =
         crate::demo::read_ready(&mut mock, Duration::from_secs(30)).await?;
     let pid = mock.id().context("mock pid")?;
-    let before = proc_stat(pid).context("mock /proc")?;
+    let before = crate::procfs::proc_sample(pid).context("mock /proc")?;
     let t0 = Instant::now();
     tokio::time::sleep(Duration::from_secs_f64(seconds * 0.9)).await;
-    let after = proc_stat(pid).context("mock /proc")?;
+    let after = crate::procfs::proc_sample(pid).context("mock /proc")?;
     let cpu = 100.0 * (after.cpu_s - before.cpu_s) / t0.elapsed().as_secs_f64();
     let status = mock.wait().await?;
     anyhow::ensure!(status.success(), "mock exited with {status}");

@@ -46,46 +46,9 @@ pub struct PeerArgs {
     pub out: PathBuf,
 }
 
-/// One /proc reading of a process.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct ProcSample {
-    pub cpu_s: f64,
-    pub rss_kb: u64,
-    pub hwm_kb: u64,
-}
-
-/// utime + stime (fields 14 and 15) of a `/proc/PID/stat` line, in clock ticks, and the parent
-/// pid (field 4).
-pub(crate) fn parse_stat(stat: &str) -> Option<(u64, u32)> {
-    let after = stat.rsplit_once(')')?.1;
-    let f: Vec<&str> = after.split_whitespace().collect();
-    let ppid = f.get(1)?.parse().ok()?;
-    let ticks = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
-    Some((ticks, ppid))
-}
-
-/// A `kB` field of `/proc/PID/status` (0 when absent).
-pub(crate) fn status_kb(status: &str, key: &str) -> u64 {
-    status
-        .lines()
-        .find(|l| l.starts_with(key))
-        .and_then(|l| l.split_whitespace().nth(1))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0)
-}
-
-/// Clock ticks per second of /proc's CPU times (USER_HZ, 100 on Linux).
-const USER_HZ: f64 = 100.0;
-
-fn proc_sample(pid: u32) -> Option<ProcSample> {
-    let (ticks, _) = parse_stat(&std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?)?;
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    Some(ProcSample {
-        cpu_s: ticks as f64 / USER_HZ,
-        rss_kb: status_kb(&status, "VmRSS:"),
-        hwm_kb: status_kb(&status, "VmHWM:"),
-    })
-}
+#[cfg(test)]
+use crate::procfs::status_kb;
+use crate::procfs::{ProcSample, parse_stat, proc_sample};
 
 /// The live children of `pid` (MAVSDK-Python's `mavsdk_server`).
 fn children(pid: u32) -> Vec<u32> {

@@ -105,6 +105,22 @@ fn close(a: [f64; 2], b: [f64; 2]) -> bool {
     (a[0] - b[0]).abs() < 1e-3 && (a[1] - b[1]).abs() < 1e-3
 }
 
+/// A JSON list of UAV ids.
+fn ids(v: &serde_json::Value) -> BTreeSet<u8> {
+    v.as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|v| v.as_u64())
+                .map(|v| v as u8)
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+fn u32_of(v: &serde_json::Value) -> Option<u32> {
+    v.as_u64().map(|v| v as u32)
+}
+
 fn goal_of(v: &serde_json::Value) -> Option<[f64; 2]> {
     let p = v["pos"].as_array()?;
     Some([p.first()?.as_f64()?, p.get(1)?.as_f64()?])
@@ -166,17 +182,9 @@ pub fn audit(
             journal_at_kill.display()
         )),
         Some(j) => {
-            j_term = j["term"].as_u64().map(|v| v as u32);
-            j_epoch = j["epoch"].as_u64().map(|v| v as u32);
-            j_failed = j["failed"]
-                .as_array()
-                .map(|a| {
-                    a.iter()
-                        .filter_map(|v| v.as_u64())
-                        .map(|v| v as u8)
-                        .collect()
-                })
-                .unwrap_or_default();
+            j_term = u32_of(&j["term"]);
+            j_epoch = u32_of(&j["epoch"]);
+            j_failed = ids(&j["failed"]);
             if j_term != Some(term) {
                 losses.push(format!(
                     "journal term {j_term:?}, the primary's term was {term}"
@@ -216,16 +224,8 @@ pub fn audit(
     match &took_over {
         None => losses.push("the backup never took over".into()),
         Some(e) => {
-            b_epoch = e["epoch"].as_u64().map(|v| v as u32);
-            b_failed = e["failed"]
-                .as_array()
-                .map(|a| {
-                    a.iter()
-                        .filter_map(|v| v.as_u64())
-                        .map(|v| v as u8)
-                        .collect()
-                })
-                .unwrap_or_default();
+            b_epoch = u32_of(&e["epoch"]);
+            b_failed = ids(&e["failed"]);
             if b_epoch.unwrap_or(0) < acked_epoch {
                 losses.push(format!(
                     "the backup took over at epoch {b_epoch:?}, behind the acknowledged {acked_epoch}"

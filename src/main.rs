@@ -14,6 +14,7 @@ mod impair_cmd;
 mod mothership_cmd;
 mod plot;
 mod policy_serve;
+mod procfs;
 mod scale;
 mod scale_fleet;
 mod scale_plot;

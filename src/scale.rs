@@ -466,18 +466,7 @@ fn stat(pid: u32) -> Option<Stat> {
 
 /// (VmHWM, VmRSS) in kB.
 fn memory(pid: u32) -> (u64, u64) {
-    let Ok(status) = std::fs::read_to_string(format!("/proc/{pid}/status")) else {
-        return (0, 0);
-    };
-    let kb = |key: &str| {
-        status
-            .lines()
-            .find(|l| l.starts_with(key))
-            .and_then(|l| l.split_whitespace().nth(1))
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(0)
-    };
-    (kb("VmHWM:"), kb("VmRSS:"))
+    crate::procfs::proc_sample(pid).map_or((0, 0), |p| (p.hwm_kb, p.rss_kb))
 }
 
 fn kind_of(pid: u32) -> String {

@@ -63,20 +63,7 @@ pub fn parse_duration(s: &str) -> Result<Duration> {
 
 /// One process's CPU time (utime + stime, s) and resident set (KiB), from /proc.
 fn proc_sample(pid: u32) -> Option<(f64, u64)> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // Fields after the command name (which may hold spaces) start after the last ')'.
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let rss = status
-        .lines()
-        .find(|l| l.starts_with("VmRSS:"))?
-        .split_whitespace()
-        .nth(1)?
-        .parse()
-        .ok()?;
-    Some((ticks / 100.0, rss))
+    crate::procfs::proc_sample(pid).map(|p| (p.cpu_s, p.rss_kb))
 }
 
 #[derive(Debug, Clone, Serialize)]
