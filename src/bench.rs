@@ -250,33 +250,33 @@ async fn jitter(seconds: f64, out: &Path) -> Result<JitterResult> {
     fleet.mission.timeout_s = seconds + 60.0;
     let fleet_path = out.join("bench-fleet.toml");
     std::fs::write(&fleet_path, fleet.to_toml())?;
-    let mut mock = Command::new(&exe)
-        .args([
-            "mock-px4",
-            "--listen-base",
-            "0",
-            "--remote-base",
-            "0",
-            "--fleet",
-        ])
-        .arg(&fleet_path)
-        .arg("--tlog-dir")
-        .arg(out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .kill_on_drop(true)
-        .spawn()?;
+    let mut mock = crate::launch::spawn_tied(
+        Command::new(&exe)
+            .args([
+                "mock-px4",
+                "--listen-base",
+                "0",
+                "--remote-base",
+                "0",
+                "--fleet",
+            ])
+            .arg(&fleet_path)
+            .arg("--tlog-dir")
+            .arg(out)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null()),
+    )?;
     let ready: laei_mock_px4::Ready =
-        crate::demo::read_ready(&mut mock, Duration::from_secs(30)).await?;
+        crate::launch::read_ready(&mut mock, Duration::from_secs(30)).await?;
     let v = ready.vehicles.first().context("no vehicle")?;
-    let mut bridge = Command::new(&exe)
-        .args(["--log", "warn", "bridge", "--uav", "1", "--fleet"])
-        .arg(&fleet_path)
-        .args(["--px4", &format!("udpout:{}", v.listen)])
-        .args(["--swarm-bind", "127.0.0.1:0"])
-        .stderr(Stdio::null())
-        .kill_on_drop(true)
-        .spawn()?;
+    let mut bridge = crate::launch::spawn_tied(
+        Command::new(&exe)
+            .args(["--log", "warn", "bridge", "--uav", "1", "--fleet"])
+            .arg(&fleet_path)
+            .args(["--px4", &format!("udpout:{}", v.listen)])
+            .args(["--swarm-bind", "127.0.0.1:0"])
+            .stderr(Stdio::null()),
+    )?;
     let pid = bridge.id().context("bridge pid")?;
     // The machine's own timer jitter over the same minute: a plain thread sleeping 20 ms.
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -340,26 +340,26 @@ async fn jitter(seconds: f64, out: &Path) -> Result<JitterResult> {
 async fn mock_rtf(vehicles: usize, seconds: f64, out: &Path) -> Result<(f64, f64)> {
     let exe = std::env::current_exe()?;
     let report = out.join("mock-100.json");
-    let mut mock = Command::new(&exe)
-        .args([
-            "mock-px4",
-            "--listen-base",
-            "0",
-            "--remote-base",
-            "47000", // closed loopback ports: the send path runs, nothing listens
-            "--vehicles",
-            &vehicles.to_string(),
-            "--duration",
-            &seconds.to_string(),
-            "--report",
-        ])
-        .arg(&report)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .kill_on_drop(true)
-        .spawn()?;
+    let mut mock = crate::launch::spawn_tied(
+        Command::new(&exe)
+            .args([
+                "mock-px4",
+                "--listen-base",
+                "0",
+                "--remote-base",
+                "47000", // closed loopback ports: the send path runs, nothing listens
+                "--vehicles",
+                &vehicles.to_string(),
+                "--duration",
+                &seconds.to_string(),
+                "--report",
+            ])
+            .arg(&report)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null()),
+    )?;
     let _: laei_mock_px4::Ready =
-        crate::demo::read_ready(&mut mock, Duration::from_secs(30)).await?;
+        crate::launch::read_ready(&mut mock, Duration::from_secs(30)).await?;
     let pid = mock.id().context("mock pid")?;
     let before = crate::procfs::proc_sample(pid).context("mock /proc")?;
     let t0 = Instant::now();

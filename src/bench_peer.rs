@@ -367,10 +367,13 @@ impl Group {
         let err = file.try_clone()?;
         cmd.stdout(Stdio::from(file))
             .stderr(Stdio::from(err))
-            .stdin(Stdio::null())
+            // A laei child exits with this process (src/launch.rs); a script ignores the pipe.
+            .stdin(Stdio::piped())
+            .env(crate::launch::EXIT_WITH_PARENT, "1")
             .process_group(0)
             .kill_on_drop(true);
-        let child = cmd.spawn().context("spawn")?;
+        let mut child = cmd.spawn().context("spawn")?;
+        crate::launch::hold_stdin(&mut child)?;
         let pgid = child.id();
         Ok(Self { child, pgid })
     }
@@ -564,9 +567,9 @@ async fn fly(a: &PeerArgs) -> Result<()> {
         .arg("--tlog-dir")
         .arg(&a.out)
         .stdout(Stdio::piped());
-    let mut mock = crate::demo::spawn_logged(&mut mock_cmd, &a.out.join("mock-px4.log"))?;
+    let mut mock = crate::launch::spawn_logged(&mut mock_cmd, &a.out.join("mock-px4.log"))?;
     let ready: laei_mock_px4::Ready =
-        crate::demo::read_ready(&mut mock, Duration::from_secs(30)).await?;
+        crate::launch::read_ready(&mut mock, Duration::from_secs(30)).await?;
     let listen = |id: u32| {
         ready
             .vehicles

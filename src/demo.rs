@@ -11,11 +11,10 @@ use serde::Serialize;
 use std::collections::HashSet;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
-use std::process::Stdio;
 use std::time::{Duration, Instant};
 use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
 use tokio::net::{TcpStream, UdpSocket};
-use tokio::process::{Child, Command};
+use tokio::process::Child;
 
 #[derive(clap::Args, Debug)]
 pub struct DemoArgs {
@@ -110,24 +109,6 @@ struct Summary {
     journal_audit: Option<crate::demo_journal::Audit>,
 }
 
-/// Waits for the `READY {json}` line a `laei mock-px4` child prints once its sockets are bound.
-pub(crate) async fn read_ready<T: serde::de::DeserializeOwned>(
-    child: &mut Child,
-    within: Duration,
-) -> Result<T> {
-    let stdout = child.stdout.take().context("mock stdout is not piped")?;
-    let mut lines = BufReader::new(stdout).lines();
-    loop {
-        let line = tokio::time::timeout(within, lines.next_line())
-            .await
-            .context("no READY line in time")??
-            .context("exited before it was ready")?;
-        if let Some(json) = line.strip_prefix("READY ") {
-            return serde_json::from_str(json).context("READY line");
-        }
-    }
-}
-
 /// Records the exit codes of bridges that have exited since the last look.
 fn poll_exits(bridges: &mut [(u32, Child)], exits: &mut [Option<i32>]) {
     for ((_, child), exit) in bridges.iter_mut().zip(exits.iter_mut()) {
@@ -197,14 +178,6 @@ pub(crate) async fn control(
     serde_json::from_str(&line).with_context(|| format!("mock answered {line:?}"))
 }
 
-pub(crate) fn spawn_logged(cmd: &mut Command, log: &Path) -> Result<Child> {
-    let file = std::fs::File::create(log).with_context(|| format!("create {}", log.display()))?;
-    cmd.stderr(Stdio::from(file))
-        .stdin(Stdio::null())
-        .kill_on_drop(true);
-    cmd.spawn().context("spawn")
-}
-
 pub async fn run(a: DemoArgs) -> Result<()> {
     let impair = a.impair.params()?;
     a.chaos.check()?;
@@ -259,23 +232,12 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     let started = Instant::now();
 
     // The mock world, on free ports so the demo never collides with a running PX4 SITL.
-    let mut mock_cmd = Command::new(&exe);
+    let mut mock_cmd = crate::launch::mock_command(&exe, &fleet_path);
     mock_cmd
-        .args(["mock-px4", "--fleet"])
-        .arg(&fleet_path)
-        .args([
-            "--listen-base",
-            "0",
-            "--remote-base",
-            "0",
-            "--control",
-            "127.0.0.1:0",
-            "--tlog-dir",
-        ])
+        .arg("--tlog-dir")
         .arg(&a.out)
         .arg("--report")
-        .arg(a.out.join("world.json"))
-        .stdout(Stdio::piped());
+        .arg(a.out.join("world.json"));
     if let (Some(id), Some(at)) = (a.kill_uav, a.at) {
         fleet
             .uav(id)
@@ -287,10 +249,12 @@ pub async fn run(a: DemoArgs) -> Result<()> {
             .arg("--cut")
             .arg(crate::demo_chaos::ChaosArgs::mock_cut_arg(cut));
     }
-    let mut mock = spawn_logged(&mut mock_cmd, &a.out.join("mock-px4.log"))?;
-    let ready: laei_mock_px4::Ready = read_ready(&mut mock, Duration::from_secs(20))
-        .await
-        .context("mock-px4 did not get ready (see mock-px4.log)")?;
+    let (mut mock, ready) = crate::launch::start_mock(
+        &mut mock_cmd,
+        &a.out.join("mock-px4.log"),
+        Duration::from_secs(20),
+    )
+    .await?;
 
     let relay_sock = UdpSocket::bind("127.0.0.1:0")
         .await
@@ -337,34 +301,17 @@ pub async fn run(a: DemoArgs) -> Result<()> {
 
     let mut bridges = Vec::new();
     for v in &ready.vehicles {
-        let mut cmd = Command::new(&exe);
-        cmd.arg("bridge")
-            .arg("--fleet")
-            .arg(&fleet_path)
-            .args([
-                "--uav",
-                &v.id.to_string(),
-                "--px4",
-                &format!("udpout:{}", v.listen),
-            ])
-            .args([
-                "--swarm-bind",
-                "127.0.0.1:0",
-                "--swarm-endpoint",
-                &relay_addr.to_string(),
-                "--exit-after-landing",
-            ])
-            .arg("--summary")
-            .arg(a.out.join(format!("bridge-{}.json", v.id)))
-            .arg("--controller")
-            .arg(controller.to_string())
-            .arg("--model")
-            .arg(&model)
-            .stdout(Stdio::null());
-        bridges.push((
-            v.id,
-            spawn_logged(&mut cmd, &a.out.join(format!("bridge-{}.log", v.id)))?,
-        ));
+        let launch = crate::launch::BridgeLaunch {
+            fleet: &fleet_path,
+            uav: v.id,
+            px4: v.listen,
+            relay: relay_addr,
+            controller,
+            model: &model,
+            summary: a.out.join(format!("bridge-{}.json", v.id)),
+            exit_after_landing: true,
+        };
+        bridges.push((v.id, launch.spawn(&exe, &a.out)?));
     }
 
     let pb = ProgressBar::new_spinner();

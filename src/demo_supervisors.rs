@@ -102,8 +102,8 @@ impl Supervisors {
             .arg("--summary")
             .arg(self.out.join(format!("mothership-{role}.json")))
             .stdout(std::process::Stdio::piped());
-        let mut child = crate::demo::spawn_logged(&mut cmd, &log)?;
-        let ready: MothershipReady = crate::demo::read_ready(&mut child, Duration::from_secs(20))
+        let mut child = crate::launch::spawn_logged(&mut cmd, &log)?;
+        let ready: MothershipReady = crate::launch::read_ready(&mut child, Duration::from_secs(20))
             .await
             .with_context(|| {
                 format!(

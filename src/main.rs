@@ -11,6 +11,7 @@ mod eval;
 mod eval_plot;
 mod fleet_cmd;
 mod impair_cmd;
+mod launch;
 mod mothership_cmd;
 mod plot;
 mod policy_serve;
@@ -410,6 +411,7 @@ struct BridgeYielded(String);
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     init_logging(&cli.log);
+    launch::exit_with_parent();
     // The bridge is one select loop: on one thread it has no cross-thread wake-ups, which is
     // most of what a second worker would cost a companion computer per setpoint.
     let rt = match cli.cmd {

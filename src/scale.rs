@@ -249,10 +249,8 @@ async fn fly(
         .arg(model)
         .args(["--controller", &controller.to_string()])
         .args(["--timeout", &format!("{timeout:.0}")])
-        .stdin(Stdio::null())
         .stdout(Stdio::from(stdout))
-        .stderr(Stdio::piped())
-        .kill_on_drop(true);
+        .stderr(Stdio::piped());
     if let Some((id, at)) = kill {
         cmd.args(["--kill-uav", &id.to_string(), "--at", &format!("{at:.1}")]);
     }
@@ -260,7 +258,7 @@ async fn fly(
         .ok()
         .and_then(|s| s.split_whitespace().next()?.parse().ok());
     let started = Instant::now();
-    let mut child = cmd.spawn().context("spawn laei demo")?;
+    let mut child = crate::launch::spawn_tied(&mut cmd).context("spawn laei demo")?;
     let demo_pid = child.id().context("the demo has no pid")?;
     let stderr = child.stderr.take().context("demo stderr is not piped")?;
     let (admin_tx, mut admin_rx) = tokio::sync::watch::channel(None::<String>);

@@ -13,7 +13,6 @@ use laei_config::Fleet;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::Stdio;
 use std::time::{Duration, Instant};
 use tokio::net::UdpSocket;
 use tokio::process::{Child, Command};
@@ -168,26 +167,15 @@ pub async fn run(a: SoakArgs) -> Result<()> {
     let exe = std::env::current_exe().context("own executable")?;
     let started = Instant::now();
 
-    let mut mock_cmd = Command::new(&exe);
-    mock_cmd
-        .args(["mock-px4", "--fleet"])
-        .arg(&fleet_path)
-        .args([
-            "--listen-base",
-            "0",
-            "--remote-base",
-            "0",
-            "--control",
-            "127.0.0.1:0",
-            // 30 min use 36 % of the battery: the flight is not ended by its failsafe.
-            "--battery-drain-per-s",
-            "0.0002",
-        ])
-        .stdout(Stdio::piped());
-    let mut mock = crate::demo::spawn_logged(&mut mock_cmd, &a.out.join("mock-px4.log"))?;
-    let ready: laei_mock_px4::Ready = crate::demo::read_ready(&mut mock, Duration::from_secs(20))
-        .await
-        .context("mock-px4 did not get ready")?;
+    // 30 min use 36 % of the battery: the flight is not ended by its failsafe.
+    let mut mock_cmd = crate::launch::mock_command(&exe, &fleet_path);
+    mock_cmd.args(["--battery-drain-per-s", "0.0002"]);
+    let (mut mock, ready) = crate::launch::start_mock(
+        &mut mock_cmd,
+        &a.out.join("mock-px4.log"),
+        Duration::from_secs(20),
+    )
+    .await?;
     let relay = UdpSocket::bind("127.0.0.1:0").await.context("relay")?;
     let relay_addr = relay.local_addr()?;
     tokio::spawn(crate::impair_cmd::relay(
@@ -208,25 +196,17 @@ pub async fn run(a: SoakArgs) -> Result<()> {
     let client = crate::fleet_cmd::Client::new(admin.clone(), None);
     let mut bridges: Vec<(u32, Child)> = Vec::new();
     for v in &ready.vehicles {
-        let mut cmd = Command::new(&exe);
-        cmd.arg("bridge")
-            .arg("--fleet")
-            .arg(&fleet_path)
-            .args(["--uav", &v.id.to_string()])
-            .args(["--px4", &format!("udpout:{}", v.listen)])
-            .args(["--swarm-bind", "127.0.0.1:0"])
-            .args(["--swarm-endpoint", &relay_addr.to_string()])
-            .arg("--summary")
-            .arg(a.out.join(format!("bridge-{}.json", v.id)))
-            .arg("--controller")
-            .arg(controller.to_string())
-            .arg("--model")
-            .arg(&model)
-            .stdout(Stdio::null());
-        bridges.push((
-            v.id,
-            crate::demo::spawn_logged(&mut cmd, &a.out.join(format!("bridge-{}.log", v.id)))?,
-        ));
+        let launch = crate::launch::BridgeLaunch {
+            fleet: &fleet_path,
+            uav: v.id,
+            px4: v.listen,
+            relay: relay_addr,
+            controller,
+            model: &model,
+            summary: a.out.join(format!("bridge-{}.json", v.id)),
+            exit_after_landing: false,
+        };
+        bridges.push((v.id, launch.spawn(&exe, &a.out)?));
     }
     eprintln!(
         "soak for {:.0} min: `laei fleet status --admin {admin}` shows the swarm",

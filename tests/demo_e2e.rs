@@ -339,3 +339,80 @@ fn garbage_on_every_socket_while_flying_is_dropped_counted_and_survived() {
         assert_eq!(u["collisions"], 0, "{u}");
     }
 }
+
+/// Every process below `pid` (children, their children, …), from /proc.
+fn descendants(pid: u32) -> Vec<u32> {
+    let mut found = Vec::new();
+    let mut todo = vec![pid];
+    while let Some(p) = todo.pop() {
+        let Ok(tasks) = std::fs::read_dir(format!("/proc/{p}/task")) else {
+            continue;
+        };
+        for t in tasks.flatten() {
+            let kids = std::fs::read_to_string(t.path().join("children")).unwrap_or_default();
+            for k in kids.split_whitespace().filter_map(|k| k.parse().ok()) {
+                found.push(k);
+                todo.push(k);
+            }
+        }
+    }
+    found
+}
+
+/// A process that still runs (not gone, not a zombie waiting for its reaper).
+fn running(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|s| {
+            let state = s.rsplit_once(')')?.1.split_whitespace().next()?.to_owned();
+            Some(state != "Z" && state != "X")
+        })
+        .unwrap_or(false)
+}
+
+#[test]
+fn a_sigkilled_demo_leaves_no_mock_bridge_or_mothership_flying() {
+    use std::io::BufRead;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut demo = Command::new(env!("CARGO_BIN_EXE_laei"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["demo", "--out"])
+        .arg(dir.path())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run laei demo");
+    let stderr = demo.stderr.take().expect("stderr piped");
+    // The motherships start after the mock and before the bridges: wait for them, then for the
+    // five bridges to be there too.
+    let mut lines = std::io::BufReader::new(stderr).lines();
+    let up = lines
+        .by_ref()
+        .map_while(Result::ok)
+        .any(|l| l.contains("motherships up"));
+    assert!(up, "the demo never started its motherships");
+    let pid = demo.id();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let children = loop {
+        let d = descendants(pid);
+        // mock + 2 motherships + 5 bridges
+        if d.len() >= 8 || std::time::Instant::now() > deadline {
+            break d;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    assert!(children.len() >= 8, "children of the demo: {children:?}");
+    demo.kill().expect("SIGKILL the demo");
+    let _ = demo.wait();
+    // Each child sees its stdin pipe close and exits; they are reparented, so poll /proc.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let mut left: Vec<u32> = children.clone();
+    while !left.is_empty() && std::time::Instant::now() < deadline {
+        left.retain(|p| running(*p));
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(
+        left.is_empty(),
+        "still running after the demo was SIGKILLed: {left:?}"
+    );
+}
