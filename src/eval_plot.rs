@@ -1,6 +1,6 @@
 //! `laei eval`'s figures: a trajectory panel per method (the paper's Fig. 5–10 side by side), the
 //! coverage before/after panel of the failure case (the paper's Fig. 4) and the training reward
-//! curves. Each is written as PNG and SVG from one drawing.
+//! curves. Each is drawn once as SVG; the PNG is that SVG rasterized.
 
 use anyhow::{Context, Result};
 use laei_sim::episode::{Episode, Scenario};
@@ -32,50 +32,28 @@ fn disc(c: [f64; 2], r: f64) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// A caption at a pixel position. Plotters here has no font engine, so captions go into the SVG
-/// as text elements; the PNG is the same drawing without them.
+/// A caption at a pixel position, written into the SVG as a text element (and so into the PNG,
+/// which is the SVG rasterized: `src/figure.rs`).
 pub(crate) type Label = (i32, i32, String);
 
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-}
-
-/// Writes `stem.png` and `stem.svg` of `draw`, the SVG with `labels`.
+/// Writes `stem.svg` of `draw` with `labels` (at `font_size` px), and `stem.png`, the same picture.
 pub(crate) fn both(
     stem: &Path,
     size: (u32, u32),
     labels: &[Label],
-    draw: &dyn Fn(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<()>,
-    draw_svg: &dyn Fn(&DrawingArea<SVGBackend<'_>, Shift>) -> Result<()>,
+    font_size: u32,
+    draw: &dyn Fn(&DrawingArea<SVGBackend<'_>, Shift>) -> Result<()>,
 ) -> Result<()> {
-    let png = stem.with_extension("png");
+    let mut text = String::new();
     {
-        let root = BitMapBackend::new(&png, size).into_drawing_area();
+        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
         draw(&root)?;
         root.present().map_err(err)?;
     }
+    let text = crate::figure::with_labels(&text, labels, font_size);
     let svg = stem.with_extension("svg");
-    {
-        let root = SVGBackend::new(&svg, size).into_drawing_area();
-        draw_svg(&root)?;
-        root.present().map_err(err)?;
-    }
-    let text = std::fs::read_to_string(&svg).with_context(|| format!("read {}", svg.display()))?;
-    let mut extra = String::new();
-    for (x, y, t) in labels {
-        extra.push_str(&format!(
-            "<text x=\"{x}\" y=\"{y}\" font-family=\"sans-serif\" font-size=\"15\">{}</text>\n",
-            escape(t)
-        ));
-    }
-    let text = match text.rfind("</svg>") {
-        Some(k) => format!("{}{extra}{}", &text[..k], &text[k..]),
-        None => text,
-    };
-    std::fs::write(&svg, text).with_context(|| format!("write {}", svg.display()))?;
-    Ok(())
+    std::fs::write(&svg, &text).with_context(|| format!("write {}", svg.display()))?;
+    crate::figure::write_png(&text, &stem.with_extension("png"))
 }
 
 pub(crate) type Chart<'a, DB> = ChartContext<
@@ -210,7 +188,7 @@ pub fn trajectories(stem: &Path, scn: &Scenario, episodes: &[&Episode]) -> Resul
         stem,
         (PANEL * COLS as u32, PANEL * rows),
         &labels,
-        &|r| panels(r, scn, episodes),
+        15,
         &|r| panels(r, scn, episodes),
     )
     .with_context(|| format!("draw {}", stem.display()))
@@ -284,10 +262,8 @@ pub fn coverage(stem: &Path, p: &CoveragePanel) -> Result<()> {
             format!("after the recovery: {:.2} %", 100.0 * p.coverage_after),
         ),
     ];
-    both(stem, (1000, 500), &labels, &|r| coverage_draw(r, p), &|r| {
-        coverage_draw(r, p)
-    })
-    .with_context(|| format!("draw {}", stem.display()))
+    both(stem, (1000, 500), &labels, 15, &|r| coverage_draw(r, p))
+        .with_context(|| format!("draw {}", stem.display()))
 }
 
 /// A model's reward curve: (environment steps, mean episode reward, success rate).
@@ -366,12 +342,6 @@ pub fn reward_curves(stem: &Path, curves: &[Curve]) -> Result<()> {
         ),
         (512, 20, "success rate (0 … 1)".to_string()),
     ];
-    both(
-        stem,
-        (1000, 420),
-        &labels,
-        &|r| curves_draw(r, curves),
-        &|r| curves_draw(r, curves),
-    )
-    .with_context(|| format!("draw {}", stem.display()))
+    both(stem, (1000, 420), &labels, 15, &|r| curves_draw(r, curves))
+        .with_context(|| format!("draw {}", stem.display()))
 }

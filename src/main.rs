@@ -9,6 +9,7 @@ mod demo_journal;
 mod demo_supervisors;
 mod eval;
 mod eval_plot;
+mod figure;
 mod fleet_cmd;
 mod impair_cmd;
 mod launch;

@@ -1,10 +1,9 @@
 //! The trajectory picture: obstacles, starts, goals and flown paths, seen from above in the VMAS
-//! frame (x east to the right, y north up). SVG with labels, and PNG of the same drawing.
+//! frame (x east to the right, y north up). SVG with labels, and its PNG (the SVG rasterized).
 
 use anyhow::{Context, Result};
 use laei_config::Fleet;
 use laei_mock_px4::WorldReport;
-use plotters::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -57,11 +56,9 @@ pub fn trajectories(
     png: &Path,
 ) -> Result<()> {
     let view = View::new(fleet);
-    std::fs::write(svg, render_svg(fleet, notes, report, &view))
-        .with_context(|| format!("write {}", svg.display()))?;
-    render_png(fleet, notes, report, &view, png)
-        .with_context(|| format!("write {}", png.display()))?;
-    Ok(())
+    let text = render_svg(fleet, notes, report, &view);
+    std::fs::write(svg, &text).with_context(|| format!("write {}", svg.display()))?;
+    crate::figure::write_png(&text, png)
 }
 
 fn render_svg(fleet: &Fleet, notes: &Notes, report: &WorldReport, v: &View) -> String {
@@ -166,63 +163,4 @@ fn render_svg(fleet: &Fleet, notes: &Notes, report: &WorldReport, v: &View) -> S
     }
     s.push_str("</svg>\n");
     s
-}
-
-fn render_png(
-    fleet: &Fleet,
-    notes: &Notes,
-    report: &WorldReport,
-    v: &View,
-    path: &Path,
-) -> Result<()> {
-    let root = BitMapBackend::new(path, (SIZE, SIZE)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let p = |x: f64, y: f64| {
-        let (a, b) = v.px(x, y);
-        (a as i32, b as i32)
-    };
-    let (x0, y0) = p(v.b[0], v.b[3]);
-    let (x1, y1) = p(v.b[2], v.b[1]);
-    root.draw(&Rectangle::new(
-        [(x0, y0), (x1, y1)],
-        RGBColor(160, 160, 160).stroke_width(1),
-    ))?;
-    for g in &notes.fleet_goals {
-        root.draw(&Circle::new(
-            p(g[0], g[1]),
-            ((fleet.mission.goal_radius * v.scale) as i32).max(5),
-            RGBColor(170, 170, 170).stroke_width(1),
-        ))?;
-    }
-    for o in &fleet.obstacles {
-        root.draw(&Circle::new(
-            p(o.center[0], o.center[1]),
-            (o.radius * v.scale) as i32,
-            RGBColor(120, 120, 120).filled(),
-        ))?;
-    }
-    for (i, u) in fleet.uavs.iter().enumerate() {
-        let (r, g, b) = COLORS[i % COLORS.len()];
-        let c = RGBColor(r, g, b);
-        if let Some(veh) = report.vehicles.iter().find(|x| x.id == u.id) {
-            root.draw(&PathElement::new(
-                veh.trajectory
-                    .iter()
-                    .map(|s| p(s.x, s.y))
-                    .collect::<Vec<_>>(),
-                c.stroke_width(2),
-            ))?;
-        }
-        root.draw(&Circle::new(p(u.start[0], u.start[1]), 5, c.filled()))?;
-        if report.vehicles.iter().any(|x| x.id == u.id && x.killed) {
-            continue;
-        }
-        root.draw(&Circle::new(
-            p(u.goal[0], u.goal[1]),
-            ((fleet.mission.goal_radius * v.scale) as i32).max(5),
-            c.stroke_width(2),
-        ))?;
-    }
-    root.present()?;
-    Ok(())
 }

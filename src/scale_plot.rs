@@ -1,9 +1,8 @@
 //! `laei scale`'s report: the markdown table of every N and the figures of the metrics against N
-//! (PNG and SVG of one drawing; the captions and the values are in the SVG only, as plotters
-//! here has no font engine).
+//! (SVG and PNG of one drawing, with the captions and the values).
 
 use crate::scale::Row;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -270,34 +269,7 @@ fn labels(panels: &[Panel]) -> Vec<(i32, i32, String)> {
 
 fn figure(stem: &Path, panels: &[Panel]) -> Result<()> {
     let size = (W * panels.len() as u32, H);
-    let png = stem.with_extension("png");
-    {
-        let root = BitMapBackend::new(&png, size).into_drawing_area();
-        draw(&root, panels)?;
-        root.present().map_err(err)?;
-    }
-    let svg = stem.with_extension("svg");
-    {
-        let root = SVGBackend::new(&svg, size).into_drawing_area();
-        draw(&root, panels)?;
-        root.present().map_err(err)?;
-    }
-    let text = std::fs::read_to_string(&svg).with_context(|| format!("read {}", svg.display()))?;
-    let mut extra = String::new();
-    for (x, y, t) in labels(panels) {
-        let t = t
-            .replace('&', "&amp;")
-            .replace('<', "&lt;")
-            .replace('>', "&gt;");
-        extra.push_str(&format!(
-            "<text x=\"{x}\" y=\"{y}\" font-family=\"sans-serif\" font-size=\"13\">{t}</text>\n"
-        ));
-    }
-    let text = match text.rfind("</svg>") {
-        Some(k) => format!("{}{extra}{}", &text[..k], &text[k..]),
-        None => text,
-    };
-    std::fs::write(&svg, text).with_context(|| format!("write {}", svg.display()))
+    crate::eval_plot::both(stem, size, &labels(panels), 13, &|r| draw(r, panels))
 }
 
 fn series(name: &str, rows: &[Row], y: &dyn Fn(&Row) -> Option<f64>) -> Series {

@@ -1,6 +1,5 @@
-//! Time-series panels (the soak's RSS, CPU, loop latency and drops over time), PNG + SVG; the
-//! captions with each panel's range and the series' colours are in the SVG only (no font engine
-//! for the PNG here).
+//! Time-series panels (the soak's RSS, CPU, loop latency and drops over time), SVG and PNG of
+//! one drawing, with captions giving each panel's range and the series' colours.
 
 use crate::eval_plot::{COLORS, Label, both, err, frame};
 use anyhow::{Context, Result};
@@ -37,7 +36,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, panels: &[Panel]) -> 
         let (xmax, lo, hi) = p.range();
         let mut chart = ChartBuilder::on(area)
             .margin(12)
-            .margin_top(30)
+            .margin_top(top_margin(panels))
             .build_cartesian_2d(0.0..xmax, lo..hi)
             .map_err(err)?;
         frame(&mut chart, [0.0, lo, xmax, hi])?;
@@ -63,36 +62,57 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, panels: &[Panel]) -> 
     Ok(())
 }
 
+/// Caption lines per panel: its title and range, then its series' colours, wrapped to the panel.
+fn caption(p: &Panel, x_name: &str) -> Vec<String> {
+    let (xmax, _, hi) = p.range();
+    let mut lines = vec![format!("{} (0 … {hi:.1}; {x_name} 0 … {xmax:.0})", p.title)];
+    let mut line = String::new();
+    for (i, s) in p.series.iter().enumerate() {
+        let item = format!("{} {}", s.0, NAMES[i % NAMES.len()]);
+        if !line.is_empty() && line.chars().count() + item.chars().count() + 2 > LEGEND_CHARS {
+            lines.push(std::mem::take(&mut line));
+        }
+        if !line.is_empty() {
+            line.push_str(", ");
+        }
+        line.push_str(&item);
+    }
+    if !line.is_empty() {
+        lines.push(line);
+    }
+    lines
+}
+
+/// Characters of legend per caption line (13 px text in a 600 px panel).
+const LEGEND_CHARS: usize = 80;
+const LINE_PX: i32 = 17;
+
+/// Room above each panel's plot for the longest caption.
+fn top_margin(panels: &[Panel]) -> i32 {
+    let lines = panels
+        .iter()
+        .map(|p| caption(p, "").len())
+        .max()
+        .unwrap_or(1);
+    10 + LINE_PX * lines as i32
+}
+
 /// Writes `stem.png` and `stem.svg`: the panels two per row, x from 0 (minutes in the soak).
 pub fn panels(stem: &Path, x_name: &str, panels: &[Panel]) -> Result<()> {
-    let (w, h) = (1200u32, 330 * panels.len().div_ceil(2) as u32);
     let rows = panels.len().div_ceil(2);
+    let (w, h) = (1200u32, (300 + top_margin(panels) as u32) * rows as u32);
     let labels: Vec<Label> = panels
         .iter()
         .enumerate()
-        .map(|(k, p)| {
-            let (xmax, _, hi) = p.range();
-            let names: Vec<String> = p
-                .series
-                .iter()
-                .enumerate()
-                .map(|(i, s)| format!("{} {}", s.0, NAMES[i % NAMES.len()]))
-                .collect();
+        .flat_map(|(k, p)| {
             let x = if k % 2 == 0 { 12 } else { w as i32 / 2 + 12 };
-            let y = (k / 2) as i32 * (h as i32 / rows as i32) + 20;
-            (
-                x,
-                y,
-                format!(
-                    "{} (0 … {hi:.1}; {x_name} 0 … {xmax:.0}): {}",
-                    p.title,
-                    names.join(", ")
-                ),
-            )
+            let y = (k / 2) as i32 * (h as i32 / rows as i32) + 18;
+            caption(p, x_name)
+                .into_iter()
+                .enumerate()
+                .map(move |(i, t)| (x, y + LINE_PX * i as i32, t))
         })
         .collect();
-    both(stem, (w, h), &labels, &|r| draw(r, panels), &|r| {
-        draw(r, panels)
-    })
-    .with_context(|| format!("draw {}", stem.display()))
+    both(stem, (w, h), &labels, 13, &|r| draw(r, panels))
+        .with_context(|| format!("draw {}", stem.display()))
 }
