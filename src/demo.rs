@@ -299,20 +299,15 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         Some(s)
     };
 
-    let mut bridges = Vec::new();
-    for v in &ready.vehicles {
-        let launch = crate::launch::BridgeLaunch {
-            fleet: &fleet_path,
-            uav: v.id,
-            px4: v.listen,
-            relay: relay_addr,
-            controller,
-            model: &model,
-            summary: a.out.join(format!("bridge-{}.json", v.id)),
-            exit_after_landing: true,
-        };
-        bridges.push((v.id, launch.spawn(&exe, &a.out)?));
+    let mut bridges = crate::launch::Bridges {
+        fleet: &fleet_path,
+        relay: relay_addr,
+        controller,
+        model: &model,
+        out: &a.out,
+        exit_after_landing: true,
     }
+    .spawn(&exe, &ready)?;
 
     let pb = ProgressBar::new_spinner();
     pb.set_style(

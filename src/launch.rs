@@ -13,7 +13,7 @@ use anyhow::{Context, Result};
 use laei_config::ControllerKind;
 use std::io::Read;
 use std::net::SocketAddr;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Stdio;
 use std::time::Duration;
 use tokio::io::{AsyncBufReadExt, BufReader};
@@ -123,33 +123,32 @@ pub async fn start_mock(
     Ok((mock, ready))
 }
 
-/// One `laei bridge` of a loopback swarm.
+/// The `laei bridge` processes of a loopback swarm: one per vehicle of the mock, each with its log
+/// at `out/bridge-ID.log` and its summary at `out/bridge-ID.json`.
 #[derive(Debug, Clone)]
-pub struct BridgeLaunch<'a> {
+pub struct Bridges<'a> {
     pub fleet: &'a Path,
-    pub uav: u32,
-    /// The mock vehicle's MAVLink socket.
-    pub px4: SocketAddr,
-    /// Where its swarm datagrams go (the harness's relay).
+    /// Where their swarm datagrams go (the harness's relay).
     pub relay: SocketAddr,
     pub controller: ControllerKind,
     pub model: &'a Path,
-    pub summary: PathBuf,
+    pub out: &'a Path,
     pub exit_after_landing: bool,
 }
 
-impl BridgeLaunch<'_> {
-    pub fn command(&self, exe: &Path) -> Command {
+impl Bridges<'_> {
+    /// The command line of the bridge of `uav`, whose PX4 (the mock vehicle) listens at `px4`.
+    pub fn command(&self, exe: &Path, uav: u32, px4: SocketAddr) -> Command {
         let mut cmd = Command::new(exe);
         cmd.arg("bridge")
             .arg("--fleet")
             .arg(self.fleet)
-            .args(["--uav", &self.uav.to_string()])
-            .args(["--px4", &format!("udpout:{}", self.px4)])
+            .args(["--uav", &uav.to_string()])
+            .args(["--px4", &format!("udpout:{px4}")])
             .args(["--swarm-bind", "127.0.0.1:0"])
             .args(["--swarm-endpoint", &self.relay.to_string()])
             .arg("--summary")
-            .arg(&self.summary)
+            .arg(self.out.join(format!("bridge-{uav}.json")))
             .args(["--controller", &self.controller.to_string()])
             .arg("--model")
             .arg(self.model)
@@ -160,12 +159,17 @@ impl BridgeLaunch<'_> {
         cmd
     }
 
-    /// Spawns it with its log at `out/bridge-ID.log`.
-    pub fn spawn(&self, exe: &Path, out: &Path) -> Result<Child> {
-        spawn_logged(
-            &mut self.command(exe),
-            &out.join(format!("bridge-{}.log", self.uav)),
-        )
-        .with_context(|| format!("bridge {}", self.uav))
+    /// Starts one bridge per vehicle the mock reported ready.
+    pub fn spawn(&self, exe: &Path, ready: &laei_mock_px4::Ready) -> Result<Vec<(u32, Child)>> {
+        ready
+            .vehicles
+            .iter()
+            .map(|v| {
+                let log = self.out.join(format!("bridge-{}.log", v.id));
+                let child = spawn_logged(&mut self.command(exe, v.id, v.listen), &log)
+                    .with_context(|| format!("bridge {}", v.id))?;
+                Ok((v.id, child))
+            })
+            .collect()
     }
 }

@@ -194,20 +194,15 @@ pub async fn run(a: SoakArgs) -> Result<()> {
     .await?;
     let admin = sup.admin().context("no admin API")?;
     let client = crate::fleet_cmd::Client::new(admin.clone(), None);
-    let mut bridges: Vec<(u32, Child)> = Vec::new();
-    for v in &ready.vehicles {
-        let launch = crate::launch::BridgeLaunch {
-            fleet: &fleet_path,
-            uav: v.id,
-            px4: v.listen,
-            relay: relay_addr,
-            controller,
-            model: &model,
-            summary: a.out.join(format!("bridge-{}.json", v.id)),
-            exit_after_landing: false,
-        };
-        bridges.push((v.id, launch.spawn(&exe, &a.out)?));
+    let mut bridges = crate::launch::Bridges {
+        fleet: &fleet_path,
+        relay: relay_addr,
+        controller,
+        model: &model,
+        out: &a.out,
+        exit_after_landing: false,
     }
+    .spawn(&exe, &ready)?;
     eprintln!(
         "soak for {:.0} min: `laei fleet status --admin {admin}` shows the swarm",
         duration.as_secs_f64() / 60.0
