@@ -66,7 +66,8 @@ pub async fn run(
     opts: DaemonOptions,
     stop: impl std::future::Future<Output = ()>,
 ) -> Result<RunSummary, BridgeError> {
-    let mut link = Link::open(&opts.px4).await?;
+    // Read on the setpoint tick, not per PX4 burst: most of the bridge's CPU was wake-ups.
+    let mut link = Link::open_paced(&opts.px4).await?;
     let swarm = UdpSocket::bind(&opts.swarm_bind)
         .await
         .map_err(|source| BridgeError::Socket {
@@ -129,6 +130,8 @@ pub async fn run(
             _ = &mut stop => break,
             scheduled = timer.tick() => {
                 due = Some(scheduled);
+                // What PX4 sent since the last tick is read now and handled in the next turn.
+                link.pace();
                 let now = start.elapsed();
                 if !warned_silent && now > Duration::from_secs(5) && bridge.px4().mode.is_none() {
                     warned_silent = true;

@@ -549,6 +549,18 @@ impl Fleet {
         seconds("px4.heartbeat_timeout_s", p.heartbeat_timeout_s, false)?;
         seconds("px4.command_timeout_s", p.command_timeout_s, false)?;
         seconds("px4.position_timeout_s", p.position_timeout_s, false)?;
+        // The bridge reads the PX4 link once per setpoint period; a position is up to that much
+        // older when it is handled than when it arrived.
+        let least = 3.0 / self.control.setpoint_rate_hz;
+        if p.position_timeout_s < least {
+            return Err(invalid(
+                "px4.position_timeout_s",
+                p.position_timeout_s,
+                format!(
+                    "must be at least three setpoint periods ({least:.3} s): the PX4 link is read once per period"
+                ),
+            ));
+        }
         if p.command_attempts == 0 {
             return Err(invalid("px4.command_attempts", 0, "must be at least 1"));
         }

@@ -131,6 +131,12 @@ fn times_rates_and_layers_that_the_bridge_cannot_use_are_refused() {
         ),
         ("heartbeat_hz", "5.0", "1e-9", "mothership.heartbeat_hz"),
         ("layer_step_m", "0.0", "-10.0", "layer_step_m"),
+        (
+            "position_timeout_s",
+            "0.5",
+            "0.04",
+            "px4.position_timeout_s",
+        ),
     ] {
         let text = example_with(key, old, new);
         let err = Fleet::from_toml(&text, "fuzz.toml")

@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream, UdpSocket};
-use tokio::sync::mpsc;
+use tokio::sync::{Notify, mpsc};
 use tokio::task::JoinHandle;
 
 const CHANNEL: usize = 1024;
@@ -68,6 +68,8 @@ pub struct Link {
     stats: Arc<LinkStats>,
     local_addr: Option<SocketAddr>,
     task: JoinHandle<()>,
+    /// Set on a paced UDP link: [`Link::pace`] lets its task read what has arrived.
+    pace: Option<Arc<Notify>>,
 }
 
 impl Drop for Link {
@@ -84,23 +86,11 @@ impl Link {
             source,
         };
         match spec {
-            ConnectionSpec::UdpIn(addr) => {
-                let sock = UdpSocket::bind(addr).await.map_err(open_err)?;
-                Ok(Self::from_udp(sock, None))
-            }
-            ConnectionSpec::UdpOut(addr) => {
-                let remote = tokio::net::lookup_host(addr)
-                    .await
-                    .map_err(open_err)?
-                    .next()
-                    .ok_or_else(|| open_err(std::io::Error::other("address did not resolve")))?;
-                let bind: SocketAddr = if remote.is_ipv4() {
-                    ([0, 0, 0, 0], 0).into()
-                } else {
-                    ([0u16; 8], 0).into()
-                };
-                let sock = UdpSocket::bind(bind).await.map_err(open_err)?;
-                Ok(Self::from_udp(sock, Some(remote)))
+            ConnectionSpec::UdpIn(_) | ConnectionSpec::UdpOut(_) => {
+                let (sock, remote) = bind_udp(spec)
+                    .await?
+                    .ok_or_else(|| open_err(std::io::Error::other("not a UDP link")))?;
+                Ok(Self::from_udp(sock, remote))
             }
             ConnectionSpec::TcpIn(addr) => {
                 let listener = TcpListener::bind(addr).await.map_err(open_err)?;
@@ -127,6 +117,39 @@ impl Link {
         Self::spawn(local, move |io| udp(sock, remote, io))
     }
 
+    /// Like [`Link::open`], except that a UDP link reads its socket only when [`Link::pace`] is
+    /// called: what PX4 sends waits in the kernel's buffer until the owner's next tick and is read
+    /// in one go then, instead of waking the process for each burst (PX4 streams ATTITUDE at 100 Hz,
+    /// positions at 30–50 Hz, each at its own instant). A frame is then up to one tick older when
+    /// it is handled. Sends are not delayed. TCP and serial links are opened as by `open`.
+    pub async fn open_paced(spec: &ConnectionSpec) -> Result<Link, LinkError> {
+        let Some((sock, remote)) = bind_udp(spec).await? else {
+            return Self::open(spec).await;
+        };
+        let local = sock.local_addr().ok();
+        // Out of tokio's reactor: a socket registered there wakes the thread for every datagram
+        // even when no task waits on it.
+        let sock = sock.into_std().map_err(|source| LinkError::Open {
+            spec: spec.to_string(),
+            source,
+        })?;
+        let pace = Arc::new(Notify::new());
+        let mut link = {
+            let pace = pace.clone();
+            Self::spawn(local, move |io| udp_paced(sock, remote, pace, io))
+        };
+        link.pace = Some(pace);
+        Ok(link)
+    }
+
+    /// On a paced link, reads everything that has arrived (in its task, before the owner's next
+    /// turn); on any other link, nothing.
+    pub fn pace(&self) {
+        if let Some(p) = &self.pace {
+            p.notify_one();
+        }
+    }
+
     fn spawn<F, Fut>(local_addr: Option<SocketAddr>, run: F) -> Link
     where
         F: FnOnce(TaskIo) -> Fut,
@@ -150,6 +173,7 @@ impl Link {
             stats,
             local_addr,
             task,
+            pace: None,
         }
     }
 
@@ -197,6 +221,89 @@ impl TaskIo {
             }
         }
         true
+    }
+}
+
+/// The socket and the fixed peer of a UDP connection string; `None` for other kinds.
+async fn bind_udp(
+    spec: &ConnectionSpec,
+) -> Result<Option<(UdpSocket, Option<SocketAddr>)>, LinkError> {
+    let open_err = |source| LinkError::Open {
+        spec: spec.to_string(),
+        source,
+    };
+    match spec {
+        ConnectionSpec::UdpIn(addr) => {
+            let sock = UdpSocket::bind(addr).await.map_err(open_err)?;
+            Ok(Some((sock, None)))
+        }
+        ConnectionSpec::UdpOut(addr) => {
+            let remote = tokio::net::lookup_host(addr)
+                .await
+                .map_err(open_err)?
+                .next()
+                .ok_or_else(|| open_err(std::io::Error::other("address did not resolve")))?;
+            let bind: SocketAddr = if remote.is_ipv4() {
+                ([0, 0, 0, 0], 0).into()
+            } else {
+                ([0u16; 8], 0).into()
+            };
+            let sock = UdpSocket::bind(bind).await.map_err(open_err)?;
+            Ok(Some((sock, Some(remote))))
+        }
+        _ => Ok(None),
+    }
+}
+
+/// Datagrams read in one pace at most (a flood cannot hold the task).
+const PACED_BURST: usize = 4096;
+
+/// A UDP link whose socket is read only when `pace` is notified (non-blocking, outside the
+/// reactor) and written whenever a frame is queued.
+async fn udp_paced(
+    sock: std::net::UdpSocket,
+    mut remote: Option<SocketAddr>,
+    pace: Arc<Notify>,
+    mut io: TaskIo,
+) {
+    let learn = remote.is_none();
+    let mut framer = Framer::new();
+    let mut seen = FramerStats::default();
+    let mut buf = vec![0u8; 65536];
+    loop {
+        tokio::select! {
+            _ = pace.notified() => {
+                for _ in 0..PACED_BURST {
+                    match sock.recv_from(&mut buf) {
+                        Ok((n, from)) => {
+                            let frames = framer.push_datagram(&buf[..n]);
+                            if learn && !frames.is_empty() {
+                                remote = Some(from);
+                            }
+                            if !io.deliver(frames, &framer, &mut seen) {
+                                return;
+                            }
+                        }
+                        Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
+                        // ICMP port unreachable from an earlier send; harmless.
+                        Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {}
+                        Err(e) => {
+                            tracing::warn!("udp receive failed: {e}");
+                            break;
+                        }
+                    }
+                }
+            }
+            frame = io.outbound.recv() => {
+                let Some(frame) = frame else { return };
+                let sent = remote.map(|to| sock.send_to(&frame, to));
+                let counter = match sent {
+                    Some(Ok(_)) => &io.stats.frames_out,
+                    _ => &io.stats.send_failures,
+                };
+                counter.fetch_add(1, Ordering::Relaxed);
+            }
+        }
     }
 }
 

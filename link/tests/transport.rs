@@ -146,3 +146,68 @@ async fn opening_a_missing_serial_device_is_a_clear_error() {
         .expect_err("no device");
     assert!(err.to_string().contains("/dev/does-not-exist"), "{err}");
 }
+
+#[tokio::test]
+async fn a_paced_udp_link_reads_only_when_paced_and_then_reads_everything_queued() {
+    let mut server = Link::open_paced(&ConnectionSpec::parse("udpin:127.0.0.1:0").expect("spec"))
+        .await
+        .expect("bind");
+    let addr = server.local_addr().expect("addr");
+    let raw = tokio::net::UdpSocket::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    for sys in 1..=3u8 {
+        raw.send_to(&Encoder::new(sys, 1).encode(&hb()), addr)
+            .await
+            .expect("send");
+    }
+    raw.send_to(&[1, 2, 3], addr).await.expect("send garbage");
+    // Loopback datagrams are in the socket's buffer once sent; the link task has run its turns.
+    for _ in 0..10 {
+        tokio::task::yield_now().await;
+    }
+    assert!(server.try_recv().is_none(), "read before it was paced");
+    server.pace();
+    let got: Vec<u32> = [
+        recv(&mut server).await,
+        recv(&mut server).await,
+        recv(&mut server).await,
+    ]
+    .iter()
+    .map(|f| f.header.system_id)
+    .collect();
+    assert_eq!(got, vec![1, 2, 3], "in order, all of them, in one pace");
+    assert_eq!(LinkStats::get(&server.stats().garbage_bytes), 3);
+    // It learned the sender and answers it without being paced.
+    server.send(Encoder::new(9, 1).encode(&hb()));
+    let mut back = [0u8; 280];
+    let (n, _) = tokio::time::timeout(Duration::from_secs(5), raw.recv_from(&mut back))
+        .await
+        .expect("answer within 5 s")
+        .expect("recv");
+    assert!(n > 0);
+    assert_eq!(LinkStats::get(&server.stats().frames_out), 1);
+}
+
+#[tokio::test]
+async fn a_paced_tcp_link_is_an_ordinary_one() {
+    let mut server = Link::open(&ConnectionSpec::parse("tcpin:127.0.0.1:0").expect("spec"))
+        .await
+        .expect("listen");
+    let port = server.local_addr().expect("addr").port();
+    let client = Link::open_paced(
+        &ConnectionSpec::parse(&format!("tcpout:127.0.0.1:{port}")).expect("spec"),
+    )
+    .await
+    .expect("connect");
+    client.pace(); // no effect on a stream link
+    // The client connects in its task; send until the server hears it.
+    let mut enc = Encoder::new(4, 191);
+    let heard = loop {
+        client.send(enc.encode(&hb()));
+        if let Ok(Some(f)) = tokio::time::timeout(Duration::from_millis(200), server.recv()).await {
+            break f;
+        }
+    };
+    assert_eq!(heard.header.system_id, 4);
+}
