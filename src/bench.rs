@@ -251,19 +251,9 @@ async fn jitter(seconds: f64, out: &Path) -> Result<JitterResult> {
     let fleet_path = out.join("bench-fleet.toml");
     std::fs::write(&fleet_path, fleet.to_toml())?;
     let mut mock = crate::launch::spawn_tied(
-        Command::new(&exe)
-            .args([
-                "mock-px4",
-                "--listen-base",
-                "0",
-                "--remote-base",
-                "0",
-                "--fleet",
-            ])
-            .arg(&fleet_path)
+        crate::launch::mock_command(&exe, &fleet_path)
             .arg("--tlog-dir")
             .arg(out)
-            .stdout(Stdio::piped())
             .stderr(Stdio::null()),
     )?;
     let ready: laei_mock_px4::Ready =

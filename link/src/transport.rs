@@ -255,6 +255,39 @@ async fn bind_udp(
     }
 }
 
+/// The receiving side of a UDP link: the frames of each datagram, and the peer learned from the
+/// last datagram that held one (when no fixed peer was given).
+struct UdpReceiver {
+    learn: bool,
+    framer: Framer,
+    seen: FramerStats,
+}
+
+impl UdpReceiver {
+    fn new(remote: &Option<SocketAddr>) -> Self {
+        Self {
+            learn: remote.is_none(),
+            framer: Framer::new(),
+            seen: FramerStats::default(),
+        }
+    }
+
+    /// Decodes one datagram and hands its frames on; false once the reader is gone.
+    fn datagram(
+        &mut self,
+        bytes: &[u8],
+        from: SocketAddr,
+        remote: &mut Option<SocketAddr>,
+        io: &TaskIo,
+    ) -> bool {
+        let frames = self.framer.push_datagram(bytes);
+        if self.learn && !frames.is_empty() {
+            *remote = Some(from);
+        }
+        io.deliver(frames, &self.framer, &mut self.seen)
+    }
+}
+
 /// Datagrams read in one pace at most (a flood cannot hold the task).
 const PACED_BURST: usize = 4096;
 
@@ -266,9 +299,7 @@ async fn udp_paced(
     pace: Arc<Notify>,
     mut io: TaskIo,
 ) {
-    let learn = remote.is_none();
-    let mut framer = Framer::new();
-    let mut seen = FramerStats::default();
+    let mut rx = UdpReceiver::new(&remote);
     let mut buf = vec![0u8; 65536];
     loop {
         tokio::select! {
@@ -276,11 +307,7 @@ async fn udp_paced(
                 for _ in 0..PACED_BURST {
                     match sock.recv_from(&mut buf) {
                         Ok((n, from)) => {
-                            let frames = framer.push_datagram(&buf[..n]);
-                            if learn && !frames.is_empty() {
-                                remote = Some(from);
-                            }
-                            if !io.deliver(frames, &framer, &mut seen) {
+                            if !rx.datagram(&buf[..n], from, &mut remote, &io) {
                                 return;
                             }
                         }
@@ -308,9 +335,7 @@ async fn udp_paced(
 }
 
 async fn udp(sock: UdpSocket, mut remote: Option<SocketAddr>, mut io: TaskIo) {
-    let learn = remote.is_none();
-    let mut framer = Framer::new();
-    let mut seen = FramerStats::default();
+    let mut rx = UdpReceiver::new(&remote);
     let mut buf = vec![0u8; 65536];
     loop {
         tokio::select! {
@@ -320,11 +345,7 @@ async fn udp(sock: UdpSocket, mut remote: Option<SocketAddr>, mut io: TaskIo) {
                     // reactor: PX4 sends its streams in bursts.
                     let mut next = Some((n, from));
                     while let Some((n, from)) = next {
-                        let frames = framer.push_datagram(&buf[..n]);
-                        if learn && !frames.is_empty() {
-                            remote = Some(from);
-                        }
-                        if !io.deliver(frames, &framer, &mut seen) {
+                        if !rx.datagram(&buf[..n], from, &mut remote, &io) {
                             return;
                         }
                         next = sock.try_recv_from(&mut buf).ok();
