@@ -242,13 +242,24 @@ struct JitterResult {
     hwm_mb: f64,
 }
 
-async fn jitter(seconds: f64, out: &Path) -> Result<JitterResult> {
-    let exe = std::env::current_exe()?;
-    let mut fleet = fleet_file()?;
+/// The jitter run's fleet: the first vehicle of fleet.toml hovering at its goal for `seconds`,
+/// flying the policy in `model` (absolute: the copy is written elsewhere, where fleet.toml's
+/// relative model path would not resolve).
+fn jitter_fleet(mut fleet: Fleet, seconds: f64, model: &Path) -> Result<Fleet> {
     fleet.uavs.truncate(1);
+    fleet.policy.model = std::fs::canonicalize(model)
+        .with_context(|| format!("policy directory {}", model.display()))?
+        .display()
+        .to_string();
     fleet.mission.hold_s = seconds; // hover at the goal, streaming, for the whole run
     fleet.mission.timeout_s = seconds + 60.0;
+    Ok(fleet)
+}
+
+async fn jitter(seconds: f64, out: &Path, model: &Path) -> Result<JitterResult> {
+    let exe = std::env::current_exe()?;
     let fleet_path = out.join("bench-fleet.toml");
+    let fleet = jitter_fleet(fleet_file()?, seconds, model)?;
     std::fs::write(&fleet_path, fleet.to_toml())?;
     let mut mock = crate::launch::spawn_tied(
         crate::launch::mock_command(&exe, &fleet_path)
@@ -259,13 +270,14 @@ async fn jitter(seconds: f64, out: &Path) -> Result<JitterResult> {
     let ready: laei_mock_px4::Ready =
         crate::launch::read_ready(&mut mock, Duration::from_secs(30)).await?;
     let v = ready.vehicles.first().context("no vehicle")?;
-    let mut bridge = crate::launch::spawn_tied(
+    let bridge_log = out.join("bench-bridge.log");
+    let mut bridge = crate::launch::spawn_logged(
         Command::new(&exe)
             .args(["--log", "warn", "bridge", "--uav", "1", "--fleet"])
             .arg(&fleet_path)
             .args(["--px4", &format!("udpout:{}", v.listen)])
-            .args(["--swarm-bind", "127.0.0.1:0"])
-            .stderr(Stdio::null()),
+            .args(["--swarm-bind", "127.0.0.1:0"]),
+        &bridge_log,
     )?;
     let pid = bridge.id().context("bridge pid")?;
     // The machine's own timer jitter over the same minute: a plain thread sleeping 20 ms.
@@ -282,6 +294,12 @@ async fn jitter(seconds: f64, out: &Path) -> Result<JitterResult> {
         over
     });
     tokio::time::sleep(Duration::from_secs(1)).await;
+    if let Some(status) = bridge.try_wait()? {
+        anyhow::bail!(
+            "the bridge exited at once ({status}); see {}",
+            bridge_log.display()
+        );
+    }
     let before = crate::procfs::proc_sample(pid).context("bridge /proc")?;
     let t0 = Instant::now();
     let mut rss_max = 0;
@@ -297,8 +315,15 @@ async fn jitter(seconds: f64, out: &Path) -> Result<JitterResult> {
     let over = baseline.join().unwrap_or_default();
     let _ = bridge.start_kill();
     let _ = bridge.wait().await;
-    let _ = mock.start_kill();
-    let _ = mock.wait().await;
+    // A clean stop, so the mock flushes its tlog (a killed one loses what it still buffered).
+    let _ = crate::demo::control(ready.control, &serde_json::json!({"cmd": "shutdown"})).await;
+    if tokio::time::timeout(Duration::from_secs(5), mock.wait())
+        .await
+        .is_err()
+    {
+        let _ = mock.start_kill();
+        let _ = mock.wait().await;
+    }
     let tlog = std::fs::read(out.join(format!("vehicle-{}.tlog", v.id))).context("mock tlog")?;
     let (frames, _) = laei_link::tlog::read_tlog(&tlog);
     let times: Vec<f64> = frames
@@ -306,7 +331,12 @@ async fn jitter(seconds: f64, out: &Path) -> Result<JitterResult> {
         .filter(|(_, f)| matches!(f.msg, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)))
         .map(|(t, _)| *t as f64 / 1000.0)
         .collect();
-    anyhow::ensure!(times.len() > 100, "only {} setpoints recorded", times.len());
+    anyhow::ensure!(
+        times.len() > 100,
+        "only {} setpoints recorded (see {})",
+        times.len(),
+        bridge_log.display()
+    );
     let mut periods: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
     periods.sort_by(f64::total_cmp);
     let nominal = 1000.0 / fleet.control.setpoint_rate_hz;
@@ -409,7 +439,7 @@ pub async fn run(a: BenchArgs) -> Result<()> {
         "2/3 setpoint jitter: one bridge + mock for {:.0} s…",
         a.seconds
     );
-    let j = jitter(a.seconds, &a.out).await?;
+    let j = jitter(a.seconds, &a.out, &a.model).await?;
     eprintln!(
         "3/3 mock with {} vehicles for {:.0} s…",
         a.vehicles, a.mock_seconds
@@ -487,4 +517,25 @@ pub async fn run(a: BenchArgs) -> Result<()> {
             .unwrap_or(0)
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `laei bench`'s jitter run once flew nothing: its fleet copy in `out/bench` kept
+    /// fleet.toml's relative model path, so the bridge found no policy and exited at once.
+    #[test]
+    fn the_jitter_fleet_names_the_policy_wherever_it_is_written() -> Result<()> {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let fleet = Fleet::load(&root.join("fleet.toml"))?;
+        let copy = jitter_fleet(fleet, 5.0, &root.join("models/laei"))?;
+        let model = Path::new(&copy.policy.model);
+        assert!(model.is_absolute(), "{}", model.display());
+        assert!(model.join("metadata.json").is_file());
+        assert!(model.join("policy.onnx").is_file());
+        assert_eq!(copy.uavs.len(), 1);
+        assert_eq!(copy.mission.hold_s, 5.0);
+        Ok(())
+    }
 }
