@@ -4,12 +4,13 @@ use crate::BridgeError;
 use crate::latency::{LatencyHistogram, LatencySummary};
 use crate::offboard::GuidanceEvent;
 use crate::offboard::{Bridge, Event, ONBOARD_COMPONENT, Output};
+use crate::ticker::Ticker;
 use laei_link::{ConnectionSpec, Encoder, Link};
 use laei_proto::{BRIDGE_COMPONENT, Codec, SigningKey, signing_timestamp_now};
 use std::net::SocketAddr;
 use std::time::Duration;
 use tokio::net::UdpSocket;
-use tokio::time::{Instant, MissedTickBehavior};
+use tokio::time::Instant;
 
 /// How the daemon is wired.
 #[derive(Debug, Clone)]
@@ -115,8 +116,10 @@ pub async fn run(
     }
     let start = Instant::now();
     let period = Duration::from_secs_f64(1.0 / bridge.config().control.setpoint_rate_hz);
-    let mut timer = tokio::time::interval(period);
-    timer.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    let mut timer = Ticker::new(period).map_err(|source| BridgeError::Socket {
+        what: "setpoint timer".into(),
+        source,
+    })?;
     let mut buf = vec![0u8; 2048];
     let mut warned_silent = false;
     let (mut run_hist, mut period_hist) =
@@ -129,6 +132,10 @@ pub async fn run(
         let outputs = tokio::select! {
             _ = &mut stop => break,
             scheduled = timer.tick() => {
+                let scheduled = scheduled.map_err(|source| BridgeError::Socket {
+                    what: "setpoint timer".into(),
+                    source,
+                })?;
                 due = Some(scheduled);
                 // What PX4 sent since the last tick is read now and handled in the next turn.
                 link.pace();

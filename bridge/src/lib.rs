@@ -9,7 +9,8 @@
 //!   learned policy).
 //! * [`safety`]: the safety filter every command passes.
 //! * [`swarm`]: neighbour state exchange and the neighbour table.
-//! * [`daemon`]: the tokio shell; [`latency`]: its constant-memory loop-latency histogram.
+//! * [`daemon`]: the tokio shell; [`ticker`]: its setpoint clock; [`latency`]: its
+//!   constant-memory loop-latency histogram.
 
 pub mod controller;
 pub mod daemon;
@@ -22,6 +23,7 @@ pub mod planner;
 pub mod safety;
 pub mod swarm;
 pub mod terminal;
+pub mod ticker;
 
 pub use offboard::{Bridge, BridgeConfig, Phase};
 
