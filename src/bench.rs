@@ -56,6 +56,36 @@ pub enum BenchCmd {
     /// `laei bridge` side by side with a MAVSDK-Python script on one mock: CPU, RSS, setpoint
     /// rate and jitter on the wire (`scripts/bench-peer.sh` makes the venv and runs this).
     Peer(crate::bench_peer::PeerArgs),
+    /// A process that does nothing but wake at a rate, on the bridge's runtime and setpoint
+    /// clock, until stopped: what waking alone costs on this machine (`bench peer` runs one
+    /// beside the bridge and reports it as the machine's floor).
+    Floor(FloorArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct FloorArgs {
+    /// Wake-ups a second (the bridge's setpoint rate).
+    #[arg(long, default_value_t = 50.0)]
+    pub hz: f64,
+}
+
+/// `laei bench floor`: the bridge's single-thread runtime and its setpoint clock, ticking with no
+/// work, until SIGINT or SIGTERM ends it.
+pub async fn floor(a: FloorArgs) -> Result<()> {
+    anyhow::ensure!(
+        a.hz.is_finite() && a.hz > 0.0 && a.hz <= 10_000.0,
+        "--hz {}: must be a rate in (0, 10000]",
+        a.hz
+    );
+    let mut clock = laei_bridge::ticker::Ticker::new(Duration::from_secs_f64(1.0 / a.hz))?;
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+    loop {
+        tokio::select! {
+            r = clock.tick() => { r?; }
+            _ = tokio::signal::ctrl_c() => return Ok(()),
+            _ = term.recv() => return Ok(()),
+        }
+    }
 }
 
 pub(crate) fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -422,8 +452,10 @@ fn world_flat_out(n: usize) -> Result<f64> {
 }
 
 pub async fn run(a: BenchArgs) -> Result<()> {
-    if let Some(BenchCmd::Peer(p)) = a.cmd {
-        return crate::bench_peer::run(p).await;
+    match a.cmd {
+        Some(BenchCmd::Peer(p)) => return crate::bench_peer::run(p).await,
+        Some(BenchCmd::Floor(f)) => return floor(f).await,
+        None => {}
     }
     std::fs::create_dir_all(&a.out)?;
     let fleet = fleet_file()?;
@@ -537,5 +569,13 @@ mod tests {
         assert_eq!(copy.uavs.len(), 1);
         assert_eq!(copy.mission.hold_s, 5.0);
         Ok(())
+    }
+
+    #[tokio::test]
+    async fn the_floor_refuses_a_rate_that_is_not_one() {
+        for hz in [0.0, -50.0, f64::NAN, f64::INFINITY, 20_000.0] {
+            let e = floor(FloorArgs { hz }).await.expect_err("refused");
+            assert!(e.to_string().contains("--hz"), "{e}");
+        }
     }
 }

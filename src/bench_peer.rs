@@ -7,7 +7,9 @@
 //! armed in OFFBOARD, a window of `--seconds` starts: /proc is sampled for each side's CPU
 //! (utime + stime) and RSS (VmRSS; VmHWM at the end), and at its end the mock's status tells
 //! where each vehicle is. The mock's tlogs, which stamp every frame on arrival, give each side's
-//! setpoint rate and the jitter of their inter-arrival gaps within the window.
+//! setpoint rate and the jitter of their inter-arrival gaps within the window. Beside them runs
+//! `laei bench floor` at the setpoint rate (the bridge's runtime and clock with no work): what
+//! waking that often costs on the machine, printed as its floor.
 
 use anyhow::{Context, Result, bail};
 use laei_config::Fleet;
@@ -247,6 +249,9 @@ struct Summary {
     setpoint_rate_hz: f64,
     machine: Machine,
     versions: Versions,
+    /// `laei bench floor` at the setpoint rate over the same window: what waking that often
+    /// costs on this machine before any work.
+    floor: ProcUse,
     sides: Vec<Side>,
     targets: Vec<Target>,
 }
@@ -589,6 +594,13 @@ async fn fly(a: &PeerArgs) -> Result<()> {
             .args(["--swarm-bind", "127.0.0.1:0"]),
         &a.out.join("bridge.log"),
     )?;
+    // The machine's floor: the bridge's runtime and clock at the same rate, with nothing to do.
+    let mut floor = Group::spawn(
+        Command::new(&exe)
+            .args(["--log", "warn", "bench", "floor", "--hz"])
+            .arg(rate.to_string()),
+        &a.out.join("floor.log"),
+    )?;
     // The script lands when its own --duration is up; the window ends well before.
     let script_s = a.ready_timeout + a.seconds + 30.0;
     for p in &mut peers {
@@ -646,7 +658,11 @@ async fn fly(a: &PeerArgs) -> Result<()> {
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
     let ready_s = t_ready.elapsed().as_secs_f64();
-    let mut trackers = vec![vec![Tracker::new("laei bridge", bridge_pid)]];
+    let floor_pid = floor.pid().context("floor pid")?;
+    let mut trackers = vec![
+        vec![Tracker::new("laei bridge", bridge_pid)],
+        vec![Tracker::new("laei bench floor", floor_pid)],
+    ];
     for p in &mut peers {
         let pid = p
             .group
@@ -691,6 +707,7 @@ async fn fly(a: &PeerArgs) -> Result<()> {
     let _ = crate::demo::control(ready.control, &serde_json::json!({"cmd": "shutdown"})).await;
     let _ = tokio::time::timeout(Duration::from_secs(5), mock.wait()).await;
     bridge.stop(Duration::from_secs(3)).await;
+    floor.stop(Duration::from_secs(3)).await;
     for p in &mut peers {
         if let Some(g) = &mut p.group {
             g.stop(Duration::from_secs(3)).await;
@@ -705,6 +722,7 @@ async fn fly(a: &PeerArgs) -> Result<()> {
     };
     let uses = |t: &[Tracker]| t.iter().map(|t| t.result(wall)).collect::<Result<Vec<_>>>();
     let bridge_use = uses(&trackers[0])?;
+    let floor_use = uses(&trackers[1])?.remove(0);
     let mut sides = vec![Side {
         side: "laei bridge (policy + safety filter)".into(),
         uav: bridge_uav.id,
@@ -718,7 +736,7 @@ async fn fly(a: &PeerArgs) -> Result<()> {
             reach_m,
         ),
     }];
-    for (p, t) in peers.iter().zip(&trackers[1..]) {
+    for (p, t) in peers.iter().zip(&trackers[2..]) {
         let u = uses(t)?;
         sides.push(Side {
             side: format!("MAVSDK-Python {}", flavour(&p.mavsdk)),
@@ -766,6 +784,7 @@ async fn fly(a: &PeerArgs) -> Result<()> {
                 .map(|p| p.python_version.clone())
                 .unwrap_or_default(),
         },
+        floor: floor_use,
         sides,
         targets,
     };
@@ -806,6 +825,7 @@ fn render(s: &Summary) -> String {
         s.versions.python,
     );
     md.push_str(&markdown_table(&s.sides));
+    md.push_str(&floor_note(&s.floor, s.setpoint_rate_hz, &s.sides));
     md.push_str("\n| target | measured | |\n| --- | --- | --- |\n");
     for t in &s.targets {
         md.push_str(&format!(
@@ -816,6 +836,28 @@ fn render(s: &Summary) -> String {
         ));
     }
     md
+}
+
+/// The floor beside the table: what a process pays here only to wake at the setpoint rate, and
+/// each side's CPU above it.
+fn floor_note(floor: &ProcUse, rate_hz: f64, sides: &[Side]) -> String {
+    let above = sides
+        .iter()
+        .map(|s| {
+            format!(
+                "{} {:.2}",
+                s.side,
+                s.total.cpu_s_per_min - floor.cpu_s_per_min
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(", ");
+    format!(
+        "\nMachine floor: `laei bench floor --hz {rate_hz}` (the bridge's runtime and setpoint \
+         clock, no work) used {:.2} CPU s/min in the same window, {:.1} MiB. Above it, in CPU \
+         s/min: {above}.\n",
+        floor.cpu_s_per_min, floor.rss_mean_mib
+    )
 }
 
 #[cfg(test)]

@@ -416,7 +416,11 @@ fn main() -> std::process::ExitCode {
     // The bridge is one select loop: on one thread it has no cross-thread wake-ups, which is
     // most of what a second worker would cost a companion computer per setpoint.
     let rt = match cli.cmd {
-        Cmd::Bridge(_) => tokio::runtime::Builder::new_current_thread()
+        Cmd::Bridge(_)
+        | Cmd::Bench(bench::BenchArgs {
+            cmd: Some(bench::BenchCmd::Floor(_)),
+            ..
+        }) => tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build(),
         _ => tokio::runtime::Builder::new_multi_thread()
