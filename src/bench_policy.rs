@@ -98,6 +98,7 @@ pub fn run(model_dir: &Path, iterations: usize) -> Result<(Vec<PolicyRow>, Optio
         uav_radius: 0.05,
         brake_accel: 0.15,
         reaction: 0.3,
+        lag: 0.4,
     };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let ort = ort_times(&model_dir.join("policy.onnx"), iterations.min(5000));

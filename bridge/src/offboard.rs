@@ -674,8 +674,10 @@ impl Bridge {
                 uav_radius: self.cfg.mission.uav_radius,
                 brake_accel: self.cfg.control.brake_mps2 * ts * ts / t.scale(),
                 reaction: self.cfg.control.reaction_s / ts,
+                lag: self.cfg.control.velocity_lag_s / ts,
             };
-            let (safe, iv) = safety::filter(pos, raw, &moving, &self.cfg.obstacles, &limits);
+            let (safe, iv) =
+                safety::filter_tracking(pos, vel, raw, &moving, &self.cfg.obstacles, &limits);
             if iv != safety::Interventions::default() {
                 self.counters.safety_interventions += 1;
             }

@@ -8,6 +8,13 @@
 //! speed at which the other one is coming (each UAV takes the whole closing speed on itself), so
 //! within `α_safe` nothing closes at all. The filter never adds speed, so `|out| ≤ min(|in|, v_max)`
 //! always holds.
+//!
+//! [`filter_tracking`] also knows the vehicle's measured velocity. An autopilot's velocity loop
+//! follows a new setpoint to first order, so a vehicle closing at `u` (its own measured closing
+//! speed plus the other's approach) still covers about `u·lag` before a lower command takes hold.
+//! That distance comes off the margin first. Without it, the vehicle decelerates only as fast as
+//! each step's slightly lower limit asks and runs past the envelope: in the simulator the learned
+//! policy's closest pairs came to 1.16–1.34 m at 20 UAVs with α_safe = 1.5 m (docs/scale.md).
 
 use crate::controller::{CircleObstacle, Neighbor};
 use laei_transforms::{VmasPos, VmasVel};
@@ -25,6 +32,9 @@ pub struct SafetyLimits {
     /// How long a new command takes to start braking the vehicle (VMAS seconds): a control
     /// period plus the autopilot's velocity-loop lag. The vehicle covers `v·reaction` first.
     pub reaction: f64,
+    /// Time constant of the autopilot's velocity loop (VMAS seconds; PX4: 1 / MPC_XY_VEL_P_ACC).
+    /// Used by [`filter_tracking`] only.
+    pub lag: f64,
 }
 
 /// The fastest closing speed from which the vehicle still stops within `margin`, reacting after
@@ -68,6 +78,37 @@ pub fn filter(
     obstacles: &[CircleObstacle],
     lim: &SafetyLimits,
 ) -> (VmasVel, Interventions) {
+    filter_inner(pos, None, cmd, neighbors, obstacles, lim)
+}
+
+/// [`filter`] for a vehicle measured at velocity `vel`: the distance it closes within one
+/// velocity-loop time constant (`lim.lag`) is taken off each margin first (see the module
+/// documentation). A non-finite `vel` counts as unknown: plain [`filter`].
+pub fn filter_tracking(
+    pos: VmasPos,
+    vel: VmasVel,
+    cmd: VmasVel,
+    neighbors: &[Neighbor],
+    obstacles: &[CircleObstacle],
+    lim: &SafetyLimits,
+) -> (VmasVel, Interventions) {
+    filter_inner(pos, Some(vel), cmd, neighbors, obstacles, lim)
+}
+
+fn filter_inner(
+    pos: VmasPos,
+    vel: Option<VmasVel>,
+    cmd: VmasVel,
+    neighbors: &[Neighbor],
+    obstacles: &[CircleObstacle],
+    lim: &SafetyLimits,
+) -> (VmasVel, Interventions) {
+    let vel = vel.filter(|v| v.is_finite());
+    let lag = if lim.lag.is_finite() {
+        lim.lag.max(0.0)
+    } else {
+        0.0
+    };
     let mut iv = Interventions::default();
     if !cmd.is_finite() || !pos.is_finite() {
         iv.non_finite = true;
@@ -102,7 +143,9 @@ pub fn filter(
         }
         let n = away * (1.0 / d);
         let approach = other_vel.dot(n).max(0.0);
-        let margin = clearance - lim.alpha_safe;
+        // Covered before a new command takes hold: both closings, for one time constant.
+        let ahead = vel.map_or(0.0, |u| ((-u.dot(n)).max(0.0) + approach) * lag);
+        let margin = clearance - lim.alpha_safe - ahead;
         let max_closing = brakeable_speed(margin, lim.brake_accel, lim.reaction);
         let allowed = (max_closing - approach).max(0.0);
         if allowed >= lim.v_max {

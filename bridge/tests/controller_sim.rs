@@ -37,6 +37,7 @@ fn fly(
         uav_radius: m.uav_radius,
         brake_accel: fleet.control.brake_mps2 / fleet.transform.scale_m,
         reaction: fleet.control.reaction_s,
+        lag: fleet.control.velocity_lag_s,
     };
     let gains = Gains::default();
     let mut navs: Vec<Navigator> = starts.iter().map(|_| Navigator::new(gains)).collect();

@@ -1,7 +1,7 @@
 //! Property tests of the safety filter against its definition.
 
 use laei_bridge::controller::{CircleObstacle, Neighbor};
-use laei_bridge::safety::{SafetyLimits, brakeable_speed, filter};
+use laei_bridge::safety::{SafetyLimits, brakeable_speed, filter, filter_tracking};
 use laei_transforms::{VmasPos, VmasVel};
 use proptest::prelude::*;
 
@@ -12,6 +12,7 @@ const LIM: SafetyLimits = SafetyLimits {
     uav_radius: 0.05,
     brake_accel: 0.15,
     reaction: 0.3,
+    lag: 0.4,
 };
 
 fn pos() -> impl Strategy<Value = VmasPos> {
@@ -68,6 +69,45 @@ proptest! {
     }
 
     #[test]
+    fn tracking_never_adds_speed_and_never_closes_within_alpha_safe(p in pos(), v in vel(), u in vel(),
+        ns in proptest::collection::vec((pos(), vel()), 0..6),
+        os in proptest::collection::vec((pos(), 0.02f64..0.3), 0..8)) {
+        let neighbors: Vec<Neighbor> = ns.iter().map(|(p, v)| Neighbor { pos: *p, vel: *v }).collect();
+        let obstacles: Vec<CircleObstacle> = os.iter().map(|(c, r)| CircleObstacle { center: *c, radius: *r }).collect();
+        let (out, _) = filter_tracking(p, u, v, &neighbors, &obstacles, &LIM);
+        prop_assert!(out.is_finite());
+        prop_assert!(out.norm() <= LIM.v_max + 1e-12);
+        prop_assert!(out.norm() <= v.norm() + 1e-12);
+        for n in &neighbors {
+            if n.pos.distance(p) < LIM.alpha_safe && n.pos.distance(p) > 1e-9 {
+                prop_assert!(n.pos.to(p).dot(out) >= -1e-9, "closing on a neighbour");
+            }
+        }
+        for o in &obstacles {
+            if o.center.distance(p) - o.radius < LIM.alpha_safe && o.center.distance(p) > 1e-9 {
+                prop_assert!(o.center.to(p).dot(out) >= -1e-9, "closing on an obstacle");
+            }
+        }
+    }
+
+    #[test]
+    fn tracking_a_still_vehicle_among_still_things_is_the_plain_filter(p in pos(), v in vel(),
+        ns in proptest::collection::vec(pos(), 0..6),
+        os in proptest::collection::vec((pos(), 0.02f64..0.3), 0..8)) {
+        let neighbors: Vec<Neighbor> = ns.iter().map(|p| Neighbor { pos: *p, vel: VmasVel::ZERO }).collect();
+        let obstacles: Vec<CircleObstacle> = os.iter().map(|(c, r)| CircleObstacle { center: *c, radius: *r }).collect();
+        prop_assert_eq!(
+            filter_tracking(p, VmasVel::ZERO, v, &neighbors, &obstacles, &LIM),
+            filter(p, v, &neighbors, &obstacles, &LIM)
+        );
+        // An unknown (non-finite) measurement is no measurement.
+        prop_assert_eq!(
+            filter_tracking(p, VmasVel::new(f64::NAN, 0.0), v, &neighbors, &obstacles, &LIM),
+            filter(p, v, &neighbors, &obstacles, &LIM)
+        );
+    }
+
+    #[test]
     fn non_finite_becomes_hold(p in pos(), which in 0usize..3) {
         let bad = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY][which];
         let (out, iv) = filter(p, VmasVel::new(bad, 0.1), &[], &[], &LIM);
@@ -107,4 +147,32 @@ fn geofence_removes_the_outward_part() {
         &LIM,
     );
     assert!(out.x <= 0.0 && (out.y - 0.1).abs() < 1e-12 && iv.geofence);
+}
+
+/// The case the tracking filter exists for (docs/scale.md): a vehicle still closing at 2 m/s on a
+/// neighbour 2.9 m ahead, whose velocity loop lags its setpoints. The plain filter lets it keep
+/// closing at what it could stop from if it followed the command at once; the tracking filter
+/// first takes off the 0.8 m it covers before a lower setpoint takes hold.
+#[test]
+fn a_vehicle_already_closing_fast_is_held_back_harder() {
+    let me = VmasPos::new(0.0, 0.0);
+    let ahead = [Neighbor {
+        pos: VmasPos::new(0.29, 0.0),
+        vel: VmasVel::ZERO,
+    }];
+    let cmd = VmasVel::new(0.3, 0.0);
+    let (plain, _) = filter(me, cmd, &ahead, &[], &LIM);
+    let (tracked, iv) = filter_tracking(me, VmasVel::new(0.2, 0.0), cmd, &ahead, &[], &LIM);
+    let margin = 0.29 - LIM.alpha_safe;
+    assert!((plain.x - brakeable_speed(margin, LIM.brake_accel, LIM.reaction)).abs() < 1e-9);
+    let expected = brakeable_speed(margin - 0.2 * LIM.lag, LIM.brake_accel, LIM.reaction);
+    assert!(
+        (tracked.x - expected).abs() < 1e-9,
+        "{tracked:?} vs {expected}"
+    );
+    assert!(tracked.x < plain.x - 0.03, "{tracked:?} vs {plain:?}");
+    assert!(iv.separation);
+    // Moving away, the measurement changes nothing.
+    let (away, _) = filter_tracking(me, VmasVel::new(-0.2, 0.0), cmd, &ahead, &[], &LIM);
+    assert_eq!(away, plain);
 }

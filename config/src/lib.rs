@@ -219,6 +219,10 @@ pub struct Control {
     /// Seconds from a new command to the vehicle braking (a control period plus the autopilot's
     /// velocity-loop lag); the safety filter keeps the distance covered meanwhile in reserve.
     pub reaction_s: f64,
+    /// Time constant of the autopilot's velocity loop (s): a vehicle closing at `u` covers about
+    /// `u` times this before a lower setpoint takes hold, and the safety filter keeps that in
+    /// reserve too. PX4: 1 / MPC_XY_VEL_P_ACC (0.55 s at its default 1.8); the mock: 0.4 s.
+    pub velocity_lag_s: f64,
 }
 
 impl Default for Control {
@@ -232,6 +236,7 @@ impl Default for Control {
             neighbor_timeout_s: 3.0,
             brake_mps2: 1.5,
             reaction_s: 0.3,
+            velocity_lag_s: 0.4,
         }
     }
 }
@@ -507,6 +512,15 @@ impl Fleet {
             return Err(invalid("control.reaction_s", c.reaction_s, "must be ≥ 0"));
         }
         seconds("control.reaction_s", c.reaction_s, true)?;
+        finite("control.velocity_lag_s", c.velocity_lag_s)?;
+        if c.velocity_lag_s < 0.0 {
+            return Err(invalid(
+                "control.velocity_lag_s",
+                c.velocity_lag_s,
+                "must be ≥ 0",
+            ));
+        }
+        seconds("control.velocity_lag_s", c.velocity_lag_s, true)?;
         let ms = &self.mothership;
         if ms.primary_sysid == 0 || ms.backup_sysid == 0 || ms.primary_sysid == ms.backup_sysid {
             return Err(invalid(

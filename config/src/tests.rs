@@ -63,6 +63,7 @@ fn every_invalid_fixture_is_refused_naming_the_field() {
             "invalid-mothership-timeout.toml",
             "mothership.state_timeout_s",
         ),
+        ("invalid-velocity-lag.toml", "control.velocity_lag_s"),
     ];
     let mut seen = 0;
     for (name, path) in fixtures("invalid-") {

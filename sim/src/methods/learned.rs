@@ -109,6 +109,7 @@ impl Method for Learned {
                 uav_radius: scn.uav_radius(),
                 brake_accel: c.brake_mps2 * ts * ts / t.scale_m,
                 reaction: c.reaction_s / ts,
+                lag: c.velocity_lag_s / ts,
             }
         });
         Ok(())
