@@ -22,6 +22,26 @@ fn vel() -> impl Strategy<Value = VmasVel> {
     (-2.0f64..2.0, -2.0f64..2.0).prop_map(|(x, y)| VmasVel::new(x, y))
 }
 
+/// `out` closes on nothing (neighbour centre or obstacle surface) nearer than α_safe to `p`.
+fn no_closing_within_alpha_safe(
+    p: VmasPos,
+    out: VmasVel,
+    neighbors: &[Neighbor],
+    obstacles: &[CircleObstacle],
+) -> Result<(), TestCaseError> {
+    for n in neighbors {
+        if n.pos.distance(p) < LIM.alpha_safe && n.pos.distance(p) > 1e-9 {
+            prop_assert!(n.pos.to(p).dot(out) >= -1e-9, "closing on a neighbour");
+        }
+    }
+    for o in obstacles {
+        if o.center.distance(p) - o.radius < LIM.alpha_safe && o.center.distance(p) > 1e-9 {
+            prop_assert!(o.center.to(p).dot(out) >= -1e-9, "closing on an obstacle");
+        }
+    }
+    Ok(())
+}
+
 proptest! {
     #[test]
     fn never_faster_than_v_max_or_the_command(p in pos(), v in vel(),
@@ -42,16 +62,7 @@ proptest! {
         let neighbors: Vec<Neighbor> = ns.iter().map(|(p, v)| Neighbor { pos: *p, vel: *v }).collect();
         let obstacles: Vec<CircleObstacle> = os.iter().map(|(c, r)| CircleObstacle { center: *c, radius: *r }).collect();
         let (out, _) = filter(p, v, &neighbors, &obstacles, &LIM);
-        for n in &neighbors {
-            if n.pos.distance(p) < LIM.alpha_safe && n.pos.distance(p) > 1e-9 {
-                prop_assert!(n.pos.to(p).dot(out) >= -1e-9, "closing on a neighbour");
-            }
-        }
-        for o in &obstacles {
-            if o.center.distance(p) - o.radius < LIM.alpha_safe && o.center.distance(p) > 1e-9 {
-                prop_assert!(o.center.to(p).dot(out) >= -1e-9, "closing on an obstacle");
-            }
-        }
+        no_closing_within_alpha_safe(p, out, &neighbors, &obstacles)?;
     }
 
     #[test]
@@ -78,16 +89,7 @@ proptest! {
         prop_assert!(out.is_finite());
         prop_assert!(out.norm() <= LIM.v_max + 1e-12);
         prop_assert!(out.norm() <= v.norm() + 1e-12);
-        for n in &neighbors {
-            if n.pos.distance(p) < LIM.alpha_safe && n.pos.distance(p) > 1e-9 {
-                prop_assert!(n.pos.to(p).dot(out) >= -1e-9, "closing on a neighbour");
-            }
-        }
-        for o in &obstacles {
-            if o.center.distance(p) - o.radius < LIM.alpha_safe && o.center.distance(p) > 1e-9 {
-                prop_assert!(o.center.to(p).dot(out) >= -1e-9, "closing on an obstacle");
-            }
-        }
+        no_closing_within_alpha_safe(p, out, &neighbors, &obstacles)?;
     }
 
     #[test]

@@ -507,20 +507,13 @@ impl Fleet {
         seconds("control.stall_s", c.stall_s, false)?;
         seconds("control.neighbor_timeout_s", c.neighbor_timeout_s, false)?;
         positive("control.brake_mps2", c.brake_mps2)?;
-        finite("control.reaction_s", c.reaction_s)?;
-        if c.reaction_s < 0.0 {
-            return Err(invalid("control.reaction_s", c.reaction_s, "must be ≥ 0"));
+        for (field, v) in [
+            ("control.reaction_s", c.reaction_s),
+            ("control.velocity_lag_s", c.velocity_lag_s),
+        ] {
+            non_negative(field, v)?;
+            seconds(field, v, true)?;
         }
-        seconds("control.reaction_s", c.reaction_s, true)?;
-        finite("control.velocity_lag_s", c.velocity_lag_s)?;
-        if c.velocity_lag_s < 0.0 {
-            return Err(invalid(
-                "control.velocity_lag_s",
-                c.velocity_lag_s,
-                "must be ≥ 0",
-            ));
-        }
-        seconds("control.velocity_lag_s", c.velocity_lag_s, true)?;
         let ms = &self.mothership;
         if ms.primary_sysid == 0 || ms.backup_sysid == 0 || ms.primary_sysid == ms.backup_sysid {
             return Err(invalid(
