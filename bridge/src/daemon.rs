@@ -116,10 +116,11 @@ pub async fn run(
     }
     let start = Instant::now();
     let period = Duration::from_secs_f64(1.0 / bridge.config().control.setpoint_rate_hz);
-    let mut timer = Ticker::new(period).map_err(|source| BridgeError::Socket {
+    let timer_err = |source| BridgeError::Socket {
         what: "setpoint timer".into(),
         source,
-    })?;
+    };
+    let mut timer = Ticker::new(period).map_err(timer_err)?;
     let mut buf = vec![0u8; 2048];
     let mut warned_silent = false;
     let (mut run_hist, mut period_hist) =
@@ -132,10 +133,7 @@ pub async fn run(
         let outputs = tokio::select! {
             _ = &mut stop => break,
             scheduled = timer.tick() => {
-                let scheduled = scheduled.map_err(|source| BridgeError::Socket {
-                    what: "setpoint timer".into(),
-                    source,
-                })?;
+                let scheduled = scheduled.map_err(timer_err)?;
                 due = Some(scheduled);
                 // What PX4 sent since the last tick is read now and handled in the next turn.
                 link.pace();

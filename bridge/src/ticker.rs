@@ -125,13 +125,9 @@ mod linux {
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_boundary_is_the_latest_period_start_passed() {
-        let rt = tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()
-            .expect("runtime");
-        rt.block_on(async {
+    #[tokio::test]
+    async fn a_boundary_is_the_latest_period_start_passed() {
+        {
             let t = Ticker::new(Duration::from_millis(20)).expect("timer");
             let f = t.first;
             assert_eq!(t.boundary(f - Duration::from_millis(5)), f);
@@ -141,16 +137,12 @@ mod tests {
                 t.boundary(f + Duration::from_millis(45)),
                 f + Duration::from_millis(40)
             );
-        });
+        }
     }
 
-    #[test]
-    fn it_ticks_once_per_period_and_skips_what_a_stall_missed() {
-        let rt = tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()
-            .expect("runtime");
-        rt.block_on(async {
+    #[tokio::test]
+    async fn it_ticks_once_per_period_and_skips_what_a_stall_missed() {
+        {
             let period = Duration::from_millis(5);
             let mut t = Ticker::new(period).expect("timer");
             let a = t.tick().await.expect("tick");
@@ -165,6 +157,6 @@ mod tests {
             // The missed expirations were consumed with that tick, not replayed one by one.
             let d = t.tick().await.expect("tick");
             assert!(d > c, "no burst of replayed ticks after the stall");
-        });
+        }
     }
 }
