@@ -68,6 +68,37 @@ fn demo_flies_every_uav_to_its_goal_without_collisions() {
         );
         assert!(frames.iter().any(|(_, f)| f.header.component_id == 191
             && matches!(f.msg, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_))));
+        // `[px4] mute_streams`: the bridge asked ATTITUDE (30) and GLOBAL_POSITION_INT (33) off
+        // on its link, and PX4 stopped sending them, the rest of its streams going on.
+        for id in [30u32, 33] {
+            let asked = frames.iter().find_map(|(t, f)| match &f.msg {
+                MavMessage::COMMAND_LONG(c)
+                    if f.header.component_id == 191
+                        && c.command
+                            == mavlink::dialects::common::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
+                        && c.param1 == id as f32 =>
+                {
+                    Some((*t, c.param2))
+                }
+                _ => None,
+            });
+            let (at, interval) = asked.unwrap_or_else(|| panic!("message {id}: no request"));
+            assert_eq!(interval, -1.0);
+            let after = |t: &u64| *t > at + 200_000;
+            let kept = frames
+                .iter()
+                .filter(|(t, f)| after(t) && mavlink::Message::message_id(&f.msg) == id)
+                .count();
+            assert_eq!(kept, 0, "message {id} still streamed after it was muted");
+            assert!(
+                frames
+                    .iter()
+                    .filter(|(t, f)| after(t) && matches!(f.msg, MavMessage::LOCAL_POSITION_NED(_)))
+                    .count()
+                    > 100,
+                "positions keep coming"
+            );
+        }
     }
     // …and pymavlink's mavlogdump reads them.
     let python = std::env::var("LAEI_PYTHON")

@@ -4,6 +4,7 @@ use crate::BridgeError;
 use crate::latency::{LatencyHistogram, LatencySummary};
 use crate::offboard::GuidanceEvent;
 use crate::offboard::{Bridge, Event, ONBOARD_COMPONENT, Output};
+use crate::streams::StreamEvent;
 use crate::ticker::Ticker;
 use laei_link::{ConnectionSpec, Encoder, Link};
 use laei_proto::{BRIDGE_COMPONENT, Codec, SigningKey, signing_timestamp_now};
@@ -51,6 +52,8 @@ pub struct RunSummary {
     pub controller: String,
     pub policy_steps: u64,
     pub policy_failures: u64,
+    /// The streams of `[px4] mute_streams` PX4 turned off on the bridge's link.
+    pub muted_streams: Vec<String>,
     /// Loop latency over the run: from the instant a setpoint tick was due to the instant its
     /// outputs were on the sockets (timer lateness + control step + encoding + sending).
     pub loop_latency: LatencySummary,
@@ -135,15 +138,22 @@ pub async fn run(
             scheduled = timer.tick() => {
                 let scheduled = scheduled.map_err(timer_err)?;
                 due = Some(scheduled);
-                // What PX4 sent since the last tick is read now and handled in the next turn.
+                // What PX4 sent since the last tick, read and handled now, then the tick: one
+                // wake-up per setpoint period on a UDP link.
                 link.pace();
                 let now = start.elapsed();
+                let mut outs = Vec::new();
+                while let Some(f) = link.try_recv() {
+                    outs.extend(bridge.on_mavlink(now, &f.header, &f.msg));
+                }
                 if !warned_silent && now > Duration::from_secs(5) && bridge.px4().mode.is_none() {
                     warned_silent = true;
                     tracing::warn!(uav = id, "no heartbeat from PX4 system {} on {} yet; still trying", bridge.config().px4_sysid, opts.px4);
                 }
-                bridge.tick(now)
+                outs.extend(bridge.tick(now));
+                outs
             }
+            // TCP and serial links (a paced UDP link's frames are read on the tick above).
             frame = link.recv() => {
                 let Some(frame) = frame else { return Err(BridgeError::LinkClosed) };
                 let now = start.elapsed();
@@ -243,6 +253,11 @@ pub async fn run(
         controller: bridge.controller_name().to_string(),
         policy_steps: c.policy_steps,
         policy_failures: c.policy_failures,
+        muted_streams: bridge
+            .muted_streams()
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
         loop_latency: LatencySummary::from(&run_hist),
     })
 }
@@ -271,6 +286,15 @@ fn log_event(id: u32, ev: &Event) {
         ),
         Event::Yielded { reason } => tracing::warn!(uav = id, "stopped commanding: {reason}"),
         Event::GoalReached => tracing::info!(uav = id, "goal reached; holding"),
+        Event::Stream(StreamEvent::Muted { name }) => {
+            tracing::info!(
+                uav = id,
+                "PX4 stopped streaming {name} on this link (mute_streams)"
+            )
+        }
+        Event::Stream(StreamEvent::Kept { name, reason }) => {
+            tracing::warn!(uav = id, "PX4 keeps streaming {name}: {reason}")
+        }
         Event::PolicyFailed { reason } => {
             tracing::warn!(uav = id, "policy gave no usable action ({reason}); holding")
         }

@@ -6,6 +6,8 @@ use std::time::Duration;
 
 const BUCKETS: usize = 432;
 const GROWTH: f64 = 1.05;
+/// `GROWTH.ln()`, which `f64::ln` cannot give in a `const`: the daemon records twice a period.
+const LN_GROWTH: f64 = 0.048_790_164_169_432_0;
 
 #[derive(Debug, Clone)]
 pub struct LatencyHistogram {
@@ -28,7 +30,7 @@ fn bucket(us: u64) -> usize {
     if us <= 1 {
         return 0;
     }
-    ((us as f64).ln() / GROWTH.ln())
+    ((us as f64).ln() / LN_GROWTH)
         .ceil()
         .min((BUCKETS - 1) as f64) as usize
 }
@@ -100,6 +102,11 @@ impl From<&LatencyHistogram> for LatencySummary {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_growth_constant_is_its_logarithm() {
+        assert!((LN_GROWTH - GROWTH.ln()).abs() < 1e-15);
+    }
     use proptest::prelude::*;
 
     proptest! {

@@ -21,6 +21,7 @@ pub mod navigator;
 pub mod offboard;
 pub mod planner;
 pub mod safety;
+pub mod streams;
 pub mod swarm;
 pub mod terminal;
 pub mod ticker;
@@ -74,7 +75,7 @@ impl BridgeConfig {
             mission: fleet.mission.clone(),
             guidance: fleet.guidance,
             control: fleet.control,
-            px4: fleet.px4,
+            px4: fleet.px4.clone(),
             gains: Gains::default(),
         })
     }

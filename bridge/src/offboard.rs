@@ -18,14 +18,15 @@ use crate::guidance::GuidanceState;
 use crate::learned::Learned;
 use crate::navigator::{Navigator, NeighborInfo};
 use crate::safety::{self, SafetyLimits};
+use crate::streams::{StreamEvent, StreamTrimmer};
 use crate::swarm::NeighborTable;
 use laei_config::{Control, Guidance, Mission, Px4Link};
 use laei_link::command::{CommandOutcome, CommandTracker, command_long};
 use laei_link::monitor::{HeartbeatMonitor, LinkEvent};
 use laei_link::px4::{self, Px4Mode};
 use laei_transforms::{NedPos, NedVel, Transform, VmasPos, VmasVel};
-use mavlink::MavHeader;
 use mavlink::dialects::common::*;
+use mavlink::{MavHeader, Message};
 use std::time::Duration;
 
 mod swarm_io;
@@ -108,6 +109,8 @@ pub enum Event {
     },
     /// Guidance from a supervisor was obeyed, refused, or the bridge changed supervisor or mode.
     Guidance(crate::offboard::swarm_io::GuidanceEvent),
+    /// A stream of `[px4] mute_streams` was turned off, or PX4 keeps sending it.
+    Stream(StreamEvent),
 }
 
 /// What the core asks the shell to do.
@@ -184,6 +187,7 @@ pub struct Bridge {
     holding: bool,
     battery_pct: i8,
     link: swarm_io::LinkQuality,
+    streams: StreamTrimmer,
 }
 
 impl Bridge {
@@ -193,6 +197,12 @@ impl Bridge {
             CommandTracker::new(secs(cfg.px4.command_timeout_s), cfg.px4.command_attempts);
         let neighbors = NeighborTable::new(cfg.id);
         let navigator = Navigator::new(cfg.gains);
+        let streams = StreamTrimmer::new(
+            &cfg.px4.mute_streams,
+            (cfg.px4_sysid, AUTOPILOT_COMPONENT),
+            secs(cfg.px4.command_timeout_s),
+            cfg.px4.command_attempts,
+        );
         let guidance = GuidanceState::new(
             u8::try_from(cfg.id).unwrap_or(0),
             cfg.goal,
@@ -205,6 +215,7 @@ impl Bridge {
             holding: false,
             battery_pct: -1,
             link: swarm_io::LinkQuality::default(),
+            streams,
             cfg,
             phase: Phase::WaitPx4,
             px4: Px4State::default(),
@@ -261,6 +272,10 @@ impl Bridge {
     pub fn config(&self) -> &BridgeConfig {
         &self.cfg
     }
+    /// The streams of `[px4] mute_streams` PX4 has turned off on this link.
+    pub fn muted_streams(&self) -> Vec<&'static str> {
+        self.streams.muted()
+    }
     pub fn finished(&self) -> bool {
         matches!(self.phase, Phase::Landed)
     }
@@ -289,9 +304,13 @@ impl Bridge {
             self.counters.foreign_messages += 1;
             return out;
         }
+        self.streams.on_message(msg.message_id());
         match msg {
             MavMessage::HEARTBEAT(hb) => {
                 if let Some(ev) = self.monitor.on_heartbeat(now) {
+                    if matches!(ev, LinkEvent::Recovered { .. }) {
+                        self.streams.reset();
+                    }
                     out.push(Output::Event(Event::Px4Link(ev)));
                 }
                 self.px4.mode = Some(Px4Mode::from_custom_mode(hb.custom_mode));
@@ -311,7 +330,12 @@ impl Bridge {
             MavMessage::SYS_STATUS(s) => self.battery_pct = s.battery_remaining,
             MavMessage::COMMAND_ACK(ack) => {
                 let for_us = ack.target_system == 0 || ack.target_system == self.cfg.px4_sysid;
-                if for_us && let Some(outcome) = self.commands.on_ack(now, ack) {
+                if !for_us {
+                } else if ack.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL {
+                    if let Some(ev) = self.streams.on_ack(now, ack) {
+                        out.push(Output::Event(Event::Stream(ev)));
+                    }
+                } else if let Some(outcome) = self.commands.on_ack(now, ack) {
                     self.on_command_outcome(now, outcome, &mut out);
                 }
             }
@@ -346,6 +370,12 @@ impl Bridge {
         }
         if let Some(outcome) = outcome {
             self.on_command_outcome(now, outcome, &mut out);
+        }
+        // Not in `Yielded`: the bridge sends PX4 no command once it has stopped commanding.
+        if !matches!(self.phase, Phase::Yielded { .. }) {
+            let (cmd, ev) = self.streams.poll(now);
+            out.extend(cmd.map(|c| Output::Mavlink(MavMessage::COMMAND_LONG(c))));
+            out.extend(ev.map(|e| Output::Event(Event::Stream(e))));
         }
         self.advance(now, &mut out);
         if now >= self.next_control {

@@ -242,7 +242,7 @@ impl Default for Control {
 }
 
 /// `[px4]`: the autopilot link.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Px4Link {
     /// PX4 counts as lost after this long without a heartbeat (s).
@@ -253,7 +253,22 @@ pub struct Px4Link {
     pub command_attempts: u32,
     /// Local position older than this is not valid (s).
     pub position_timeout_s: f64,
+    /// Streams PX4 sends that the bridge never reads, by MAVLink message name: each one seen
+    /// arriving is turned off on the bridge's own PX4 link (`MAV_CMD_SET_MESSAGE_INTERVAL`, -1)
+    /// once per connection. PX4 applies this per link: QGroundControl and other links keep their
+    /// streams. `[]` leaves PX4's streams as they are (another program shares the link).
+    pub mute_streams: Vec<String>,
 }
+
+/// PX4's five fastest streams on its onboard link that the bridge never reads: 280 of the ~470
+/// messages a second PX4 SITL sends there (`docs/px4-sitl-observed.md`).
+pub const DEFAULT_MUTE_STREAMS: [&str; 5] = [
+    "ATTITUDE",
+    "ATTITUDE_QUATERNION",
+    "HIGHRES_IMU",
+    "GLOBAL_POSITION_INT",
+    "ODOMETRY",
+];
 
 impl Default for Px4Link {
     fn default() -> Self {
@@ -262,6 +277,7 @@ impl Default for Px4Link {
             command_timeout_s: 1.0,
             command_attempts: 5,
             position_timeout_s: 0.5,
+            mute_streams: DEFAULT_MUTE_STREAMS.iter().map(|s| s.to_string()).collect(),
         }
     }
 }
@@ -570,6 +586,23 @@ impl Fleet {
         }
         if p.command_attempts == 0 {
             return Err(invalid("px4.command_attempts", 0, "must be at least 1"));
+        }
+        for (i, name) in p.mute_streams.iter().enumerate() {
+            let field = format!("px4.mute_streams[{i}]");
+            if laei_link::px4::message_id(name).is_none() {
+                return Err(invalid(
+                    field,
+                    format!("{name:?}"),
+                    "is not a MAVLink common message name (e.g. \"ATTITUDE\")",
+                ));
+            }
+            if laei_link::px4::BRIDGE_READS.contains(&name.as_str()) {
+                return Err(invalid(
+                    field,
+                    format!("{name:?}"),
+                    "the bridge reads this message; it cannot be turned off",
+                ));
+            }
         }
         for (i, e) in self.swarm.endpoints.iter().enumerate() {
             socket_addr(&format!("swarm.endpoints[{i}]"), e)?;

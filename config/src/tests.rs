@@ -64,6 +64,8 @@ fn every_invalid_fixture_is_refused_naming_the_field() {
             "mothership.state_timeout_s",
         ),
         ("invalid-velocity-lag.toml", "control.velocity_lag_s"),
+        ("invalid-mute-stream.toml", "px4.mute_streams[1]"),
+        ("invalid-mute-needed-stream.toml", "px4.mute_streams[0]"),
     ];
     let mut seen = 0;
     for (name, path) in fixtures("invalid-") {

@@ -3,7 +3,8 @@
 //! PX4 sets `MAV_MODE_FLAG_CUSTOM_MODE_ENABLED` in `base_mode` and carries its own mode in
 //! `custom_mode`: main mode in bits 16–23, sub mode in bits 24–31.
 
-use mavlink::dialects::common::{MavModeFlag, MavResult};
+use mavlink::Message;
+use mavlink::dialects::common::{MavMessage, MavModeFlag, MavResult};
 
 /// PX4 main modes (`PX4_CUSTOM_MAIN_MODE_*`).
 pub mod main_mode {
@@ -120,6 +121,21 @@ pub fn result_name(r: MavResult) -> String {
         .to_string()
 }
 
+/// What the bridge reads from PX4's link: these streams are never turned off.
+pub const BRIDGE_READS: [&str; 6] = [
+    "HEARTBEAT",
+    "LOCAL_POSITION_NED",
+    "EXTENDED_SYS_STATE",
+    "SYS_STATUS",
+    "COMMAND_ACK",
+    "STATUSTEXT",
+];
+
+/// The common-dialect id of the message called `name` (`"ATTITUDE"` → 30).
+pub fn message_id(name: &str) -> Option<u32> {
+    MavMessage::message_id_from_name(name)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -136,5 +152,16 @@ mod tests {
             result_name(MavResult::MAV_RESULT_TEMPORARILY_REJECTED),
             "TEMPORARILY_REJECTED"
         );
+    }
+
+    #[test]
+    fn message_names_resolve_to_their_common_ids() {
+        assert_eq!(message_id("ATTITUDE"), Some(30));
+        assert_eq!(message_id("GLOBAL_POSITION_INT"), Some(33));
+        assert_eq!(message_id("HIGHRES_IMU"), Some(105));
+        assert_eq!(message_id("ATTITUDE_QUATERNION"), Some(31));
+        assert_eq!(message_id("ODOMETRY"), Some(331));
+        assert_eq!(message_id("attitude"), None);
+        assert!(BRIDGE_READS.iter().all(|n| message_id(n).is_some()));
     }
 }

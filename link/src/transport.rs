@@ -11,8 +11,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream, UdpSocket};
-use tokio::sync::{Notify, mpsc};
+use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
+
+mod paced;
 
 const CHANNEL: usize = 1024;
 const REOPEN_DELAY: Duration = Duration::from_millis(500);
@@ -67,14 +69,17 @@ pub struct Link {
     sender: LinkSender,
     stats: Arc<LinkStats>,
     local_addr: Option<SocketAddr>,
-    task: JoinHandle<()>,
-    /// Set on a paced UDP link: [`Link::pace`] lets its task read what has arrived.
-    pace: Option<Arc<Notify>>,
+    /// The task that owns the socket, port or stream; `None` on a paced UDP link.
+    task: Option<JoinHandle<()>>,
+    /// A paced UDP link: its owner reads and writes the socket itself.
+    paced: Option<paced::PacedUdp>,
 }
 
 impl Drop for Link {
     fn drop(&mut self) {
-        self.task.abort();
+        if let Some(t) = &self.task {
+            t.abort();
+        }
     }
 }
 
@@ -121,32 +126,43 @@ impl Link {
     /// called: what PX4 sends waits in the kernel's buffer until the owner's next tick and is read
     /// in one go then, instead of waking the process for each burst (PX4 streams ATTITUDE at 100 Hz,
     /// positions at 30–50 Hz, each at its own instant). A frame is then up to one tick older when
-    /// it is handled. Sends are not delayed. TCP and serial links are opened as by `open`.
+    /// it is handled. The link has no task: `pace` reads and [`Link::send`] writes the socket in
+    /// the caller's turn, so sends are not delayed either. A `udpout` link's socket is connected
+    /// to its peer. TCP and serial links are opened as by `open`.
     pub async fn open_paced(spec: &ConnectionSpec) -> Result<Link, LinkError> {
         let Some((sock, remote)) = bind_udp(spec).await? else {
             return Self::open(spec).await;
         };
+        let open_err = |source| LinkError::Open {
+            spec: spec.to_string(),
+            source,
+        };
         let local = sock.local_addr().ok();
         // Out of tokio's reactor: a socket registered there wakes the thread for every datagram
         // even when no task waits on it.
-        let sock = sock.into_std().map_err(|source| LinkError::Open {
-            spec: spec.to_string(),
-            source,
-        })?;
-        let pace = Arc::new(Notify::new());
-        let mut link = {
-            let pace = pace.clone();
-            Self::spawn(local, move |io| udp_paced(sock, remote, pace, io))
-        };
-        link.pace = Some(pace);
-        Ok(link)
+        let sock = sock.into_std().map_err(open_err)?;
+        let (tx, out_rx) = mpsc::channel(CHANNEL);
+        let (_, rx) = mpsc::channel(1);
+        let stats = Arc::new(LinkStats::default());
+        let paced = paced::PacedUdp::new(sock, remote, out_rx, stats.clone()).map_err(open_err)?;
+        Ok(Link {
+            rx,
+            sender: LinkSender {
+                tx,
+                stats: stats.clone(),
+            },
+            stats,
+            local_addr: local,
+            task: None,
+            paced: Some(paced),
+        })
     }
 
-    /// On a paced link, reads everything that has arrived (in its task, before the owner's next
-    /// turn); on any other link, nothing.
-    pub fn pace(&self) {
-        if let Some(p) = &self.pace {
-            p.notify_one();
+    /// On a paced link, reads everything that has arrived (and sends what was queued through a
+    /// [`LinkSender`]); [`Link::try_recv`] then hands it out. On any other link, nothing.
+    pub fn pace(&mut self) {
+        if let Some(p) = &mut self.paced {
+            p.pace();
         }
     }
 
@@ -172,8 +188,8 @@ impl Link {
             },
             stats,
             local_addr,
-            task,
-            pace: None,
+            task: Some(task),
+            paced: None,
         }
     }
 
@@ -181,13 +197,23 @@ impl Link {
         self.local_addr
     }
 
-    /// The next decoded frame; `None` once the link task has ended.
+    /// The next decoded frame; `None` once the link task has ended. On a paced link, a frame
+    /// read by the last [`Link::pace`], and otherwise never (only `pace` reads).
     pub async fn recv(&mut self) -> Option<Received> {
+        if let Some(p) = &mut self.paced {
+            return match p.pop() {
+                Some(f) => Some(f),
+                None => std::future::pending().await,
+            };
+        }
         self.rx.recv().await
     }
 
     /// A frame already received, if any, without waiting.
     pub fn try_recv(&mut self) -> Option<Received> {
+        if let Some(p) = &mut self.paced {
+            return p.pop();
+        }
         self.rx.try_recv().ok()
     }
 
@@ -195,8 +221,12 @@ impl Link {
         self.sender.clone()
     }
 
+    /// Sends one encoded frame: at once on a paced link, through the link's task otherwise.
     pub fn send(&self, frame: Vec<u8>) {
-        self.sender.send(frame);
+        match &self.paced {
+            Some(p) => p.send(&frame),
+            None => self.sender.send(frame),
+        }
     }
 
     pub fn stats(&self) -> &LinkStats {
@@ -285,52 +315,6 @@ impl UdpReceiver {
             *remote = Some(from);
         }
         io.deliver(frames, &self.framer, &mut self.seen)
-    }
-}
-
-/// Datagrams read in one pace at most (a flood cannot hold the task).
-const PACED_BURST: usize = 4096;
-
-/// A UDP link whose socket is read only when `pace` is notified (non-blocking, outside the
-/// reactor) and written whenever a frame is queued.
-async fn udp_paced(
-    sock: std::net::UdpSocket,
-    mut remote: Option<SocketAddr>,
-    pace: Arc<Notify>,
-    mut io: TaskIo,
-) {
-    let mut rx = UdpReceiver::new(&remote);
-    let mut buf = vec![0u8; 65536];
-    loop {
-        tokio::select! {
-            _ = pace.notified() => {
-                for _ in 0..PACED_BURST {
-                    match sock.recv_from(&mut buf) {
-                        Ok((n, from)) => {
-                            if !rx.datagram(&buf[..n], from, &mut remote, &io) {
-                                return;
-                            }
-                        }
-                        Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
-                        // ICMP port unreachable from an earlier send; harmless.
-                        Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {}
-                        Err(e) => {
-                            tracing::warn!("udp receive failed: {e}");
-                            break;
-                        }
-                    }
-                }
-            }
-            frame = io.outbound.recv() => {
-                let Some(frame) = frame else { return };
-                let sent = remote.map(|to| sock.send_to(&frame, to));
-                let counter = match sent {
-                    Some(Ok(_)) => &io.stats.frames_out,
-                    _ => &io.stats.send_failures,
-                };
-                counter.fetch_add(1, Ordering::Relaxed);
-            }
-        }
     }
 }
 

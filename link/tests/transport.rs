@@ -195,7 +195,7 @@ async fn a_paced_tcp_link_is_an_ordinary_one() {
         .await
         .expect("listen");
     let port = server.local_addr().expect("addr").port();
-    let client = Link::open_paced(
+    let mut client = Link::open_paced(
         &ConnectionSpec::parse(&format!("tcpout:127.0.0.1:{port}")).expect("spec"),
     )
     .await

@@ -397,3 +397,57 @@ fn a_5_s_px4_link_cut_ends_in_yielding_to_the_failsafe_and_exiting_once_px4_has_
     assert!(b.yielded_and_down());
     assert!(!b.finished(), "landed by PX4, not by the bridge");
 }
+
+fn attitude() -> MavMessage {
+    MavMessage::ATTITUDE(ATTITUDE_DATA::default())
+}
+
+#[test]
+fn a_stream_it_never_reads_is_asked_off_on_its_link_once_px4_accepts() {
+    let mut b = bridge();
+    let other = MavHeader {
+        system_id: 7,
+        ..PX4
+    };
+    b.on_mavlink(ms(0), &other, &attitude());
+    assert!(
+        commands(&b.tick(ms(0))).is_empty(),
+        "another system's stream is not ours to mute"
+    );
+    b.on_mavlink(ms(20), &PX4, &attitude());
+    let out = b.tick(ms(20));
+    assert_eq!(
+        commands(&out),
+        [(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 30.0, -1.0)],
+        "ATTITUDE (30) off: interval -1"
+    );
+    let out = b.on_mavlink(
+        ms(30),
+        &PX4,
+        &ack(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            MavResult::MAV_RESULT_ACCEPTED,
+        ),
+    );
+    assert!(
+        out.contains(&Output::Event(Event::Stream(StreamEvent::Muted {
+            name: "ATTITUDE"
+        })))
+    );
+    assert_eq!(b.muted_streams(), ["ATTITUDE"]);
+    assert_eq!(b.commands.duplicate_acks(), 0, "not taken for a stray ACK");
+    // The mission goes on as before: the stream request is not the arming sequence's command.
+    let t = into_mission(&mut b);
+    assert_eq!(b.phase(), &Phase::Mission, "at {t} ms");
+}
+
+#[test]
+fn a_yielded_bridge_asks_nothing_of_px4_not_even_to_mute_a_stream() {
+    let mut b = bridge();
+    let t = into_mission(&mut b);
+    run(&mut b, t, t + 2000, Px4Mode::RTL, true, -5.0);
+    assert!(matches!(b.phase(), Phase::Yielded { .. }));
+    b.on_mavlink(ms(t + 2000), &PX4, &attitude());
+    let out = run(&mut b, t + 2000, t + 5000, Px4Mode::RTL, true, -5.0);
+    assert!(commands(&out).is_empty());
+}
