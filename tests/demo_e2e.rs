@@ -355,7 +355,10 @@ fn garbage_on_every_socket_while_flying_is_dropped_counted_and_survived() {
         assert!(v["rx_garbage_bytes"].as_u64() > Some(0), "{v}");
     }
     for b in g["bridges"].as_array().expect("bridges") {
-        assert!(b["px4_garbage_bytes"].as_u64() > Some(0), "{b}");
+        // The bridges' `udpout` PX4 sockets are connected to the mock: the kernel drops what
+        // anyone else sends there (link/tests/transport.rs), so none of it reaches a bridge.
+        assert_eq!(b["px4_garbage_bytes"], 0, "{b}");
+        assert_eq!(b["px4_bad_frames"], 0, "{b}");
         assert!(b["swarm_rejected"].as_u64() > Some(0), "{b}");
     }
     for m in g["motherships"].as_array().expect("motherships") {

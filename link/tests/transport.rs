@@ -189,6 +189,36 @@ async fn a_paced_udp_link_reads_only_when_paced_and_then_reads_everything_queued
     assert_eq!(LinkStats::get(&server.stats().frames_out), 1);
 }
 
+/// A `udpout` link's socket is connected to its peer: the kernel drops datagrams from anyone
+/// else, so another process on the network cannot pose as the autopilot.
+#[tokio::test]
+async fn a_paced_udpout_link_hears_only_its_peer() {
+    let px4 = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let spec = format!("udpout:{}", px4.local_addr().expect("addr"));
+    let mut link = Link::open_paced(&ConnectionSpec::parse(&spec).expect("spec"))
+        .await
+        .expect("open");
+    link.send(Encoder::new(191, 191).encode(&hb()));
+    let mut buf = [0u8; 280];
+    let (_, bridge) = px4
+        .recv_from(&mut buf)
+        .expect("the link's frame reaches its peer");
+    let intruder = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    intruder
+        .send_to(&Encoder::new(66, 1).encode(&hb()), bridge)
+        .expect("send");
+    intruder.send_to(&[0xfd, 1, 2, 3], bridge).expect("send");
+    px4.send_to(&Encoder::new(1, 1).encode(&hb()), bridge)
+        .expect("send");
+    link.pace();
+    let got: Vec<u32> = std::iter::from_fn(|| link.try_recv())
+        .map(|f| f.header.system_id)
+        .collect();
+    assert_eq!(got, vec![1], "only the peer's frame");
+    assert_eq!(LinkStats::get(&link.stats().garbage_bytes), 0);
+    assert_eq!(LinkStats::get(&link.stats().frames_out), 1);
+}
+
 #[tokio::test]
 async fn a_paced_tcp_link_is_an_ordinary_one() {
     let mut server = Link::open(&ConnectionSpec::parse("tcpin:127.0.0.1:0").expect("spec"))
