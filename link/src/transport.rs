@@ -1,6 +1,8 @@
 //! The tokio shell of a MAVLink link: one task owns the socket, serial port or TCP stream; frames
 //! come out of a channel and encoded frames go in. UDP peers are re-learned from each datagram,
-//! TCP and serial links reopen after an error, so a lost link recovers without a restart.
+//! TCP and serial links reopen after an error, so a lost link recovers without a restart. A paced
+//! UDP link ([`Link::open_paced`], the bridge's) has no task: its owner reads and writes the
+//! socket in its own turn (`paced`).
 
 use crate::LinkError;
 use crate::conn::ConnectionSpec;
