@@ -143,9 +143,7 @@ pub async fn run(
                 link.pace();
                 let now = start.elapsed();
                 let mut outs = Vec::new();
-                while let Some(f) = link.try_recv() {
-                    outs.extend(bridge.on_mavlink(now, &f.header, &f.msg));
-                }
+                handle_queued(&mut bridge, &mut link, now, &mut outs);
                 if !warned_silent && now > Duration::from_secs(5) && bridge.px4().mode.is_none() {
                     warned_silent = true;
                     tracing::warn!(uav = id, "no heartbeat from PX4 system {} on {} yet; still trying", bridge.config().px4_sysid, opts.px4);
@@ -159,9 +157,7 @@ pub async fn run(
                 let now = start.elapsed();
                 let mut outs = bridge.on_mavlink(now, &frame.header, &frame.msg);
                 // The rest of a burst in the same turn of the loop.
-                while let Some(f) = link.try_recv() {
-                    outs.extend(bridge.on_mavlink(now, &f.header, &f.msg));
-                }
+                handle_queued(&mut bridge, &mut link, now, &mut outs);
                 outs
             }
             r = swarm.recv_from(&mut buf) => {
@@ -260,6 +256,13 @@ pub async fn run(
             .collect(),
         loop_latency: LatencySummary::from(&run_hist),
     })
+}
+
+/// Hands the bridge every PX4 frame the link has already received.
+fn handle_queued(bridge: &mut Bridge, link: &mut Link, now: Duration, outs: &mut Vec<Output>) {
+    while let Some(f) = link.try_recv() {
+        outs.extend(bridge.on_mavlink(now, &f.header, &f.msg));
+    }
 }
 
 fn log_event(id: u32, ev: &Event) {

@@ -328,10 +328,10 @@ impl Bridge {
             }
             MavMessage::EXTENDED_SYS_STATE(s) => self.px4.landed = Some(s.landed_state),
             MavMessage::SYS_STATUS(s) => self.battery_pct = s.battery_remaining,
-            MavMessage::COMMAND_ACK(ack) => {
-                let for_us = ack.target_system == 0 || ack.target_system == self.cfg.px4_sysid;
-                if !for_us {
-                } else if ack.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL {
+            MavMessage::COMMAND_ACK(ack)
+                if ack.target_system == 0 || ack.target_system == self.cfg.px4_sysid =>
+            {
+                if ack.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL {
                     if let Some(ev) = self.streams.on_ack(now, ack) {
                         out.push(Output::Event(Event::Stream(ev)));
                     }
