@@ -8,14 +8,14 @@
 //! * A stream is asked off only once it is seen arriving from the autopilot, so nothing is asked
 //!   of a PX4 that does not send it.
 //! * One request is in flight at a time: a `COMMAND_ACK` does not say which message it is for.
-//! * A request is resent after `[px4] command_timeout_s` without an ACK (or after
-//!   TEMPORARILY_REJECTED), up to `command_attempts` times; DENIED, UNSUPPORTED or FAILED keep
-//!   the stream as it is. Either way the bridge flies on: the streams only cost CPU.
+//! * A request is resent after `[px4] command_timeout_s` without an ACK, by the same
+//!   `CommandTracker` as every other PX4 command, and asked again after TEMPORARILY_REJECTED, up
+//!   to `command_attempts` times; DENIED, UNSUPPORTED or FAILED keep the stream as it is. Either way the bridge flies on: the streams only cost CPU.
 //! * Once accepted, a stream is not asked again while the link stays up, so a program that turns
 //!   it back on is not fought. When PX4's heartbeat comes back after a loss (PX4 may have
 //!   rebooted with its default streams), every stream starts over.
 
-use laei_link::command::command_long;
+use laei_link::command::{CommandOutcome, CommandTracker, command_long};
 use mavlink::dialects::common::{COMMAND_ACK_DATA, COMMAND_LONG_DATA, MavCmd, MavResult};
 use std::time::Duration;
 
@@ -32,10 +32,13 @@ pub enum StreamEvent {
 enum State {
     /// Not asked since the link came up.
     Idle,
-    /// Waiting for the ACK of attempt `attempts`, sent at `at`.
+    /// The request in flight (in `StreamTrimmer::commands`), last sent at `since`.
     Asked {
+        since: Duration,
+    },
+    /// TEMPORARILY_REJECTED: asked again at `at`.
+    Retry {
         at: Duration,
-        attempts: u32,
     },
     Muted,
     Kept,
@@ -47,6 +50,8 @@ struct Stream {
     name: &'static str,
     seen: bool,
     state: State,
+    /// Requests started since the link came up (a resend is not a new one).
+    tries: u32,
 }
 
 /// The muted streams of one PX4 link.
@@ -56,6 +61,8 @@ pub struct StreamTrimmer {
     target: (u8, u8),
     timeout: Duration,
     attempts: u32,
+    /// Resends and time-outs of the request in flight, as for every other PX4 command.
+    commands: CommandTracker,
 }
 
 impl StreamTrimmer {
@@ -72,6 +79,7 @@ impl StreamTrimmer {
                     name,
                     seen: false,
                     state: State::Idle,
+                    tries: 0,
                 })
             })
             .collect();
@@ -80,6 +88,7 @@ impl StreamTrimmer {
             target,
             timeout,
             attempts: attempts.max(1),
+            commands: CommandTracker::new(timeout, attempts),
         }
     }
 
@@ -90,29 +99,36 @@ impl StreamTrimmer {
         }
     }
 
+    fn asked(&mut self) -> Option<&mut Stream> {
+        self.streams
+            .iter_mut()
+            .find(|s| matches!(s.state, State::Asked { .. }))
+    }
+
     /// A `COMMAND_ACK` from the autopilot; `None` unless it answers our request.
     pub fn on_ack(&mut self, now: Duration, ack: &COMMAND_ACK_DATA) -> Option<StreamEvent> {
         if ack.command != MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL {
             return None;
         }
-        let s = self
-            .streams
-            .iter_mut()
-            .find(|s| matches!(s.state, State::Asked { .. }))?;
-        let State::Asked { attempts, .. } = s.state else {
+        let Some(CommandOutcome::Acked { result, .. }) = self.commands.on_ack(now, ack) else {
             return None;
         };
-        match ack.result {
+        let (timeout, attempts) = (self.timeout, self.attempts);
+        let s = self.asked()?;
+        let State::Asked { since } = s.state else {
+            return None;
+        };
+        match result {
             MavResult::MAV_RESULT_ACCEPTED => {
                 s.state = State::Muted;
                 Some(StreamEvent::Muted { name: s.name })
             }
-            MavResult::MAV_RESULT_IN_PROGRESS => {
-                s.state = State::Asked { at: now, attempts };
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED if s.tries < attempts => {
+                s.state = State::Retry {
+                    at: since + timeout,
+                };
                 None
             }
-            // Asked again when the time-out runs out.
-            MavResult::MAV_RESULT_TEMPORARILY_REJECTED => None,
             other => {
                 s.state = State::Kept;
                 Some(StreamEvent::Kept {
@@ -125,53 +141,52 @@ impl StreamTrimmer {
 
     /// PX4's heartbeat came back after a loss: it may have rebooted with its default streams.
     pub fn reset(&mut self) {
+        self.commands.cancel();
         for s in &mut self.streams {
             s.seen = false;
             s.state = State::Idle;
+            s.tries = 0;
         }
     }
 
     /// Advances time: the request to send now, if any, and what became of a stream.
     pub fn poll(&mut self, now: Duration) -> (Option<COMMAND_LONG_DATA>, Option<StreamEvent>) {
         let mut event = None;
-        if let Some(s) = self
-            .streams
-            .iter_mut()
-            .find(|s| matches!(s.state, State::Asked { .. }))
-        {
-            let State::Asked { at, attempts } = s.state else {
+        if self.asked().is_some() {
+            let (resend, outcome) = self.commands.poll(now);
+            let Some(s) = self.asked() else {
                 return (None, None);
             };
-            if now < at + self.timeout {
+            if let Some(cmd) = resend {
+                s.state = State::Asked { since: now };
+                return (Some(cmd), None);
+            }
+            let Some(CommandOutcome::TimedOut { attempts, .. }) = outcome else {
                 return (None, None);
-            }
-            if attempts < self.attempts {
-                s.state = State::Asked {
-                    at: now,
-                    attempts: attempts + 1,
-                };
-                let id = s.id;
-                return (Some(self.request(id, attempts)), None);
-            }
+            };
             s.state = State::Kept;
             event = Some(StreamEvent::Kept {
                 name: s.name,
                 reason: format!("no COMMAND_ACK after {attempts} attempts"),
             });
         }
-        let Some(s) = self
-            .streams
-            .iter_mut()
-            .find(|s| s.seen && s.state == State::Idle)
-        else {
+        let due = |s: &Stream| match s.state {
+            State::Idle => s.seen,
+            State::Retry { at } => now >= at,
+            _ => false,
+        };
+        let Some(s) = self.streams.iter_mut().find(|s| due(s)) else {
             return (None, event);
         };
-        s.state = State::Asked {
-            at: now,
-            attempts: 1,
-        };
-        let id = s.id;
-        (Some(self.request(id, 0)), event)
+        s.state = State::Asked { since: now };
+        s.tries += 1;
+        let cmd = command_long(
+            self.target.0,
+            self.target.1,
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [s.id as f32, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        (Some(self.commands.start(now, cmd)), event)
     }
 
     /// The names of the streams PX4 accepted turning off.
@@ -181,17 +196,6 @@ impl StreamTrimmer {
             .filter(|s| s.state == State::Muted)
             .map(|s| s.name)
             .collect()
-    }
-
-    fn request(&self, id: u32, confirmation: u32) -> COMMAND_LONG_DATA {
-        let mut cmd = command_long(
-            self.target.0,
-            self.target.1,
-            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-            [id as f32, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        );
-        cmd.confirmation = u8::try_from(confirmation).unwrap_or(u8::MAX);
-        cmd
     }
 }
 
