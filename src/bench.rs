@@ -103,7 +103,8 @@ fn fleet_file() -> Result<Fleet> {
 
 /// Drives one bridge core into its mission phase with a scripted PX4.
 fn bridge_in_mission(fleet: &Fleet) -> Result<(Bridge, Duration)> {
-    let cfg = BridgeConfig::from_fleet(fleet, 1)?;
+    let mut cfg = BridgeConfig::from_fleet(fleet, 1)?;
+    cfg.auto_launch = true;
     let mut b = Bridge::new(cfg);
     let px4 = MavHeader {
         system_id: 1,
@@ -130,6 +131,29 @@ fn bridge_in_mission(fleet: &Fleet) -> Result<(Bridge, Duration)> {
             ..Default::default()
         })
     };
+    // PX4's pre-arm checks pass; on the ground until armed.
+    let ready = |armed: bool| {
+        if armed {
+            MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+                landed_state: MavLandedState::MAV_LANDED_STATE_IN_AIR,
+                ..Default::default()
+            })
+        } else {
+            MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+                onboard_control_sensors_health: MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK,
+                ..Default::default()
+            })
+        }
+    };
+    for msg in [
+        ready(false),
+        MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+            landed_state: MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+            ..Default::default()
+        }),
+    ] {
+        let _ = b.on_mavlink(Duration::ZERO, &px4, &msg);
+    }
     let mut t = Duration::ZERO;
     let step = Duration::from_millis(20);
     let pos = |z: f32| {
@@ -144,16 +168,18 @@ fn bridge_in_mission(fleet: &Fleet) -> Result<(Bridge, Duration)> {
         } else {
             (Px4Mode::OFFBOARD, true, -5.0)
         };
+        // The script plays PX4; what the core asks of it is answered by the script's timeline.
         if i % 50 == 0 {
-            b.on_mavlink(t, &px4, &hb(mode, armed));
+            let _ = b.on_mavlink(t, &px4, &hb(mode, armed));
+            let _ = b.on_mavlink(t, &px4, &ready(armed));
         }
         if i == 80 {
-            b.on_mavlink(t, &px4, &ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM));
-            b.on_mavlink(t, &px4, &ack(MavCmd::MAV_CMD_DO_SET_MODE));
-            b.on_mavlink(t, &px4, &hb(Px4Mode::OFFBOARD, true));
+            let _ = b.on_mavlink(t, &px4, &ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM));
+            let _ = b.on_mavlink(t, &px4, &ack(MavCmd::MAV_CMD_DO_SET_MODE));
+            let _ = b.on_mavlink(t, &px4, &hb(Px4Mode::OFFBOARD, true));
         }
-        b.on_mavlink(t, &px4, &pos(z));
-        b.tick(t);
+        let _ = b.on_mavlink(t, &px4, &pos(z));
+        let _ = b.tick(t);
         t += step;
     }
     anyhow::ensure!(
@@ -201,8 +227,9 @@ fn loop_latency(fleet: &Fleet, iterations: usize) -> Result<(f64, f64, f64)> {
                 phase: ld::LaeiPhase::LAEI_PHASE_MISSION,
                 battery_remaining: -1,
                 link_quality: 100,
+                ..Default::default()
             });
-            b.on_swarm(t, id, &state);
+            let _ = b.on_swarm(t, id, &state);
         }
     };
     let mut enc = Encoder::new(1, 191);
@@ -220,7 +247,7 @@ fn loop_latency(fleet: &Fleet, iterations: usize) -> Result<(f64, f64, f64)> {
                 autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
                 ..Default::default()
             });
-            b.on_mavlink(t, &px4, &hb);
+            let _ = b.on_mavlink(t, &px4, &hb);
         }
         neighbours(&mut b, t); // fresh neighbour states, as the swarm link delivers them
         let x = -1.2 + 0.3 * ((i % 100) as f32 / 100.0);
@@ -232,7 +259,7 @@ fn loop_latency(fleet: &Fleet, iterations: usize) -> Result<(f64, f64, f64)> {
             ..Default::default()
         });
         let start = Instant::now();
-        b.on_mavlink(t, &px4, &msg);
+        let _ = b.on_mavlink(t, &px4, &msg);
         let out = b.tick(t);
         let mut bytes = 0;
         for o in &out {
@@ -306,7 +333,7 @@ async fn jitter(seconds: f64, out: &Path, model: &Path) -> Result<JitterResult> 
             .args(["--log", "warn", "bridge", "--uav", "1", "--fleet"])
             .arg(&fleet_path)
             .args(["--px4", &format!("udpout:{}", v.listen)])
-            .args(["--swarm-bind", "127.0.0.1:0"]),
+            .args(["--swarm-bind", "127.0.0.1:0", "--auto-launch"]),
         &bridge_log,
     )?;
     let pid = bridge.id().context("bridge pid")?;

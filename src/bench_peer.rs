@@ -591,7 +591,7 @@ async fn fly(a: &PeerArgs) -> Result<()> {
             .arg("--fleet")
             .arg(&a.fleet)
             .args(["--px4", &format!("udpout:{}", listen(bridge_uav.id)?)])
-            .args(["--swarm-bind", "127.0.0.1:0"]),
+            .args(["--swarm-bind", "127.0.0.1:0", "--auto-launch"]),
         &a.out.join("bridge.log"),
     )?;
     // The machine's floor: the bridge's runtime and clock at the same rate, with nothing to do.

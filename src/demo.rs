@@ -143,6 +143,7 @@ async fn send_rogue_guidance(fleet: &Fleet, relay: SocketAddr) -> Result<()> {
                 role: ld::LaeiSupervisorRole::LAEI_SUPERVISOR_ROLE_PRIMARY,
                 state: ld::LaeiSupervisorState::LAEI_SUPERVISOR_STATE_ACTIVE,
                 recoveries: 0,
+                fleet_hash: 0,
             },
         )];
         for u in &fleet.uavs {
@@ -306,8 +307,24 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         model: &model,
         out: &a.out,
         exit_after_landing: true,
+        // Without a supervisor nobody could launch them.
+        auto_launch: supervisors.is_none(),
     }
     .spawn(&exe, &ready)?;
+    // The operator's part: every UAV go, then one launch through the leading mothership's
+    // admin API, exactly as `laei fleet launch` sends it.
+    if let Some(admin) = supervisors.as_ref().and_then(|s| s.admin()) {
+        let client = crate::fleet_cmd::Client::new(admin, None);
+        let waited =
+            crate::fleet_cmd::launch_when_go(&client, fleet.uavs.len(), Duration::from_secs(60))
+                .await
+                .context("the demo's launch")?;
+        eprintln!(
+            "[{:5.1} s] all {} UAVs go after {waited:.1} s: launched (`laei fleet launch`)",
+            started.elapsed().as_secs_f64(),
+            fleet.uavs.len()
+        );
+    }
 
     let pb = ProgressBar::new_spinner();
     pb.set_style(

@@ -277,6 +277,7 @@ pub fn cut_report(cut: &Px4Cut, out: &Path, mock_status: &serde_json::Value) -> 
         "cut": cut,
         "bridge_final_phase": bridge.as_ref().map(|b| b["final_phase"].clone()),
         "bridge_yielded_reason": bridge.as_ref().map(|b| b["yielded_reason"].clone()),
+        "bridge_yield_kind": bridge.as_ref().map(|b| b["yield_kind"].clone()),
         "bridge_reported_link_lost": log.contains("PX4 link lost"),
         "px4_failsafe_rtl_seen": failsafe_seen,
         "px4_final": vehicle.map(|v| serde_json::json!({

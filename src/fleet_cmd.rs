@@ -61,6 +61,19 @@ pub enum FleetCmd {
     },
     /// Show the goals, or set new ones (`x,y` each; assigned travel-optimally).
     Goals { goals: Vec<String> },
+    /// Launch: arm and fly the mission. Sent only to the UAVs (all by default) that report go;
+    /// prints each UAV's own answer and fails unless every one launched.
+    Launch {
+        /// UAV ids (none: every UAV of the fleet).
+        uavs: Vec<u8>,
+        /// Launch past the checks an operator may override (fleet-file match, neighbours heard);
+        /// PX4's pre-arm checks, the position and the rest still have to pass on the UAV.
+        #[arg(long)]
+        force: bool,
+        /// Seconds to wait for each UAV's answer.
+        #[arg(long, default_value_t = 3.0)]
+        wait: f64,
+    },
     /// Start or resume the mission.
     Start { uav: Option<u8> },
     /// Hold position.
@@ -247,6 +260,26 @@ pub async fn run(a: FleetArgs) -> Result<()> {
             )
             .await?
         }
+        FleetCmd::Launch { uavs, force, wait } => {
+            let body = serde_json::json!({
+                "uavs": (!uavs.is_empty()).then_some(uavs),
+                "force": force,
+            });
+            let answer = c.call("POST", "/launch", Some(body)).await?;
+            let report = launch_answers(&c, &answer, *wait).await?;
+            if a.json {
+                println!("{}", serde_json::json!({ "request": answer, "uavs": report }));
+            } else {
+                for (id, line) in &report {
+                    println!("UAV {id}: {}", line["answer"].as_str().unwrap_or("?"));
+                }
+            }
+            let launched = report.values().filter(|r| r["launched"] == true).count();
+            if launched < report.len() {
+                bail!("{launched} of {} UAVs launched", report.len());
+            }
+            return Ok(());
+        }
         FleetCmd::Start { uav } => c.call("POST", "/command", Some(cmd(*uav, "start"))).await?,
         FleetCmd::Hold { uav } => c.call("POST", "/command", Some(cmd(*uav, "hold"))).await?,
         FleetCmd::Land { uav } => c.call("POST", "/command", Some(cmd(*uav, "land"))).await?,
@@ -260,6 +293,145 @@ pub async fn run(a: FleetArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&answer)?);
     }
     Ok(())
+}
+
+/// Phases a UAV is in only after it accepted a launch.
+const LAUNCHED: [&str; 5] = ["priming", "arming", "entering_offboard", "climbing", "mission"];
+
+/// Each addressed UAV's own answer to a launch: held back by the mothership (and why), its
+/// LAEI_ACK (accepted, or refused with its no-go checks), or none within `wait` seconds.
+async fn launch_answers(
+    c: &Client,
+    answer: &serde_json::Value,
+    wait: f64,
+) -> Result<std::collections::BTreeMap<u64, serde_json::Value>> {
+    use serde_json::json;
+    let mut report = std::collections::BTreeMap::new();
+    if let Some(held) = answer["held"].as_object() {
+        for (id, why) in held {
+            let id: u64 = id.parse().unwrap_or(0);
+            report.insert(
+                id,
+                json!({ "launched": false, "answer": format!("not sent: {}", why.as_str().unwrap_or("?")) }),
+            );
+        }
+    }
+    let term = answer["term"].as_u64();
+    let mut waiting: std::collections::BTreeMap<u64, u64> = answer["seq"]
+        .as_object()
+        .map(|m| {
+            m.iter()
+                .filter_map(|(id, seq)| Some((id.parse().ok()?, seq.as_u64()?)))
+                .collect()
+        })
+        .unwrap_or_default();
+    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(wait.max(0.1));
+    while !waiting.is_empty() && tokio::time::Instant::now() < deadline {
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        let status: FleetStatus =
+            serde_json::from_value(c.call("GET", "/status", None).await?).context("status")?;
+        for u in &status.uavs {
+            let id = u64::from(u.id);
+            let Some(seq) = waiting.get(&id).copied() else {
+                continue;
+            };
+            let Some(ack) = u.command_ack.as_ref().filter(|a| {
+                u64::from(a.seq) == seq && term.is_none_or(|t| u64::from(a.term) == t)
+            }) else {
+                // Every answer lost: the UAV's own state still says whether it launched.
+                if LAUNCHED.contains(&u.phase.as_str()) {
+                    waiting.remove(&id);
+                    report.insert(
+                        id,
+                        json!({ "launched": true, "answer": format!("launched ({}; its answer was lost)", u.phase) }),
+                    );
+                }
+                continue;
+            };
+            waiting.remove(&id);
+            let launched = ack.result == "accepted";
+            let detail = if launched {
+                "launched: priming, then ARM once PX4's pre-arm checks pass".to_string()
+            } else {
+                let failing: Vec<&str> = u
+                    .checks
+                    .iter()
+                    .filter(|(_, v)| *v == "no-go")
+                    .map(|(k, _)| k.as_str())
+                    .collect();
+                format!("refused by the UAV: {} ({})", ack.result, failing.join(", "))
+            };
+            report.insert(id, json!({ "launched": launched, "answer": detail }));
+        }
+    }
+    for id in waiting.keys() {
+        report.insert(
+            *id,
+            json!({ "launched": false, "answer": format!("no answer within {wait} s") }),
+        );
+    }
+    Ok(report)
+}
+
+/// What a harness does in the operator's place: waits until every UAV of the fleet reports go
+/// (within `within`), then launches them all through the admin API, as `laei fleet launch`
+/// does, and checks that each UAV accepted. Returns the seconds it waited for go.
+pub(crate) async fn launch_when_go(c: &Client, n: usize, within: Duration) -> Result<f64> {
+    let started = tokio::time::Instant::now();
+    loop {
+        let status: FleetStatus =
+            serde_json::from_value(c.call("GET", "/status", None).await?).context("status")?;
+        let go = status.uavs.iter().filter(|u| u.go).count();
+        if go >= n && n > 0 {
+            break;
+        }
+        if started.elapsed() > within {
+            let no_go: Vec<String> = status
+                .uavs
+                .iter()
+                .filter(|u| !u.go)
+                .map(|u| format!("UAV {} {} ({})", u.id, go_column(u), u.phase))
+                .collect();
+            bail!(
+                "only {go} of {n} UAVs reported go within {:.0} s: {}",
+                within.as_secs_f64(),
+                no_go.join("; ")
+            );
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    let waited = started.elapsed().as_secs_f64();
+    let answer = c
+        .call("POST", "/launch", Some(serde_json::json!({})))
+        .await?;
+    let report = launch_answers(c, &answer, 3.0).await?;
+    let refused: Vec<String> = report
+        .iter()
+        .filter(|(_, r)| r["launched"] != true)
+        .map(|(id, r)| format!("UAV {id}: {}", r["answer"].as_str().unwrap_or("?")))
+        .collect();
+    if !refused.is_empty() {
+        bail!("launch: {}", refused.join("; "));
+    }
+    Ok(waited)
+}
+
+/// `go`, or `no-go: check, check` from the UAV's checklist.
+fn go_column(u: &laei_mothership::status::UavStatus) -> String {
+    if u.go {
+        return "go".into();
+    }
+    let failing: Vec<&str> = u
+        .checks
+        .iter()
+        .filter(|(_, v)| *v == "no-go")
+        .map(|(k, _)| k.as_str())
+        .collect();
+    if failing.is_empty() {
+        "-".into()
+    } else {
+        format!("no-go: {}", failing.join(", "))
+    }
 }
 
 fn print_status(v: &serde_json::Value) -> Result<()> {
@@ -280,15 +452,16 @@ fn print_status(v: &serde_json::Value) -> Result<()> {
         }
     );
     println!(
-        "{:>4} {:>18} {:>5} {:>8} {:>16} {:>16} {:>7} {:>8} {:>6}",
-        "uav", "phase", "armed", "mode", "position", "goal", "dist", "link_s", "batt"
+        "{:>4} {:>18} {:>12} {:>5} {:>8} {:>16} {:>16} {:>7} {:>8} {:>6}  launch",
+        "uav", "phase", "px4", "armed", "mode", "position", "goal", "dist", "link_s", "batt"
     );
     let xy = |p: Option<[f64; 2]>| p.map_or("-".into(), |p| format!("({:.2}, {:.2})", p[0], p[1]));
     for u in &s.uavs {
         println!(
-            "{:>4} {:>18} {:>5} {:>8} {:>16} {:>16} {:>7} {:>8} {:>6}",
+            "{:>4} {:>18} {:>12} {:>5} {:>8} {:>16} {:>16} {:>7} {:>8} {:>6}  {}",
             u.id,
             u.phase,
+            u.px4_mode.as_deref().unwrap_or("-"),
             if u.armed { "yes" } else { "no" },
             u.mode,
             xy(u.position),
@@ -296,7 +469,16 @@ fn print_status(v: &serde_json::Value) -> Result<()> {
             u.distance.map_or("-".into(), |d| format!("{d:.2}")),
             u.link_age_s.map_or("-".into(), |d| format!("{d:.1}")),
             u.battery_pct.map_or("-".into(), |b| format!("{b}%")),
+            go_column(u),
         );
+        if let Some(why) = &u.yield_reason {
+            println!("{:>4} yielded: {why}", "");
+        }
+        if let Some((text, age)) = &u.last_text
+            && *age < 60.0
+        {
+            println!("{:>4} says ({age:.0} s ago): {text}", "");
+        }
     }
     Ok(())
 }

@@ -134,6 +134,8 @@ pub struct Bridges<'a> {
     pub model: &'a Path,
     pub out: &'a Path,
     pub exit_after_landing: bool,
+    /// Bridges launch themselves (`--auto-launch`): no supervisor launches them.
+    pub auto_launch: bool,
 }
 
 impl Bridges<'_> {
@@ -155,6 +157,9 @@ impl Bridges<'_> {
             .stdout(Stdio::null());
         if self.exit_after_landing {
             cmd.arg("--exit-after-landing");
+        }
+        if self.auto_launch {
+            cmd.arg("--auto-launch");
         }
         cmd
     }

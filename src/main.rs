@@ -114,6 +114,11 @@ struct BridgeArgs {
     /// Exit after the vehicle has landed at the end of the mission.
     #[arg(long)]
     exit_after_landing: bool,
+    /// Launch without an operator: arm and fly as soon as the launch checklist is go (PX4 SITL,
+    /// scripts). Without it the bridge waits on the ground, sending PX4 only its heartbeat, until
+    /// the leading mothership sends a launch (`laei fleet launch`).
+    #[arg(long)]
+    auto_launch: bool,
     /// Write the run summary as JSON here on exit.
     #[arg(long)]
     summary: Option<PathBuf>,
@@ -364,7 +369,8 @@ async fn run_bridge(a: BridgeArgs) -> Result<()> {
     } else {
         a.swarm_endpoints.clone()
     };
-    let cfg = BridgeConfig::from_fleet(&fleet, a.uav)?;
+    let mut cfg = BridgeConfig::from_fleet(&fleet, a.uav)?;
+    cfg.auto_launch = a.auto_launch;
     let opts = DaemonOptions {
         px4,
         swarm_bind,

@@ -201,8 +201,12 @@ pub async fn run(a: SoakArgs) -> Result<()> {
         model: &model,
         out: &a.out,
         exit_after_landing: false,
+        auto_launch: false,
     }
     .spawn(&exe, &ready)?;
+    crate::fleet_cmd::launch_when_go(&client, fleet.uavs.len(), Duration::from_secs(60))
+        .await
+        .context("the soak's launch")?;
     eprintln!(
         "soak for {:.0} min: `laei fleet status --admin {admin}` shows the swarm",
         duration.as_secs_f64() / 60.0

@@ -34,6 +34,11 @@ pub struct RunSummary {
     pub id: u32,
     pub final_phase: String,
     pub yielded_reason: Option<String>,
+    /// The same as a machine-readable kind: `failsafe`, `mode_changed`, `outside_disarm`,
+    /// `px4_link_lost`, `own_stall`, `operator_rtl`, `already_flying`.
+    pub yield_kind: Option<String>,
+    /// ARM requests sent to PX4 in the run.
+    pub arm_requests: u64,
     pub setpoints_sent: u64,
     pub safety_interventions: u64,
     pub px4_frames_in: u64,
@@ -231,10 +236,13 @@ pub async fn run(
     Ok(RunSummary {
         id,
         final_phase: bridge.phase().name().to_string(),
-        yielded_reason: match bridge.phase() {
-            crate::offboard::Phase::Yielded { reason } => Some(reason.clone()),
-            _ => None,
-        },
+        yielded_reason: bridge.yield_reason().map(|r| r.to_string()),
+        yield_kind: bridge.yield_reason().map(|r| {
+            format!("{:?}", r.wire())
+                .trim_start_matches("LAEI_YIELD_REASON_")
+                .to_ascii_lowercase()
+        }),
+        arm_requests: c.arm_requests,
         setpoints_sent: c.setpoints,
         safety_interventions: c.safety_interventions,
         px4_frames_in: laei_link::LinkStats::get(&stats.frames_in),
@@ -288,6 +296,26 @@ fn log_event(id: u32, ev: &Event) {
             "no COMMAND_ACK for {command:?} after {attempts} attempts"
         ),
         Event::Yielded { reason } => tracing::warn!(uav = id, "stopped commanding: {reason}"),
+        Event::LaunchAccepted { forced } => tracing::info!(
+            uav = id,
+            "launch{}: priming, then ARM once PX4's pre-arm checks pass",
+            if *forced { " (forced)" } else { "" }
+        ),
+        Event::LaunchRefused { failed } => tracing::warn!(
+            uav = id,
+            "launch refused: no-go ({})",
+            crate::offboard::launch_check_names(*failed)
+        ),
+        Event::LaunchAbandoned { reason } => {
+            tracing::warn!(uav = id, "launch abandoned, ready again: {reason}")
+        }
+        Event::ClimbTimedOut => tracing::warn!(
+            uav = id,
+            "mission altitude not reached within climb_timeout_s; landing"
+        ),
+        Event::Px4Text { severity, text } => {
+            tracing::info!(uav = id, "PX4 says ({severity:?}): {text}")
+        }
         Event::GoalReached => tracing::info!(uav = id, "goal reached; holding"),
         Event::Stream(StreamEvent::Muted { name }) => {
             tracing::info!(

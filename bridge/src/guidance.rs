@@ -107,6 +107,8 @@ pub struct GuidanceState {
     last_command_seq: Option<(u32, u32)>,
     in_fallback: bool,
     stats: GuidanceStats,
+    /// The fleet-file hash in the leader's last heartbeat (0: it sends none).
+    leader_fleet_hash: u32,
 }
 
 impl GuidanceState {
@@ -128,6 +130,7 @@ impl GuidanceState {
             last_command_seq: None,
             in_fallback: true,
             stats: GuidanceStats::default(),
+            leader_fleet_hash: 0,
         }
     }
 
@@ -170,7 +173,13 @@ impl GuidanceState {
         self.in_fallback
     }
 
-    fn leader_fresh(&self, now: Duration) -> bool {
+    /// The leader's fleet-file hash, while a leader is heard (0: it sends none).
+    pub fn leader_fleet_hash(&self, now: Duration) -> Option<u32> {
+        self.leader_fresh(now).then_some(self.leader_fleet_hash)
+    }
+
+    /// A leader heard within τ_comm.
+    pub fn leader_fresh(&self, now: Duration) -> bool {
         self.leader.is_some() && self.age(now).is_some_and(|a| a <= self.tau_comm())
     }
 
@@ -187,6 +196,7 @@ impl GuidanceState {
         match self.leader {
             Some((id, term)) if id == from => {
                 self.last_from_leader = Some(now);
+                self.leader_fleet_hash = h.fleet_hash;
                 if h.term > term {
                     self.leader = Some((id, h.term));
                 }
@@ -204,6 +214,7 @@ impl GuidanceState {
                 }
                 self.leader = Some((from, h.term));
                 self.last_from_leader = Some(now);
+                self.leader_fleet_hash = h.fleet_hash;
                 self.stats.reassociations += 1;
                 Outcome::Associated {
                     term: h.term,
@@ -298,13 +309,16 @@ impl GuidanceState {
         Outcome::Obeyed
     }
 
-    /// A mission command; `Some(command)` when it is new and for us.
+    /// A mission command for us from the leader: [`CommandIn::New`] the first time its
+    /// (term, sequence) is seen, [`CommandIn::Again`] for a copy of the last one (the supervisor
+    /// sends three; each is answered, so one lost answer does not leave the operator guessing);
+    /// `None` when it is not ours, not the leader's, or older.
     pub fn on_command(
         &mut self,
         now: Duration,
         from: u8,
         c: &LAEI_MISSION_COMMAND_DATA,
-    ) -> Option<LaeiCommand> {
+    ) -> Option<CommandIn> {
         if c.target_uav != self.id && c.target_uav != 0 {
             return None;
         }
@@ -312,16 +326,23 @@ impl GuidanceState {
             return None;
         }
         self.last_from_leader = Some(now);
-        if self
-            .last_command_seq
-            .is_some_and(|last| (c.term, c.seq) <= last)
-        {
-            return None;
+        match self.last_command_seq {
+            Some(last) if (c.term, c.seq) == last => return Some(CommandIn::Again),
+            Some(last) if (c.term, c.seq) < last => return None,
+            _ => {}
         }
         self.last_command_seq = Some((c.term, c.seq));
         self.stats.commands += 1;
-        Some(c.command)
+        Some(CommandIn::New(c.command))
     }
+}
+
+/// What [`GuidanceState::on_command`] makes of a mission command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CommandIn {
+    New(LaeiCommand),
+    /// A copy of the last command: answer it as the first was answered.
+    Again,
 }
 
 #[cfg(test)]
@@ -350,6 +371,7 @@ mod tests {
             role: LaeiSupervisorRole::LAEI_SUPERVISOR_ROLE_PRIMARY,
             state: LaeiSupervisorState::LAEI_SUPERVISOR_STATE_ACTIVE,
             recoveries: 0,
+            fleet_hash: 0,
         }
     }
 

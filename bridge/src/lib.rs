@@ -26,7 +26,7 @@ pub mod swarm;
 pub mod terminal;
 pub mod ticker;
 
-pub use offboard::{Bridge, BridgeConfig, Phase};
+pub use offboard::{Bridge, BridgeConfig, Checklist, Phase, YieldReason};
 
 use controller::{CircleObstacle, Gains};
 use laei_config::Fleet;
@@ -77,6 +77,9 @@ impl BridgeConfig {
             control: fleet.control,
             px4: fleet.px4.clone(),
             gains: Gains::default(),
+            auto_launch: false,
+            fleet_hash: fleet.mission_hash(),
+            signed: !fleet.swarm.key_file.trim().is_empty(),
         })
     }
 }

@@ -1,35 +1,47 @@
 //! The bridge's sans-IO core: PX4 link state, the offboard state machine and the control loop.
 //!
-//! Inputs are PX4's MAVLink messages, neighbours' states and time; outputs are MAVLink messages to
-//! send, the state to publish to the swarm, and events to log. The tokio shell calls
+//! Inputs are PX4's MAVLink messages, neighbours' states, guidance and time; outputs are MAVLink
+//! messages to send, the state to publish to the swarm, and events to log. The tokio shell calls
 //! [`Bridge::tick`] at the setpoint rate; the core decides what is due.
 //!
 //! ```text
-//! WaitPx4 ─heartbeat─▶ WaitPosition ─valid LOCAL_POSITION_NED─▶ Priming (setpoints ≥ 20 Hz)
-//!   ─prime_s─▶ Arming ─ACCEPTED─▶ EnteringOffboard ─ACCEPTED + heartbeat OFFBOARD─▶ Climbing
+//! WaitPx4 ─heartbeat─▶ WaitPosition ─valid LOCAL_POSITION_NED─▶ Ready (on the ground: heartbeat
+//!   and swarm state only; the go/no-go checklist)
+//! Ready ─LAUNCH from the leading supervisor (or --auto-launch), checklist go─▶ Priming
+//!   (setpoints ≥ 20 Hz for prime_s) ─PX4's pre-arm checks pass─▶ Arming (ARM, at most
+//!   arm_attempts per launch) ─ACCEPTED─▶ EnteringOffboard ─heartbeat OFFBOARD + armed─▶ Climbing
 //!   ─at altitude─▶ Mission (control loop; hold at goal) ─every UAV done + hold_s─▶ Landing
 //!   ─landed and disarmed─▶ Landed
-//! any flying phase ─mode changed by someone else (pilot, failsafe) or disarmed─▶ Yielded
+//! Priming/Arming/EnteringOffboard ─refused too often, HOLD, lost position─▶ Ready (abandoned)
+//! from the first ARM on ─a disarm or mode change not asked for, the PX4 link lost, or no
+//!   setpoint for PX4's offboard-loss time─▶ Yielded (final)
 //! ```
-//! In `Yielded` the bridge sends no setpoint and no command: it never fights for control.
+//! In `Yielded` the bridge sends PX4 nothing but its heartbeat: no setpoint, no command. It never
+//! re-arms and never asks for OFFBOARD again; flying that vehicle again is a new run.
 
-use crate::controller::{CircleObstacle, ControlParams, Gains, Neighbor};
+use crate::controller::{CircleObstacle, Gains};
 use crate::guidance::GuidanceState;
 use crate::learned::Learned;
-use crate::navigator::{Navigator, NeighborInfo};
-use crate::safety::{self, SafetyLimits};
+use crate::navigator::Navigator;
 use crate::streams::{StreamEvent, StreamTrimmer};
 use crate::swarm::NeighborTable;
 use laei_config::{Control, Guidance, Mission, Px4Link};
 use laei_link::command::{CommandOutcome, CommandTracker, command_long};
 use laei_link::monitor::{HeartbeatMonitor, LinkEvent};
 use laei_link::px4::{self, Px4Mode};
-use laei_transforms::{NedPos, NedVel, Transform, VmasPos, VmasVel};
+use laei_proto::dialect::LaeiCheck;
+use laei_transforms::{NedPos, NedVel, Transform, VmasPos};
 use mavlink::dialects::common::*;
 use mavlink::{MavHeader, Message};
 use std::time::Duration;
 
+mod authority;
+mod boot_clock;
+mod control;
+mod launch;
 mod swarm_io;
+pub use authority::YieldReason;
+pub use launch::{Checklist, check_names as launch_check_names};
 pub use swarm_io::GuidanceEvent;
 
 /// Velocity-only `SET_POSITION_TARGET_LOCAL_NED`: position, acceleration, yaw and yaw rate ignored.
@@ -38,24 +50,38 @@ pub const VELOCITY_ONLY_MASK: u16 = 0x0DC7;
 pub const ONBOARD_COMPONENT: u8 = 191;
 const AUTOPILOT_COMPONENT: u8 = 1;
 const RETRY_AFTER_REJECT: Duration = Duration::from_secs(2);
-const OFFBOARD_CONFIRM: Duration = Duration::from_secs(3);
-const ALTITUDE_TOLERANCE_M: f64 = 0.3;
-/// Neighbour states younger than this are extrapolated by their velocity.
-const FRESH: Duration = Duration::from_millis(300);
 
 /// Where the bridge is in its mission.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Phase {
     WaitPx4,
     WaitPosition,
-    Priming { since: Duration },
-    Arming,
-    EnteringOffboard { since: Duration },
-    Climbing,
+    /// On the ground, waiting for a launch; sends PX4 only its heartbeat.
+    Ready,
+    /// Launched: streaming setpoints before the first ARM.
+    Priming {
+        since: Duration,
+    },
+    /// ARM sent at `since`, waiting for PX4's answer.
+    Arming {
+        since: Duration,
+    },
+    /// Armed by this bridge; OFFBOARD asked for at `since`.
+    EnteringOffboard {
+        since: Duration,
+    },
+    /// In OFFBOARD since `since`, climbing to the mission altitude.
+    Climbing {
+        since: Duration,
+    },
     Mission,
     Landing,
+    /// RTL asked of PX4 on an operator's command; yields once PX4 flies it.
+    Returning,
     Landed,
-    Yielded { reason: String },
+    Yielded {
+        reason: YieldReason,
+    },
 }
 
 impl Phase {
@@ -63,12 +89,14 @@ impl Phase {
         match self {
             Phase::WaitPx4 => "wait_px4",
             Phase::WaitPosition => "wait_position",
+            Phase::Ready => "ready",
             Phase::Priming { .. } => "priming",
-            Phase::Arming => "arming",
+            Phase::Arming { .. } => "arming",
             Phase::EnteringOffboard { .. } => "entering_offboard",
-            Phase::Climbing => "climbing",
+            Phase::Climbing { .. } => "climbing",
             Phase::Mission => "mission",
             Phase::Landing => "landing",
+            Phase::Returning => "returning",
             Phase::Landed => "landed",
             Phase::Yielded { .. } => "yielded",
         }
@@ -76,7 +104,25 @@ impl Phase {
 
     /// Phases in which this bridge commands the vehicle in OFFBOARD.
     fn in_control(&self) -> bool {
-        matches!(self, Phase::Climbing | Phase::Mission)
+        matches!(self, Phase::Climbing { .. } | Phase::Mission)
+    }
+
+    /// Phases in which the setpoint stream runs.
+    fn streaming(&self) -> bool {
+        matches!(
+            self,
+            Phase::Priming { .. }
+                | Phase::Arming { .. }
+                | Phase::EnteringOffboard { .. }
+                | Phase::Climbing { .. }
+                | Phase::Mission
+        )
+    }
+
+    /// Phases that began with this bridge's ARM and still have it streaming: a gap in the
+    /// stream longer than PX4's offboard-loss time means PX4 has failed safe.
+    fn armed_streaming(&self) -> bool {
+        self.streaming() && !matches!(self, Phase::Priming { .. })
     }
 }
 
@@ -97,7 +143,26 @@ pub enum Event {
         attempts: u32,
     },
     Yielded {
+        reason: YieldReason,
+    },
+    /// A launch was accepted (`forced`: past checks an operator may override).
+    LaunchAccepted {
+        forced: bool,
+    },
+    /// A launch was refused: these checks fail.
+    LaunchRefused {
+        failed: LaeiCheck,
+    },
+    /// A launch ended before OFFBOARD; the bridge is ready again and needs a new launch.
+    LaunchAbandoned {
         reason: String,
+    },
+    /// OFFBOARD held but the mission altitude was not reached within `climb_timeout_s`.
+    ClimbTimedOut,
+    /// PX4's STATUSTEXT.
+    Px4Text {
+        severity: MavSeverity,
+        text: String,
     },
     GoalReached,
     /// The policy gave no usable action this step; the bridge holds.
@@ -137,6 +202,13 @@ pub struct BridgeConfig {
     pub control: Control,
     pub px4: Px4Link,
     pub gains: Gains,
+    /// Launch by itself once the checklist is go, without an operator (`--auto-launch`: SITL,
+    /// scripts, in-process simulations). At most one launch that reached ARM per run.
+    pub auto_launch: bool,
+    /// [`laei_config::Fleet::mission_hash`] of the fleet file, compared with the leader's.
+    pub fleet_hash: u32,
+    /// Whether the swarm link is signed (reported in the checklist).
+    pub signed: bool,
 }
 
 /// What the bridge knows of its PX4.
@@ -146,7 +218,14 @@ pub struct Px4State {
     pub armed: bool,
     pub system_status: Option<MavState>,
     pub landed: Option<MavLandedState>,
+    /// The last valid local position: when PX4 sent it (on the bridge's clock, from its
+    /// `time_boot_ms`), position and velocity.
     pub position: Option<(Duration, NedPos, NedVel)>,
+    /// PX4's pre-arm checks (SYS_STATUS health bit `MAV_SYS_STATUS_PREARM_CHECK`) and when
+    /// SYS_STATUS last came.
+    pub prearm: Option<(Duration, bool)>,
+    /// PX4's last STATUSTEXT and when it came.
+    pub text: Option<(Duration, String)>,
 }
 
 /// Counters for the status line and the benchmark.
@@ -159,6 +238,8 @@ pub struct Counters {
     /// Control steps flown by the learned policy, and steps it failed (held instead).
     pub policy_steps: u64,
     pub policy_failures: u64,
+    /// ARM requests sent in this run.
+    pub arm_requests: u64,
 }
 
 #[derive(Debug)]
@@ -188,6 +269,16 @@ pub struct Bridge {
     battery_pct: i8,
     link: swarm_io::LinkQuality,
     streams: StreamTrimmer,
+    /// The launch in progress (from LAUNCH until OFFBOARD holds or it is abandoned).
+    launch: Option<launch::Launch>,
+    /// An automatic launch reached ARM in this run (there is never a second).
+    auto_launch_used: bool,
+    /// When `tick` last ran and when the last setpoint went out.
+    last_tick: Option<Duration>,
+    last_setpoint: Option<Duration>,
+    boot_clock: boot_clock::BootClock,
+    /// The answer to the last mission command, for its copies.
+    last_command_result: laei_proto::dialect::LaeiAckResult,
 }
 
 impl Bridge {
@@ -232,6 +323,12 @@ impl Bridge {
             navigator,
             learned: None,
             counters: Counters::default(),
+            launch: None,
+            auto_launch_used: false,
+            last_tick: None,
+            last_setpoint: None,
+            boot_clock: boot_clock::BootClock::default(),
+            last_command_result: laei_proto::dialect::LaeiAckResult::LAEI_ACK_RESULT_ACCEPTED,
         }
     }
 
@@ -280,6 +377,14 @@ impl Bridge {
         matches!(self.phase, Phase::Landed)
     }
 
+    /// The reason, when the bridge has yielded.
+    pub fn yield_reason(&self) -> Option<YieldReason> {
+        match &self.phase {
+            Phase::Yielded { reason } => Some(*reason),
+            _ => None,
+        }
+    }
+
     /// The bridge yielded (PX4 failsafe, pilot, operator RTL) and PX4 has since landed and
     /// disarmed the vehicle: nothing is left for this bridge to do in this mission. It never
     /// takes control back by itself; flying again is a new mission (a new bridge run).
@@ -291,6 +396,7 @@ impl Bridge {
     }
 
     /// A MAVLink message from the PX4 link.
+    #[must_use]
     pub fn on_mavlink(
         &mut self,
         now: Duration,
@@ -304,6 +410,8 @@ impl Bridge {
             self.counters.foreign_messages += 1;
             return out;
         }
+        // Frames read after a stall of this loop describe a vehicle PX4 has already taken back.
+        self.check_own_stall(now, &mut out);
         self.streams.on_message(msg.message_id());
         match msg {
             MavMessage::HEARTBEAT(hb) => {
@@ -316,18 +424,33 @@ impl Bridge {
                 self.px4.mode = Some(Px4Mode::from_custom_mode(hb.custom_mode));
                 self.px4.armed = px4::is_armed(hb.base_mode);
                 self.px4.system_status = Some(hb.system_status);
-                self.check_control_taken(&mut out);
+                self.check_authority(&mut out);
             }
             MavMessage::LOCAL_POSITION_NED(p) => {
                 let pos = NedPos::new(f64::from(p.x), f64::from(p.y), f64::from(p.z));
                 let vel = NedVel::new(f64::from(p.vx), f64::from(p.vy), f64::from(p.vz));
                 if pos.is_finite() && vel.is_finite() {
-                    self.px4.position = Some((now, pos, vel));
+                    let sent = self.boot_clock.sent_at(now, p.time_boot_ms);
+                    self.px4.position = Some((sent, pos, vel));
                     self.link.on_position(now);
                 }
             }
             MavMessage::EXTENDED_SYS_STATE(s) => self.px4.landed = Some(s.landed_state),
-            MavMessage::SYS_STATUS(s) => self.battery_pct = s.battery_remaining,
+            MavMessage::SYS_STATUS(s) => {
+                self.battery_pct = s.battery_remaining;
+                let ok = s
+                    .onboard_control_sensors_health
+                    .contains(MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK);
+                self.px4.prearm = Some((now, ok));
+            }
+            MavMessage::STATUSTEXT(t) => {
+                let text = statustext(&t.text[..]);
+                self.px4.text = Some((now, text.clone()));
+                out.push(Output::Event(Event::Px4Text {
+                    severity: t.severity,
+                    text,
+                }));
+            }
             MavMessage::COMMAND_ACK(ack)
                 if ack.target_system == 0 || ack.target_system == self.cfg.px4_sysid =>
             {
@@ -346,30 +469,28 @@ impl Bridge {
 
     /// Advances time: heartbeats, command retries, the state machine, the control loop and the
     /// setpoint for this tick.
+    #[must_use]
     pub fn tick(&mut self, now: Duration) -> Vec<Output> {
         let mut out = Vec::new();
+        self.check_own_stall(now, &mut out);
+        self.last_tick = Some(now);
         if now >= self.next_heartbeat {
             self.next_heartbeat = now + Duration::from_secs(1);
             out.push(Output::Mavlink(own_heartbeat()));
         }
         if let Some(ev) = self.monitor.poll(now) {
             out.push(Output::Event(Event::Px4Link(ev)));
-            if !self.phase.in_control()
-                && !matches!(
-                    self.phase,
-                    Phase::Landing | Phase::Landed | Phase::Yielded { .. }
-                )
-            {
-                self.commands.cancel();
-                self.set_phase(Phase::WaitPx4, &mut out);
+            self.on_px4_link_lost(&mut out);
+        }
+        // Yielded: no retried command either.
+        if !matches!(self.phase, Phase::Yielded { .. }) {
+            let (resend, outcome) = self.commands.poll(now);
+            if let Some(cmd) = resend {
+                out.push(Output::Mavlink(MavMessage::COMMAND_LONG(cmd)));
             }
-        }
-        let (resend, outcome) = self.commands.poll(now);
-        if let Some(cmd) = resend {
-            out.push(Output::Mavlink(MavMessage::COMMAND_LONG(cmd)));
-        }
-        if let Some(outcome) = outcome {
-            self.on_command_outcome(now, outcome, &mut out);
+            if let Some(outcome) = outcome {
+                self.on_command_outcome(now, outcome, &mut out);
+            }
         }
         // Not in `Yielded`: the bridge sends PX4 no command once it has stopped commanding.
         if !matches!(self.phase, Phase::Yielded { .. }) {
@@ -383,11 +504,15 @@ impl Bridge {
             self.control_step(now, &mut out);
         }
         self.swarm_tick(now, &mut out);
-        if let Some(sp) = self.setpoint(now) {
-            self.counters.setpoints += 1;
-            out.push(Output::Mavlink(MavMessage::SET_POSITION_TARGET_LOCAL_NED(
-                sp,
-            )));
+        match self.setpoint(now) {
+            Some(sp) => {
+                self.counters.setpoints += 1;
+                self.last_setpoint = Some(now);
+                out.push(Output::Mavlink(MavMessage::SET_POSITION_TARGET_LOCAL_NED(
+                    sp,
+                )));
+            }
+            None => self.check_setpoint_gap(now, &mut out),
         }
         out
     }
@@ -399,9 +524,7 @@ impl Bridge {
                 to: to.name(),
             }));
             if let Phase::Yielded { reason } = &to {
-                out.push(Output::Event(Event::Yielded {
-                    reason: reason.clone(),
-                }));
+                out.push(Output::Event(Event::Yielded { reason: *reason }));
             }
             self.phase = to;
         }
@@ -426,41 +549,10 @@ impl Bridge {
         out.push(Output::Mavlink(MavMessage::COMMAND_LONG(cmd)));
     }
 
-    fn request_offboard(&mut self, now: Duration, out: &mut Vec<Output>) {
-        let params = set_mode_params(Px4Mode::OFFBOARD);
-        self.send_command(now, MavCmd::MAV_CMD_DO_SET_MODE, params, out);
-        self.set_phase(Phase::EnteringOffboard { since: now }, out);
-    }
-
     /// NAV_LAND at the current position (PX4 reads NaN as "here").
     fn request_land(&mut self, now: Duration, out: &mut Vec<Output>) {
         let params = [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN];
         self.send_command(now, MavCmd::MAV_CMD_NAV_LAND, params, out);
-    }
-
-    /// Someone else changed the mode or disarmed while we were flying: step back.
-    fn check_control_taken(&mut self, out: &mut Vec<Output>) {
-        let Some(mode) = self.px4.mode else { return };
-        let why = if self.phase.in_control() && !self.px4.armed {
-            Some("PX4 disarmed the vehicle".to_string())
-        } else if self.phase.in_control() && !mode.is_offboard() {
-            let failsafe = mode == Px4Mode::RTL
-                || self.px4.system_status == Some(MavState::MAV_STATE_CRITICAL);
-            Some(if failsafe {
-                format!("PX4 left OFFBOARD for {mode} (failsafe); not taking control back")
-            } else {
-                format!(
-                    "mode changed to {mode} by another controller (pilot or GCS); not taking control back"
-                )
-            })
-        } else {
-            None
-        };
-        if let Some(reason) = why {
-            self.commands.cancel();
-            self.command = None;
-            self.set_phase(Phase::Yielded { reason }, out);
-        }
     }
 
     fn on_command_outcome(
@@ -469,35 +561,44 @@ impl Bridge {
         outcome: CommandOutcome,
         out: &mut Vec<Output>,
     ) {
-        match outcome {
+        let (command, result) = match outcome {
             CommandOutcome::Acked {
                 command, result, ..
             } => {
-                let accepted = result == MavResult::MAV_RESULT_ACCEPTED;
-                if !accepted {
+                if result != MavResult::MAV_RESULT_ACCEPTED {
                     out.push(Output::Event(Event::CommandRejected {
                         command,
                         result: px4::result_name(result),
                     }));
                 }
-                match (&self.phase, command, accepted) {
-                    (Phase::Arming, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, true) => {
-                        self.request_offboard(now, out);
-                    }
-                    (Phase::Arming, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, false)
-                    | (Phase::EnteringOffboard { .. }, MavCmd::MAV_CMD_DO_SET_MODE, false) => {
-                        self.retry_at = Some(now + RETRY_AFTER_REJECT);
-                    }
-                    (Phase::Landing, MavCmd::MAV_CMD_NAV_LAND, false) => {
-                        self.retry_at = Some(now + RETRY_AFTER_REJECT)
-                    }
-                    _ => {}
-                }
+                (command, Some(result))
             }
             CommandOutcome::TimedOut { command, attempts } => {
                 out.push(Output::Event(Event::CommandTimedOut { command, attempts }));
-                self.retry_at = Some(now);
+                (command, None)
             }
+        };
+        let accepted = result == Some(MavResult::MAV_RESULT_ACCEPTED);
+        match (&self.phase, command) {
+            (Phase::Arming { .. }, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM) => {
+                self.on_arm_answer(now, result, out)
+            }
+            (Phase::EnteringOffboard { .. }, MavCmd::MAV_CMD_DO_SET_MODE) if !accepted => {
+                if let Some(l) = self.launch.as_mut() {
+                    l.last_refusal =
+                        Some(result.map_or("no answer".to_string(), px4::result_name));
+                }
+                self.retry_at = Some(now + RETRY_AFTER_REJECT);
+            }
+            (Phase::Landing, MavCmd::MAV_CMD_NAV_LAND) if !accepted => {
+                self.retry_at = Some(now + RETRY_AFTER_REJECT)
+            }
+            (Phase::Returning, MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH) => {
+                // Accepted or not, the bridge has stopped streaming: PX4 flies home either way
+                // (its offboard-loss failsafe is RTL by default).
+                self.yield_control(YieldReason::OperatorRtl, out);
+            }
+            _ => {}
         }
     }
 
@@ -510,69 +611,34 @@ impl Bridge {
                 }
             }
             Phase::WaitPosition => {
-                if self.px4.armed
-                    && self.px4.landed != Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND)
-                {
-                    self.set_phase(
-                        Phase::Yielded {
-                            reason: "vehicle already armed and flying under another controller"
-                                .into(),
-                        },
-                        out,
-                    );
+                if self.flying_without_us() {
+                    self.yield_control(YieldReason::AlreadyFlying, out);
                 } else if self.position_valid(now).is_some() {
-                    self.set_phase(Phase::Priming { since: now }, out);
+                    self.set_phase(Phase::Ready, out);
                 }
             }
-            Phase::Priming { since } => {
-                if self.position_valid(now).is_none() {
-                    self.set_phase(Phase::WaitPosition, out);
-                } else if now.saturating_sub(since) >= secs(self.cfg.control.prime_s)
-                    && self.retry_at.is_none_or(|t| now >= t)
-                {
-                    self.retry_at = None;
-                    self.send_command(
-                        now,
-                        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-                        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                        out,
-                    );
-                    self.set_phase(Phase::Arming, out);
-                }
-            }
-            Phase::Arming => {
-                if retry_due {
-                    // Keep the stream going and ask again.
-                    self.set_phase(
-                        Phase::Priming {
-                            since: now.saturating_sub(secs(self.cfg.control.prime_s)),
-                        },
-                        out,
-                    );
+            Phase::Ready => self.advance_ready(now, out),
+            Phase::Priming { since } => self.advance_priming(now, since, out),
+            Phase::Arming { .. } => {
+                // A lost ACK: PX4's heartbeat says armed (by our ARM).
+                if self.px4.armed {
+                    self.on_arm_answer(now, Some(MavResult::MAV_RESULT_ACCEPTED), out);
                 }
             }
             Phase::EnteringOffboard { since } => {
-                let confirmed = self.px4.mode.is_some_and(|m| m.is_offboard()) && self.px4.armed;
-                if confirmed && self.commands.pending().is_none() {
-                    self.retry_at = None;
-                    self.airborne_since = Some(now);
-                    self.set_phase(Phase::Climbing, out);
-                } else if !self.px4.armed && now.saturating_sub(since) > OFFBOARD_CONFIRM {
-                    // PX4 disarmed on the ground before we got OFFBOARD (e.g. auto-disarm): start over.
-                    self.set_phase(Phase::Priming { since: now }, out);
-                } else if retry_due
-                    || (now.saturating_sub(since) > OFFBOARD_CONFIRM
-                        && self.commands.pending().is_none())
-                {
-                    self.retry_at = None;
-                    self.request_offboard(now, out);
-                }
+                self.advance_entering_offboard(now, since, retry_due, out)
             }
-            Phase::Climbing => {
+            Phase::Climbing { since } => {
                 if let Some((p, _)) = self.position_valid(now)
-                    && (p.altitude() - self.cfg.transform.altitude()).abs() < ALTITUDE_TOLERANCE_M
+                    && (p.altitude() - self.cfg.transform.altitude()).abs()
+                        < control::ALTITUDE_TOLERANCE_M
                 {
                     self.set_phase(Phase::Mission, out);
+                } else if now.saturating_sub(since) > secs(self.cfg.control.climb_timeout_s) {
+                    out.push(Output::Event(Event::ClimbTimedOut));
+                    self.command = None;
+                    self.request_land(now, out);
+                    self.set_phase(Phase::Landing, out);
                 }
             }
             Phase::Mission => {
@@ -594,212 +660,17 @@ impl Bridge {
                     self.set_phase(Phase::Landed, out);
                 }
             }
-            Phase::Landed | Phase::Yielded { .. } => {}
+            Phase::Returning | Phase::Landed | Phase::Yielded { .. } => {}
         }
     }
 
-    /// Why the mission is over for this UAV, if it is.
-    fn mission_over(&mut self, now: Duration) -> Option<&'static str> {
-        if self
-            .airborne_since
-            .is_some_and(|t| now.saturating_sub(t) > secs(self.cfg.mission.timeout_s))
-        {
-            return Some("mission timeout");
-        }
-        self.at_goal_since?;
-        let stale = secs(self.cfg.control.neighbor_timeout_s);
-        let peers_done = self.cfg.peers.iter().all(|id| {
-            self.neighbors
-                .all(now)
-                .find(|(s, _)| s.id == *id)
-                .is_none_or(|(s, age)| age > stale || s.at_goal || !s.operational)
-        });
-        if !peers_done {
-            self.all_done_since = None;
-            return None;
-        }
-        let since = *self.all_done_since.get_or_insert(now);
-        (now.saturating_sub(since) >= secs(self.cfg.mission.hold_s))
-            .then_some("every UAV at its goal")
-    }
-
-    fn control_step(&mut self, now: Duration, out: &mut Vec<Output>) {
-        let Some((p_ned, v_ned)) = self.position_valid(now) else {
-            return; // no fresh state: no output, so the setpoint stream stalls and PX4 fails safe
-        };
-        let t = self.cfg.transform;
-        let pos = t.to_vmas(p_ned);
-        let vel = t.vel_to_vmas(v_ned);
-        let neighbors = self.neighbor_list(now);
-        let g = self.guidance.eta();
-        let goal = self.goal();
-        let cmd_vmas = if self.phase == Phase::Mission && self.holding {
-            VmasVel::ZERO
-        } else if self.phase == Phase::Mission {
-            self.counters.control_steps += 1;
-            let params = ControlParams {
-                v_max: g.v_max,
-                alpha_safe: g.alpha_safe,
-                alpha_avoid: g.alpha_avoid,
-                uav_radius: self.cfg.mission.uav_radius,
-                goal_radius: self.cfg.mission.goal_radius,
-            };
-            let t_vmas = now.as_secs_f64() / t.time_scale();
-            // What the learned controller and the safety filter see of the others.
-            let moving: Vec<Neighbor> = neighbors
-                .iter()
-                .map(|n| Neighbor {
-                    pos: n.pos,
-                    vel: n.vel,
-                })
-                .collect();
-            let raw = match self.learned.as_mut() {
-                Some(learned) => {
-                    self.counters.policy_steps += 1;
-                    match learned.command(
-                        pos,
-                        vel,
-                        goal,
-                        &moving,
-                        &self.cfg.obstacles,
-                        g.to_array(),
-                    ) {
-                        // The last stretch flown directly when the way is clear (terminal.rs).
-                        Ok(v) => crate::terminal::approach(
-                            pos,
-                            goal,
-                            &moving,
-                            &self.cfg.obstacles,
-                            g.alpha_safe,
-                            g.v_max,
-                            1.0 / (self.cfg.control.rate_hz * t.time_scale()),
-                        )
-                        .unwrap_or(v),
-                        Err(e) => {
-                            // Never a setpoint from a bad output: hold this step.
-                            self.counters.policy_failures += 1;
-                            out.push(Output::Event(Event::PolicyFailed {
-                                reason: e.to_string(),
-                            }));
-                            VmasVel::ZERO
-                        }
-                    }
-                }
-                None => self.navigator.command(
-                    t_vmas,
-                    pos,
-                    vel,
-                    goal,
-                    &neighbors,
-                    &self.cfg.obstacles,
-                    &params,
-                    self.cfg.mission.bounds,
-                ),
-            };
-            let ts = t.time_scale();
-            let limits = SafetyLimits {
-                v_max: g.v_max,
-                alpha_safe: g.alpha_safe,
-                bounds: self.cfg.mission.bounds,
-                uav_radius: self.cfg.mission.uav_radius,
-                brake_accel: self.cfg.control.brake_mps2 * ts * ts / t.scale(),
-                reaction: self.cfg.control.reaction_s / ts,
-                lag: self.cfg.control.velocity_lag_s / ts,
-            };
-            let (safe, iv) =
-                safety::filter_tracking(pos, vel, raw, &moving, &self.cfg.obstacles, &limits);
-            if iv != safety::Interventions::default() {
-                self.counters.safety_interventions += 1;
-            }
-            let reached = pos.distance(goal) < self.cfg.mission.goal_radius;
-            match (reached, self.at_goal_since) {
-                (true, None) => {
-                    self.at_goal_since = Some(now);
-                    out.push(Output::Event(Event::GoalReached));
-                }
-                (false, Some(_)) if pos.distance(goal) > 2.0 * self.cfg.mission.goal_radius => {
-                    self.at_goal_since = None
-                }
-                _ => {}
-            }
-            safe
-        } else {
-            VmasVel::ZERO
-        };
-        let mut v = t.vel_to_ned(cmd_vmas);
-        v.down = self.vertical_speed(p_ned);
-        if v.is_finite() {
-            self.command = Some((now, v));
-        } else {
-            self.command = Some((now, NedVel::ZERO));
-        }
-    }
-
-    fn vertical_speed(&self, p: NedPos) -> f64 {
-        match self.phase {
-            Phase::Climbing | Phase::Mission => {
-                let err = p.altitude() - self.cfg.transform.altitude();
-                (err * 1.0).clamp(-self.cfg.control.climb_mps, self.cfg.control.climb_mps)
-            }
-            _ => 0.0,
-        }
-    }
-
-    fn neighbor_list(&self, now: Duration) -> Vec<NeighborInfo> {
-        let stale = secs(self.cfg.control.neighbor_timeout_s);
-        self.neighbors
-            .all(now)
-            // A fresh state (up to a control period or two old) is carried forward by its age; an
-            // older one stays where it was last seen, and a silent peer is kept there as a static
-            // obstacle: safer to avoid a ghost than to hit a wreck.
-            .map(|(s, age)| {
-                let holding = s.at_goal && s.vel().norm() < 0.2 * self.guidance.eta().v_max;
-                if age > stale {
-                    NeighborInfo {
-                        pos: s.pos(),
-                        vel: VmasVel::ZERO,
-                        stationary: true,
-                    }
-                } else if age > FRESH {
-                    NeighborInfo {
-                        pos: s.pos(),
-                        vel: s.vel(),
-                        stationary: holding,
-                    }
-                } else {
-                    let dt = age.as_secs_f64() / self.cfg.transform.time_scale();
-                    NeighborInfo {
-                        pos: s.pos().advanced(s.vel(), dt),
-                        vel: s.vel(),
-                        stationary: holding,
-                    }
-                }
-            })
-            .collect()
-    }
-
-    /// The setpoint due now, if the bridge is streaming and its loop is healthy.
-    fn setpoint(&self, now: Duration) -> Option<SET_POSITION_TARGET_LOCAL_NED_DATA> {
-        let streaming = matches!(
-            self.phase,
-            Phase::Priming { .. }
-                | Phase::Arming
-                | Phase::EnteringOffboard { .. }
-                | Phase::Climbing
-                | Phase::Mission
-        );
-        if !streaming {
-            return None;
-        }
-        let (at, v) = self.command?;
-        if now.saturating_sub(at) > secs(self.cfg.control.stall_s) {
-            return None; // the loop stalled: stop commanding so PX4's offboard-loss failsafe acts
-        }
-        Some(velocity_setpoint(now, self.cfg.px4_sysid, v))
+    /// Armed and in the air, and not by this bridge.
+    fn flying_without_us(&self) -> bool {
+        self.px4.armed && self.px4.landed != Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND)
     }
 }
 
-fn secs(s: f64) -> Duration {
+pub(crate) fn secs(s: f64) -> Duration {
     Duration::from_secs_f64(s.max(0.0))
 }
 
@@ -814,6 +685,12 @@ fn set_mode_params(mode: Px4Mode) -> [f32; 7] {
         0.0,
         0.0,
     ]
+}
+
+/// A STATUSTEXT's text: up to its first NUL, trailing whitespace (PX4 pads with a tab) trimmed.
+fn statustext(raw: &[u8]) -> String {
+    let end = raw.iter().position(|b| *b == 0).unwrap_or(raw.len());
+    String::from_utf8_lossy(&raw[..end]).trim_end().to_string()
 }
 
 /// The bridge's heartbeat: an onboard computer, not an autopilot.

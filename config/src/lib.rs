@@ -223,6 +223,9 @@ pub struct Control {
     /// `u` times this before a lower setpoint takes hold, and the safety filter keeps that in
     /// reserve too. PX4: 1 / MPC_XY_VEL_P_ACC (0.55 s at its default 1.8); the mock: 0.4 s.
     pub velocity_lag_s: f64,
+    /// Seconds from OFFBOARD to the mission altitude after which the bridge gives up the climb
+    /// and lands.
+    pub climb_timeout_s: f64,
 }
 
 impl Default for Control {
@@ -237,6 +240,7 @@ impl Default for Control {
             brake_mps2: 1.5,
             reaction_s: 0.3,
             velocity_lag_s: 0.4,
+            climb_timeout_s: 30.0,
         }
     }
 }
@@ -258,6 +262,13 @@ pub struct Px4Link {
     /// once per connection. PX4 applies this per link: QGroundControl and other links keep their
     /// streams. `[]` leaves PX4's streams as they are (another program shares the link).
     pub mute_streams: Vec<String>,
+    /// PX4's offboard-loss time (s, its `COM_OF_LOSS_T`, default 1.0): once the bridge has sent
+    /// no setpoint for about this long with the vehicle armed, PX4 has failed safe and the bridge
+    /// yields for the rest of the run, whatever stale frames say.
+    pub offboard_loss_s: f64,
+    /// ARM requests per launch, each sent only while PX4 reports its pre-arm checks passing;
+    /// after that many refusals the launch is abandoned and the bridge is ready again.
+    pub arm_attempts: u32,
 }
 
 /// PX4's five fastest streams on its onboard link that the bridge never reads: 280 of the ~470
@@ -278,6 +289,8 @@ impl Default for Px4Link {
             command_attempts: 5,
             position_timeout_s: 0.5,
             mute_streams: DEFAULT_MUTE_STREAMS.iter().map(|s| s.to_string()).collect(),
+            offboard_loss_s: 1.0,
+            arm_attempts: 3,
         }
     }
 }
@@ -455,6 +468,27 @@ impl Fleet {
         toml::to_string_pretty(self).unwrap_or_default()
     }
 
+    /// A hash of what every process of one swarm must agree on: the mission, the frames, η and
+    /// the tuning, the UAVs' ids, starts and goals, the obstacles and the supervisors' ids. It
+    /// leaves out what is local wiring (PX4 links, swarm addresses, key and token paths, the
+    /// admin address, the model directory), so every companion computer and mothership of one
+    /// fleet gets the same value from its own copy. Never 0 (0 on the wire means "not sent").
+    pub fn mission_hash(&self) -> u32 {
+        use sha2::Digest;
+        let mut f = self.clone();
+        f.swarm = Swarm::default();
+        f.policy.model = String::new();
+        f.mothership.admin = String::new();
+        f.mothership.admin_token_file = String::new();
+        for u in &mut f.uavs {
+            u.px4 = String::new();
+            u.swarm = String::new();
+        }
+        let d = sha2::Sha256::digest(f.to_toml().as_bytes());
+        let h = u32::from_be_bytes([d[0], d[1], d[2], d[3]]);
+        h.max(1)
+    }
+
     /// The UAV with fleet id `id`, and its index.
     pub fn uav(&self, id: u32) -> Option<(usize, &Uav)> {
         self.uavs.iter().enumerate().find(|(_, u)| u.id == id)
@@ -530,6 +564,7 @@ impl Fleet {
             non_negative(field, v)?;
             seconds(field, v, true)?;
         }
+        seconds("control.climb_timeout_s", c.climb_timeout_s, false)?;
         let ms = &self.mothership;
         if ms.primary_sysid == 0 || ms.backup_sysid == 0 || ms.primary_sysid == ms.backup_sysid {
             return Err(invalid(
@@ -586,6 +621,25 @@ impl Fleet {
         }
         if p.command_attempts == 0 {
             return Err(invalid("px4.command_attempts", 0, "must be at least 1"));
+        }
+        seconds("px4.offboard_loss_s", p.offboard_loss_s, false)?;
+        // A gap of a few setpoint periods is normal scheduling; PX4's own floor is 2 Hz.
+        let shortest = 3.0 / self.control.setpoint_rate_hz;
+        if p.offboard_loss_s < shortest {
+            return Err(invalid(
+                "px4.offboard_loss_s",
+                p.offboard_loss_s,
+                format!(
+                    "must be at least three setpoint periods ({shortest:.3} s); PX4's COM_OF_LOSS_T is 1.0 by default"
+                ),
+            ));
+        }
+        if !(1..=10).contains(&p.arm_attempts) {
+            return Err(invalid(
+                "px4.arm_attempts",
+                p.arm_attempts,
+                "must be 1..=10: a refused ARM is retried only that often per launch",
+            ));
         }
         for (i, name) in p.mute_streams.iter().enumerate() {
             let field = format!("px4.mute_streams[{i}]");

@@ -66,6 +66,8 @@ fn every_invalid_fixture_is_refused_naming_the_field() {
         ("invalid-velocity-lag.toml", "control.velocity_lag_s"),
         ("invalid-mute-stream.toml", "px4.mute_streams[1]"),
         ("invalid-mute-needed-stream.toml", "px4.mute_streams[0]"),
+        ("invalid-arm-attempts.toml", "px4.arm_attempts"),
+        ("invalid-offboard-loss.toml", "px4.offboard_loss_s"),
     ];
     let mut seen = 0;
     for (name, path) in fixtures("invalid-") {
@@ -157,4 +159,23 @@ fn times_rates_and_layers_that_the_bridge_cannot_use_are_refused() {
         Fleet::from_toml(&example_with(key, old, new), "ok.toml")
             .unwrap_or_else(|e| panic!("{key} = {new}: {e}"));
     }
+}
+
+#[test]
+fn mission_hash_ignores_local_wiring_and_sees_the_mission() {
+    let fleet = Fleet::load(&fixture("valid-example.toml")).expect("load");
+    let h = fleet.mission_hash();
+    assert_ne!(h, 0);
+    let mut local = fleet.clone();
+    local.uavs[0].px4 = "serial:/dev/ttyTHS1:921600".into();
+    local.swarm.endpoints = vec!["10.0.0.255:15500".into()];
+    local.mothership.admin = "0.0.0.0:8750".into();
+    local.policy.model = "/opt/laei/models/laei".into();
+    assert_eq!(local.mission_hash(), h, "local wiring is not the mission");
+    let mut moved = fleet.clone();
+    moved.uavs[2].goal[0] += 0.01;
+    assert_ne!(moved.mission_hash(), h, "a moved goal is another mission");
+    let mut tuned = fleet;
+    tuned.guidance.alpha_safe += 0.01;
+    assert_ne!(tuned.mission_hash(), h);
 }

@@ -33,7 +33,10 @@ pub fn bridge_config() -> BridgeConfig {
     CFG.get_or_init(|| {
         let fleet = laei_config::Fleet::from_toml(FLEET_TOML, "fleet.toml")
             .expect("the example fleet is valid");
-        BridgeConfig::from_fleet(&fleet, UAV).expect("the example fleet has UAV 1")
+        let mut cfg = BridgeConfig::from_fleet(&fleet, UAV).expect("the example fleet has UAV 1");
+        // The scripted PX4 has no operator: the core launches itself once go.
+        cfg.auto_launch = true;
+        cfg
     })
     .clone()
 }
@@ -120,6 +123,29 @@ impl ScriptedPx4 {
         if now >= self.next_heartbeat {
             self.next_heartbeat = now + Duration::from_secs(1);
             out.extend(b.on_mavlink(now, &PX4, &heartbeat(self.mode, self.armed)));
+            // Pre-arm checks passing; on the ground until it climbs.
+            out.extend(b.on_mavlink(
+                now,
+                &PX4,
+                &MavMessage::SYS_STATUS(common::SYS_STATUS_DATA {
+                    onboard_control_sensors_health:
+                        common::MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK,
+                    ..Default::default()
+                }),
+            ));
+            let landed_state = if self.z < -0.5 {
+                common::MavLandedState::MAV_LANDED_STATE_IN_AIR
+            } else {
+                common::MavLandedState::MAV_LANDED_STATE_ON_GROUND
+            };
+            out.extend(b.on_mavlink(
+                now,
+                &PX4,
+                &MavMessage::EXTENDED_SYS_STATE(common::EXTENDED_SYS_STATE_DATA {
+                    landed_state,
+                    ..Default::default()
+                }),
+            ));
         }
         out.extend(b.on_mavlink(now, &PX4, &position(self.z)));
         out
@@ -154,7 +180,7 @@ impl ScriptedPx4 {
     pub fn into_mission(&mut self, b: &mut Bridge) -> Duration {
         let mut now = Duration::ZERO;
         while now < Duration::from_secs(20) && b.phase() != &Phase::Mission {
-            if b.phase() == &Phase::Climbing {
+            if matches!(b.phase(), Phase::Climbing { .. }) {
                 self.z = -5.0;
             }
             let mut out = self.stream(b, now);
@@ -211,16 +237,26 @@ pub fn check_outputs(before: &Phase, outputs: &[Output]) {
             _ => None,
         };
         match before {
-            // "In Yielded the bridge sends no setpoint and no command: it never fights for
-            // control." (An operator's RTL is retried until PX4 acknowledges it.)
+            // "In Yielded the bridge sends PX4 nothing but its heartbeat: no setpoint, no
+            // command, not even a retry."
             Phase::Yielded { reason } => {
-                let rtl = reason.starts_with("operator")
-                    && command == Some(common::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH);
                 assert!(
-                    !setpoint && (command.is_none() || rtl),
+                    !setpoint && command.is_none(),
                     "a yielded bridge ({reason}) sent {o:?}"
                 );
             }
+            // On the ground before a launch: heartbeat and stream muting only.
+            Phase::WaitPx4 | Phase::WaitPosition | Phase::Ready => assert!(
+                !setpoint
+                    && !matches!(
+                        command,
+                        Some(
+                            common::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM
+                                | common::MavCmd::MAV_CMD_DO_SET_MODE
+                        )
+                    ),
+                "a bridge not launched sent {o:?}"
+            ),
             Phase::Landed => assert!(!setpoint, "a landed bridge sent {o:?}"),
             _ => {}
         }

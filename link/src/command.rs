@@ -23,6 +23,7 @@ struct Pending {
     cmd: COMMAND_LONG_DATA,
     deadline: Duration,
     attempts: u32,
+    max_attempts: u32,
 }
 
 #[derive(Debug, Clone)]
@@ -54,12 +55,25 @@ impl CommandTracker {
     }
 
     /// Starts `cmd` (replacing any command in flight) and returns the message to send.
-    pub fn start(&mut self, now: Duration, mut cmd: COMMAND_LONG_DATA) -> COMMAND_LONG_DATA {
+    pub fn start(&mut self, now: Duration, cmd: COMMAND_LONG_DATA) -> COMMAND_LONG_DATA {
+        self.start_limited(now, cmd, self.max_attempts)
+    }
+
+    /// [`start`](Self::start), sending `cmd` at most `max_attempts` times in all (1: never
+    /// resent; the time-out outcome comes after one `timeout`). For commands whose every copy
+    /// counts, such as ARM: a resent ARM is another ARM.
+    pub fn start_limited(
+        &mut self,
+        now: Duration,
+        mut cmd: COMMAND_LONG_DATA,
+        max_attempts: u32,
+    ) -> COMMAND_LONG_DATA {
         cmd.confirmation = 0;
         self.pending = Some(Pending {
             cmd: cmd.clone(),
             deadline: now + self.timeout,
             attempts: 1,
+            max_attempts: max_attempts.max(1),
         });
         cmd
     }
@@ -96,7 +110,7 @@ impl CommandTracker {
         if now < p.deadline {
             return (None, None);
         }
-        if p.attempts >= self.max_attempts {
+        if p.attempts >= p.max_attempts {
             let out = CommandOutcome::TimedOut {
                 command: p.cmd.command,
                 attempts: p.attempts,

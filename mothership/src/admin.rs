@@ -11,6 +11,7 @@
 //! | POST | `/fail` | `{ "uav": 3 }` | idem |
 //! | POST | `/params` | `{ "uav": 3 (or omitted: all), "eta": { "v_max": 0.25, … } }` | idem |
 //! | POST | `/command` | `{ "uav": 3 (or omitted), "command": "start" \| "hold" \| "land" \| "rtl" }` | idem |
+//! | POST | `/launch` | `{ "uavs": [1, 3] (or omitted: all), "force": false }` | `{ "ok": true, "sent": [ids], "seq": { id: n }, "held": { id: "why" } }` |
 //!
 //! Errors: 400 with `{ "error": "…" }` naming the bad field or value; 401 without the token;
 //! 409 from a supervisor in standby (it names the active one's term).
@@ -35,6 +36,7 @@ pub enum AdminRequest {
     Fail { uav: u8 },
     Params { uav: Option<u8>, eta: EtaPatch },
     Command { uav: Option<u8>, command: String },
+    Launch { uavs: Option<Vec<u8>>, force: bool },
 }
 
 /// Some or all η entries.
@@ -131,6 +133,15 @@ struct ParamsBody {
 struct CommandBody {
     uav: Option<u8>,
     command: String,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LaunchBody {
+    #[serde(default)]
+    uavs: Option<Vec<u8>>,
+    #[serde(default)]
+    force: bool,
 }
 
 type Body<T> = Result<Json<T>, axum::extract::rejection::JsonRejection>;
@@ -230,6 +241,27 @@ pub fn router(tx: Tx, token: Option<String>) -> Router {
                                 AdminRequest::Command {
                                     uav: b.uav,
                                     command: b.command,
+                                },
+                            )
+                            .await
+                        }
+                        Err(r) => r,
+                    }
+                },
+            ),
+        )
+        .route(
+            "/launch",
+            post(
+                |State(a): State<Arc<App>>, h: HeaderMap, b: Body<LaunchBody>| async move {
+                    match bad(b) {
+                        Ok(b) => {
+                            ask(
+                                &a,
+                                &h,
+                                AdminRequest::Launch {
+                                    uavs: b.uavs,
+                                    force: b.force,
                                 },
                             )
                             .await

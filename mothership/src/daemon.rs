@@ -383,6 +383,31 @@ fn handle(
                 Err(e) => err(e),
             }
         }
+        AdminRequest::Launch { uavs, force } => match sup.launch(uavs.as_deref(), force) {
+            Ok((plan, o)) => {
+                let seq: std::collections::BTreeMap<String, u32> = o
+                    .iter()
+                    .filter_map(|out| match out {
+                        Output::Send(ld::MavMessage::LAEI_MISSION_COMMAND(c)) => {
+                            Some((c.target_uav.to_string(), c.seq))
+                        }
+                        _ => None,
+                    })
+                    .collect();
+                (
+                    AdminReply::Ok(serde_json::json!({
+                        "ok": true,
+                        "term": sup.term(),
+                        "epoch": sup.epoch(),
+                        "sent": plan.sent,
+                        "seq": seq,
+                        "held": plan.held,
+                    })),
+                    o,
+                )
+            }
+            Err(e) => err(e),
+        },
     }
 }
 

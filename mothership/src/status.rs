@@ -1,7 +1,7 @@
 //! What `laei fleet status` shows: the supervisor's view of every UAV, as JSON.
 
 use crate::supervisor::{Goal, Role, Supervisor, SupervisorStats};
-use laei_proto::dialect::{LaeiPhase, LaeiUavFlags};
+use laei_proto::dialect::{LaeiCheck, LaeiPhase, LaeiUavFlags, LaeiYieldReason};
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
 
@@ -28,6 +28,42 @@ pub struct UavStatus {
     pub acked: Option<(u32, u32)>,
     /// (term, epoch) its state says it flies.
     pub flying: Option<(u32, u32)>,
+    /// Ready on the ground and every launch check passes.
+    pub go: bool,
+    /// The launch checklist: check name → `go`, `no-go` (absent: does not apply).
+    pub checks: std::collections::BTreeMap<String, String>,
+    /// PX4's flight mode as the bridge last heard it (`AUTO.LOITER`, `OFFBOARD`, …).
+    pub px4_mode: Option<String>,
+    /// Why the bridge yielded, when it has.
+    pub yield_reason: Option<String>,
+    /// The UAV's answer to the last mission command: term, sequence and result.
+    pub command_ack: Option<CommandAck>,
+    /// The last STATUSTEXT the UAV sent (why a launch was refused or abandoned) and its age (s).
+    pub last_text: Option<(String, f64)>,
+}
+
+/// A UAV's answer to a mission command.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CommandAck {
+    pub term: u32,
+    pub seq: u32,
+    /// `accepted`, `no_go`, `unsupported`, …
+    pub result: String,
+}
+
+/// The names of the checks in `c` (`px4_prearm, neighbors`).
+pub fn check_names(c: LaeiCheck) -> String {
+    checks_of(c).join(", ")
+}
+
+fn checks_of(c: LaeiCheck) -> Vec<String> {
+    c.iter_names()
+        .map(|(n, _)| n.trim_start_matches("LAEI_CHECK_").to_ascii_lowercase())
+        .collect()
+}
+
+fn enum_name(debug: String, prefix: &str) -> String {
+    debug.trim_start_matches(prefix).to_ascii_lowercase()
 }
 
 /// The whole fleet.
@@ -102,6 +138,34 @@ impl FleetStatus {
                     failed,
                     acked: s.acked().get(&r.id).copied(),
                     flying: st.map(|x| (x.term, x.epoch)),
+                    go: has(LaeiUavFlags::LAEI_UAV_FLAGS_GO),
+                    checks: st
+                        .map(|x| {
+                            let mut m = std::collections::BTreeMap::new();
+                            for n in checks_of(x.checks_passed) {
+                                m.insert(n, "go".to_string());
+                            }
+                            for n in checks_of(x.checks_failed) {
+                                m.insert(n, "no-go".to_string());
+                            }
+                            m
+                        })
+                        .unwrap_or_default(),
+                    px4_mode: st
+                        .filter(|x| x.px4_custom_mode != 0)
+                        .map(|x| laei_link::px4::Px4Mode::from_custom_mode(x.px4_custom_mode).name()),
+                    yield_reason: st
+                        .filter(|x| x.yield_reason != LaeiYieldReason::LAEI_YIELD_REASON_NONE)
+                        .map(|x| enum_name(format!("{:?}", x.yield_reason), "LAEI_YIELD_REASON_")),
+                    command_ack: r.command_ack.map(|(term, seq, result)| CommandAck {
+                        term,
+                        seq,
+                        result: enum_name(format!("{result:?}"), "LAEI_ACK_RESULT_"),
+                    }),
+                    last_text: r
+                        .last_text
+                        .as_ref()
+                        .map(|(at, t)| (t.clone(), now.saturating_sub(*at).as_secs_f64())),
                 }
             })
             .collect();

@@ -31,6 +31,7 @@ use std::time::Duration;
 
 mod requests;
 mod types;
+pub use requests::LaunchPlan;
 
 pub use types::*;
 
@@ -104,6 +105,8 @@ impl Supervisor {
                         last_heard: None,
                         assigned_distance: 0.0,
                         last_sent: None,
+                        command_ack: None,
+                        last_text: None,
                     },
                 )
             })
@@ -223,6 +226,11 @@ impl Supervisor {
             MavMessage::LAEI_UAV_STATE(s) => self.on_state(now, from, s, &mut out),
             MavMessage::LAEI_ACK(a) if a.uav_id == from => {
                 self.stats.acks += 1;
+                if a.acked_msgid == laei_proto::ids::MISSION_COMMAND
+                    && let Some(rec) = self.uavs.get_mut(&a.uav_id)
+                {
+                    rec.command_ack = Some((a.term, a.epoch, a.result));
+                }
                 if a.acked_msgid == laei_proto::ids::GOAL_ASSIGNMENT {
                     if a.result == LaeiAckResult::LAEI_ACK_RESULT_ACCEPTED {
                         let e = self.acked.entry(a.uav_id).or_insert((0, 0));
@@ -232,6 +240,13 @@ impl Supervisor {
                     } else {
                         self.stats.refused_by_uav += 1;
                     }
+                }
+            }
+            MavMessage::STATUSTEXT(t) => {
+                if let Some(rec) = self.uavs.get_mut(&from) {
+                    let end = t.text.iter().position(|b| *b == 0).unwrap_or(t.text.len());
+                    let text = String::from_utf8_lossy(&t.text[..end]).into_owned();
+                    rec.last_text = Some((now, text));
                 }
             }
             MavMessage::LAEI_SUPERVISOR_HEARTBEAT(h) if from != self.cfg.sysid => {
@@ -521,6 +536,7 @@ impl Supervisor {
             },
             state: heartbeat_state(self.active),
             recoveries: self.recoveries.min(255) as u8,
+            fleet_hash: self.cfg.fleet_hash,
         })
     }
 

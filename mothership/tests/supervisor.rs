@@ -36,6 +36,7 @@ fn state(id: u8, x: f32, y: f32, flags: LaeiUavFlags, battery: i8) -> MavMessage
         phase: LaeiPhase::LAEI_PHASE_MISSION,
         battery_remaining: battery,
         link_quality: 100,
+        ..Default::default()
     })
 }
 

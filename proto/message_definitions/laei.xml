@@ -19,6 +19,34 @@
       <entry value="64" name="LAEI_UAV_FLAGS_PX4_LINK_OK"><description>PX4 heartbeats are arriving.</description></entry>
       <entry value="128" name="LAEI_UAV_FLAGS_LANDED"><description>Landed (or never took off).</description></entry>
       <entry value="256" name="LAEI_UAV_FLAGS_HOLDING"><description>Holding position on an operator's HOLD command.</description></entry>
+      <entry value="512" name="LAEI_UAV_FLAGS_GO"><description>Ready on the ground and every launch check that must pass passes (checks_failed is 0): a LAUNCH would be accepted.</description></entry>
+    </enum>
+    <enum name="LAEI_CHECK" bitmask="true">
+      <description>The launch checklist in LAEI_UAV_STATE.checks_passed / checks_failed; a check in neither does not apply (no peers in the fleet, no supervisor heard yet, an unsigned link).</description>
+      <entry value="1" name="LAEI_CHECK_PX4_LINK"><description>PX4 heartbeats are arriving.</description></entry>
+      <entry value="2" name="LAEI_CHECK_PX4_PREARM"><description>PX4 reports its pre-arm checks passing (SYS_STATUS health bit MAV_SYS_STATUS_PREARM_CHECK).</description></entry>
+      <entry value="4" name="LAEI_CHECK_POSITION"><description>A valid local position from PX4.</description></entry>
+      <entry value="8" name="LAEI_CHECK_CONTROLLER"><description>The controller is ready: the model loaded and its metadata checked, or the fallback controller chosen.</description></entry>
+      <entry value="16" name="LAEI_CHECK_FLEET_MATCH"><description>The leading supervisor flies the same fleet file (LAEI_SUPERVISOR_HEARTBEAT.fleet_hash equals this UAV's).</description></entry>
+      <entry value="32" name="LAEI_CHECK_SIGNED"><description>The swarm link is signed (not applicable when the fleet is unsigned).</description></entry>
+      <entry value="64" name="LAEI_CHECK_NEIGHBORS"><description>Every other UAV of the fleet was heard on the swarm link within neighbor_timeout_s.</description></entry>
+      <entry value="128" name="LAEI_CHECK_SUPERVISOR"><description>A leading supervisor was heard within tau_comm.</description></entry>
+      <entry value="256" name="LAEI_CHECK_ON_GROUND"><description>Disarmed and on the ground (EXTENDED_SYS_STATE).</description></entry>
+      <entry value="512" name="LAEI_CHECK_NOT_HOLDING"><description>No operator HOLD is in force.</description></entry>
+    </enum>
+    <enum name="LAEI_YIELD_REASON">
+      <description>Why a bridge gave up control for the rest of its run (LAEI_UAV_STATE.yield_reason).</description>
+      <entry value="0" name="LAEI_YIELD_REASON_NONE"><description>Not yielded.</description></entry>
+      <entry value="1" name="LAEI_YIELD_REASON_FAILSAFE"><description>PX4 left OFFBOARD for a failsafe (px4_custom_mode says which mode).</description></entry>
+      <entry value="2" name="LAEI_YIELD_REASON_MODE_CHANGED"><description>Someone else (a pilot or a ground station) changed PX4's mode.</description></entry>
+      <entry value="3" name="LAEI_YIELD_REASON_OUTSIDE_DISARM"><description>The vehicle was disarmed, and not by this bridge.</description></entry>
+      <entry value="4" name="LAEI_YIELD_REASON_PX4_LINK_LOST"><description>PX4's heartbeats stopped while this bridge had control.</description></entry>
+      <entry value="5" name="LAEI_YIELD_REASON_OWN_STALL"><description>This bridge sent no setpoint for longer than PX4's offboard-loss time: PX4 has failed safe.</description></entry>
+      <entry value="6" name="LAEI_YIELD_REASON_OPERATOR_RTL"><description>The operator sent the vehicle home (PX4 AUTO.RTL).</description></entry>
+      <entry value="7" name="LAEI_YIELD_REASON_ALREADY_FLYING"><description>The vehicle was armed and flying under another controller.</description></entry>
+    </enum>
+    <enum name="LAEI_COMMAND_FLAGS" bitmask="true">
+      <entry value="1" name="LAEI_COMMAND_FLAGS_FORCE"><description>LAUNCH even though checks that an operator may override (fleet match, neighbours) fail.</description></entry>
     </enum>
     <enum name="LAEI_PHASE">
       <description>The bridge's mission phase.</description>
@@ -32,6 +60,8 @@
       <entry value="7" name="LAEI_PHASE_LANDING"/>
       <entry value="8" name="LAEI_PHASE_LANDED"/>
       <entry value="9" name="LAEI_PHASE_YIELDED"/>
+      <entry value="10" name="LAEI_PHASE_READY"><description>On the ground, waiting for a launch: sends PX4 only its heartbeat.</description></entry>
+      <entry value="11" name="LAEI_PHASE_RETURNING"><description>Asked PX4 for RTL on an operator's command; yields once PX4 flies it.</description></entry>
     </enum>
     <enum name="LAEI_SUPERVISOR_ROLE">
       <entry value="1" name="LAEI_SUPERVISOR_ROLE_PRIMARY"><description>Configured as the primary mothership.</description></entry>
@@ -46,6 +76,7 @@
       <entry value="2" name="LAEI_COMMAND_HOLD"><description>Hold position in OFFBOARD.</description></entry>
       <entry value="3" name="LAEI_COMMAND_LAND"><description>Land where you are (PX4 AUTO.LAND).</description></entry>
       <entry value="4" name="LAEI_COMMAND_RTL"><description>Return to launch (PX4 AUTO.RTL).</description></entry>
+      <entry value="5" name="LAEI_COMMAND_LAUNCH"><description>Arm and fly the mission. Only a UAV that is ready on the ground and go accepts it.</description></entry>
     </enum>
     <enum name="LAEI_ACK_RESULT">
       <entry value="0" name="LAEI_ACK_RESULT_ACCEPTED"/>
@@ -53,6 +84,7 @@
       <entry value="2" name="LAEI_ACK_RESULT_OUT_OF_GEOFENCE"><description>The goal lies outside the mission bounds.</description></entry>
       <entry value="3" name="LAEI_ACK_RESULT_INVALID"><description>A value is out of range or not finite.</description></entry>
       <entry value="4" name="LAEI_ACK_RESULT_UNSUPPORTED"><description>Not possible in the UAV's current state.</description></entry>
+      <entry value="5" name="LAEI_ACK_RESULT_NO_GO"><description>A LAUNCH refused: the launch checklist is no-go (LAEI_UAV_STATE.checks_failed says why).</description></entry>
     </enum>
   </enums>
   <messages>
@@ -74,6 +106,12 @@
       <field type="int8_t" name="battery_remaining" units="%">Battery left, -1 when unknown.</field>
       <field type="uint8_t" name="link_quality" units="%">Share of the PX4 position messages expected in the last second that arrived.</field>
       <field type="uint16_t" name="guidance_age_ds" units="ds">Time since the last valid guidance, 0.1 s units (65535: never).</field>
+      <extensions/>
+      <field type="uint16_t" name="checks_passed" enum="LAEI_CHECK" display="bitmask">Launch checks that pass.</field>
+      <field type="uint16_t" name="checks_failed" enum="LAEI_CHECK" display="bitmask">Launch checks that fail (no-go while any is set).</field>
+      <field type="uint32_t" name="px4_custom_mode">PX4's HEARTBEAT custom_mode (main mode in bits 16-23, sub mode in bits 24-31); 0: not heard.</field>
+      <field type="uint8_t" name="yield_reason" enum="LAEI_YIELD_REASON">Why the bridge yielded (phase YIELDED).</field>
+      <field type="uint32_t" name="fleet_hash">This UAV's fleet-file hash (Fleet::mission_hash), compared with the supervisor's.</field>
     </message>
     <message id="52001" name="LAEI_GOAL_ASSIGNMENT">
       <description>The goal one UAV is to fly to. Obeyed in (term, epoch) order; repeated until acknowledged.</description>
@@ -105,6 +143,8 @@
       <field type="uint32_t" name="epoch">Current assignment epoch.</field>
       <field type="uint8_t[32]" name="failed">Bitmask of UAV ids marked failed (bit i of byte i/8 for id i).</field>
       <field type="uint8_t" name="recoveries">Recoveries run in this mission (saturating).</field>
+      <extensions/>
+      <field type="uint32_t" name="fleet_hash">The supervisor's fleet-file hash (0: not sent); a bridge whose hash differs is no-go.</field>
     </message>
     <message id="52004" name="LAEI_ACK">
       <description>A UAV's answer to guidance.</description>
@@ -120,6 +160,8 @@
       <field type="uint32_t" name="term">Supervisor term.</field>
       <field type="uint32_t" name="seq">Command sequence number (grows per command).</field>
       <field type="uint8_t" name="command" enum="LAEI_COMMAND">Command.</field>
+      <extensions/>
+      <field type="uint8_t" name="flags" enum="LAEI_COMMAND_FLAGS" display="bitmask">Command flags.</field>
     </message>
   </messages>
 </mavlink>

@@ -90,6 +90,29 @@ fn assignment_wire_bytes_are_pinned() {
     assert_eq!(assignment().message_id(), ids::GOAL_ASSIGNMENT);
 }
 
+/// LAEI_MISSION_COMMAND LAUNCH (forced) for UAV 3, term 1, sequence 7, from system 250, as
+/// pymavlink 2.4.50 encodes it with the dialect its `mavgen` generates from our `laei.xml`
+/// (`python tests/tools/laei_dialect.py` prints it): pins the command's id, CRC_EXTRA and its
+/// `flags` extension field.
+const GOLDEN_LAUNCH: &str = "fd0b000000fabe25cb0001000000070000000305016d28";
+
+#[test]
+fn launch_wire_bytes_are_pinned() {
+    let launch = MavMessage::LAEI_MISSION_COMMAND(LAEI_MISSION_COMMAND_DATA {
+        target_uav: 3,
+        term: 1,
+        seq: 7,
+        command: LaeiCommand::LAEI_COMMAND_LAUNCH,
+        flags: LaeiCommandFlags::LAEI_COMMAND_FLAGS_FORCE,
+    });
+    let bytes = Codec::new(250, 190, None).encode(&launch, 0);
+    let got: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
+    assert_eq!(got, GOLDEN_LAUNCH);
+    let mut rx = Codec::new(3, 191, None);
+    let back = rx.decode(&bytes, 0);
+    assert!(matches!(&back[0], Ok(f) if f.msg == launch));
+}
+
 #[test]
 fn signed_round_trip_and_every_refusal() {
     let mut tx = Codec::new(250, 190, Some(key()));
@@ -196,6 +219,7 @@ fn an_enum_out_of_range_is_malformed() {
         role: LaeiSupervisorRole::LAEI_SUPERVISOR_ROLE_PRIMARY,
         state: LaeiSupervisorState::LAEI_SUPERVISOR_STATE_ACTIVE,
         recoveries: 1,
+        fleet_hash: 0x1234_5678,
     });
     let mut bytes = tx.encode(&hb, 0);
     // Payload: term(4) epoch(4) supervisor_id role state failed(32) recoveries; role := 9, fix CRC.
@@ -250,6 +274,12 @@ proptest! {
             uav_id: 4, goal_id: 2,
             phase: LaeiPhase::LAEI_PHASE_MISSION,
             battery_remaining: 80, link_quality: 100,
+            // The extension fields (the launch checklist, PX4's mode, why it yielded).
+            checks_passed: LaeiCheck::from_bits_truncate(flags),
+            checks_failed: LaeiCheck::LAEI_CHECK_NEIGHBORS,
+            px4_custom_mode: 0x0006_0000,
+            yield_reason: LaeiYieldReason::LAEI_YIELD_REASON_OWN_STALL,
+            fleet_hash: epoch,
         });
         let mut tx = Codec::new(4, 191, Some(key()));
         let mut rx = Codec::new(250, 190, Some(key()));

@@ -87,11 +87,55 @@ pub struct SimOutcome {
     pub supervisor_events: Vec<(Duration, supervisor::SupervisorEvent)>,
 }
 
+/// Carries out everything a bridge core asked for, as the daemon does: MAVLink to its vehicle
+/// (whose replies go back into the core, and what the core answers to them, until nothing is
+/// left), swarm messages onto the medium. A killed vehicle hears and sends nothing.
+fn deliver(
+    b: &mut Bridge,
+    world: &mut World,
+    i: usize,
+    now: Duration,
+    mut outputs: Vec<Output>,
+    in_flight: &mut Vec<(u8, SwarmMessage)>,
+) {
+    let own = u8::try_from(b.config().id).unwrap_or(0);
+    while !outputs.is_empty() && !world.is_killed(i) {
+        let mut next = Vec::new();
+        for o in outputs.drain(..) {
+            match o {
+                Output::Mavlink(msg) => {
+                    let Some(v) = world.vehicle_mut(i) else {
+                        continue;
+                    };
+                    let from = MavHeader {
+                        system_id: u32::from(v.sysid()),
+                        component_id: ONBOARD_COMPONENT,
+                        sequence: 0,
+                    };
+                    let to = MavHeader {
+                        system_id: u32::from(v.sysid()),
+                        component_id: v.compid(),
+                        sequence: 0,
+                    };
+                    for reply in v.handle(now, from, &msg) {
+                        next.extend(b.on_mavlink(now, &to, &reply));
+                    }
+                }
+                Output::Swarm(s) => in_flight.push((own, s)),
+                Output::Event(_) => {}
+            }
+        }
+        outputs = next;
+    }
+}
+
 pub fn fly(fleet: &Fleet, opts: &SimOptions) -> Result<SimOutcome, SimError> {
     let mut world = World::from_fleet(fleet, &VehicleParams::default())?;
     let mut bridges = Vec::with_capacity(fleet.uavs.len());
     for u in &fleet.uavs {
-        let cfg = BridgeConfig::from_fleet(fleet, u.id)?;
+        let mut cfg = BridgeConfig::from_fleet(fleet, u.id)?;
+        // No operator in the loop: each bridge launches itself once its checklist is go.
+        cfg.auto_launch = true;
         bridges.push(match &opts.policy {
             Some(m) => Bridge::with_policy(cfg, m.instance()?),
             None => Bridge::new(cfg),
@@ -128,9 +172,11 @@ pub fn fly(fleet: &Fleet, opts: &SimOptions) -> Result<SimOutcome, SimError> {
                 component_id: v.compid(),
                 sequence: 0,
             };
+            let mut outputs = Vec::new();
             for msg in v.streams(now) {
-                b.on_mavlink(now, &header, &msg);
+                outputs.extend(b.on_mavlink(now, &header, &msg));
             }
+            deliver(b, &mut world, i, now, outputs, &mut in_flight);
         }
         if now < next_tick {
             continue;
@@ -154,9 +200,8 @@ pub fn fly(fleet: &Fleet, opts: &SimOptions) -> Result<SimOutcome, SimError> {
         }
         for (i, b) in bridges.iter_mut().enumerate() {
             let own = u8::try_from(b.config().id).unwrap_or(0);
-            let killed = world.is_killed(i);
             let mut outputs = Vec::new();
-            if !killed {
+            if !world.is_killed(i) {
                 for (from, m) in &delivered {
                     if *from != own {
                         outputs.extend(b.on_swarm(now, *from, m));
@@ -164,30 +209,7 @@ pub fn fly(fleet: &Fleet, opts: &SimOptions) -> Result<SimOutcome, SimError> {
                 }
             }
             outputs.extend(b.tick(now));
-            for o in outputs {
-                match o {
-                    Output::Mavlink(msg) if !killed => {
-                        let Some(v) = world.vehicle_mut(i) else {
-                            continue;
-                        };
-                        let from = MavHeader {
-                            system_id: u32::from(v.sysid()),
-                            component_id: ONBOARD_COMPONENT,
-                            sequence: 0,
-                        };
-                        let to = MavHeader {
-                            system_id: u32::from(v.sysid()),
-                            component_id: v.compid(),
-                            sequence: 0,
-                        };
-                        for reply in v.handle(now, from, &msg) {
-                            b.on_mavlink(now, &to, &reply);
-                        }
-                    }
-                    Output::Swarm(s) if !killed => in_flight.push((own, s)),
-                    _ => {}
-                }
-            }
+            deliver(b, &mut world, i, now, outputs, &mut in_flight);
         }
         let done = bridges
             .iter()

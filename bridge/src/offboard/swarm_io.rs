@@ -2,7 +2,7 @@
 //! the supervisors (see [`crate::guidance`]), this UAV's state out at 10 Hz, acknowledgements.
 
 use super::{Bridge, Event, Output, Phase};
-use crate::guidance::{GuidanceState, Outcome};
+use crate::guidance::{CommandIn, GuidanceState, Outcome};
 use crate::swarm::SwarmState;
 use laei_proto::dialect as ld;
 use laei_proto::dialect::{LaeiAckResult, LaeiUavFlags};
@@ -81,12 +81,14 @@ fn phase_code(p: &Phase) -> ld::LaeiPhase {
     match p {
         Phase::WaitPx4 => LAEI_PHASE_WAIT_PX4,
         Phase::WaitPosition => LAEI_PHASE_WAIT_POSITION,
+        Phase::Ready => LAEI_PHASE_READY,
         Phase::Priming { .. } => LAEI_PHASE_PRIMING,
-        Phase::Arming => LAEI_PHASE_ARMING,
+        Phase::Arming { .. } => LAEI_PHASE_ARMING,
         Phase::EnteringOffboard { .. } => LAEI_PHASE_ENTERING_OFFBOARD,
-        Phase::Climbing => LAEI_PHASE_CLIMBING,
+        Phase::Climbing { .. } => LAEI_PHASE_CLIMBING,
         Phase::Mission => LAEI_PHASE_MISSION,
         Phase::Landing => LAEI_PHASE_LANDING,
+        Phase::Returning => LAEI_PHASE_RETURNING,
         Phase::Landed => LAEI_PHASE_LANDED,
         Phase::Yielded { .. } => LAEI_PHASE_YIELDED,
     }
@@ -179,21 +181,28 @@ impl Bridge {
                     }));
                 }
             }
-            ld::MavMessage::LAEI_MISSION_COMMAND(c) => {
-                if let Some(cmd) = self.guidance.on_command(now, from, c) {
-                    let applied = self.apply_command(now, cmd, &mut out);
-                    let result = if applied {
-                        LaeiAckResult::LAEI_ACK_RESULT_ACCEPTED
-                    } else {
-                        LaeiAckResult::LAEI_ACK_RESULT_UNSUPPORTED
-                    };
+            ld::MavMessage::LAEI_MISSION_COMMAND(c) => match self.guidance.on_command(now, from, c) {
+                Some(CommandIn::New(cmd)) => {
+                    let forced = c
+                        .flags
+                        .contains(ld::LaeiCommandFlags::LAEI_COMMAND_FLAGS_FORCE);
+                    let result = self.apply_command(now, cmd, forced, &mut out);
+                    self.last_command_result = result;
+                    let applied = result == LaeiAckResult::LAEI_ACK_RESULT_ACCEPTED;
                     out.push(self.ack(laei_proto::ids::MISSION_COMMAND, c.term, c.seq, result));
                     out.push(guidance_event(GuidanceEvent::Command {
                         command: format!("{cmd:?}"),
                         applied,
                     }));
                 }
-            }
+                Some(CommandIn::Again) => out.push(self.ack(
+                    laei_proto::ids::MISSION_COMMAND,
+                    c.term,
+                    c.seq,
+                    self.last_command_result,
+                )),
+                None => {}
+            },
             _ => {}
         }
         out
@@ -239,49 +248,71 @@ impl Bridge {
         }))
     }
 
-    /// START/HOLD/LAND/RTL; `false` when it cannot apply in this phase.
+    /// LAUNCH/START/HOLD/LAND/RTL: ACCEPTED, NO_GO (a launch the checklist blocks) or
+    /// UNSUPPORTED (not possible in this phase).
     fn apply_command(
         &mut self,
         now: Duration,
         cmd: ld::LaeiCommand,
+        forced: bool,
         out: &mut Vec<Output>,
-    ) -> bool {
+    ) -> LaeiAckResult {
+        use LaeiAckResult::*;
         use ld::LaeiCommand::*;
         let flying = self.phase.in_control();
         match cmd {
+            LAEI_COMMAND_LAUNCH => match self.request_launch(now, forced, out) {
+                Ok(()) => LAEI_ACK_RESULT_ACCEPTED,
+                Err(blocking) if !blocking.is_empty() => LAEI_ACK_RESULT_NO_GO,
+                Err(_) => LAEI_ACK_RESULT_UNSUPPORTED,
+            },
             LAEI_COMMAND_START => {
                 self.holding = false;
-                true
+                LAEI_ACK_RESULT_ACCEPTED
             }
             LAEI_COMMAND_HOLD => {
                 self.holding = true;
-                true
+                LAEI_ACK_RESULT_ACCEPTED
+            }
+            LAEI_COMMAND_LAND if matches!(self.phase, Phase::Priming { .. }) => {
+                // Nothing armed yet: the launch simply ends.
+                self.abandon_launch("operator LAND before ARM".into(), out);
+                LAEI_ACK_RESULT_ACCEPTED
             }
             LAEI_COMMAND_LAND if flying => {
                 self.command = None;
                 self.request_land(now, out);
                 self.set_phase(Phase::Landing, out);
-                true
+                LAEI_ACK_RESULT_ACCEPTED
             }
             LAEI_COMMAND_RTL if flying => {
                 self.command = None;
-                let params = [0.0; 7];
                 self.send_command(
                     now,
                     mavlink::dialects::common::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
-                    params,
+                    [0.0; 7],
                     out,
                 );
-                self.set_phase(
-                    Phase::Yielded {
-                        reason: "operator RTL: PX4 flies home".into(),
-                    },
-                    out,
-                );
-                true
+                self.set_phase(Phase::Returning, out);
+                LAEI_ACK_RESULT_ACCEPTED
             }
-            _ => false,
+            _ => LAEI_ACK_RESULT_UNSUPPORTED,
         }
+    }
+
+    /// A STATUSTEXT for the swarm link (the supervisors keep each UAV's last ones for the
+    /// console).
+    pub(super) fn swarm_text(&self, text: &str) -> Output {
+        // 50 bytes on the wire, cut at a character boundary.
+        let mut end = text.len().min(50);
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        Output::Swarm(ld::MavMessage::STATUSTEXT(ld::STATUSTEXT_DATA {
+            severity: ld::MavSeverity::MAV_SEVERITY_WARNING,
+            text: text[..end].into(),
+            ..Default::default()
+        }))
     }
 
     /// Guided/fallback changes and the periodic state message.
@@ -334,9 +365,10 @@ impl Bridge {
         );
         set(
             &mut flags,
-            matches!(&self.phase, Phase::Yielded { reason } if !reason.starts_with("operator")),
+            self.yield_reason().is_some_and(|r| r.is_failsafe()),
             LaeiUavFlags::LAEI_UAV_FLAGS_FAILSAFE,
         );
+        set(&mut flags, self.go(now), LaeiUavFlags::LAEI_UAV_FLAGS_GO);
         set(
             &mut flags,
             self.at_goal_since.is_some(),
@@ -368,6 +400,7 @@ impl Bridge {
             .age(now)
             .map(|a| (a.as_secs_f64() * 10.0).min(65534.0) as u16)
             .unwrap_or(u16::MAX);
+        let checks = self.checklist(now);
         Some(ld::MavMessage::LAEI_UAV_STATE(ld::LAEI_UAV_STATE_DATA {
             time_boot_ms: now.as_millis().min(u128::from(u32::MAX)) as u32,
             x: pos.x as f32,
@@ -385,6 +418,13 @@ impl Bridge {
             phase: phase_code(&self.phase),
             battery_remaining: self.battery_pct,
             link_quality: self.link.percent(now),
+            checks_passed: checks.passed,
+            checks_failed: checks.failed,
+            px4_custom_mode: self.px4.mode.map_or(0, |m| m.custom_mode()),
+            yield_reason: self
+                .yield_reason()
+                .map_or(ld::LaeiYieldReason::LAEI_YIELD_REASON_NONE, |r| r.wire()),
+            fleet_hash: self.cfg.fleet_hash,
         }))
     }
 }

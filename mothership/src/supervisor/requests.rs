@@ -2,6 +2,7 @@
 //! journal snapshot first, then the guidance.
 
 use super::{Goal, Output, RequestError, Supervisor, eta_message};
+use crate::status::check_names;
 use crate::eta::Eta;
 use laei_proto::dialect::*;
 use laei_transforms::VmasPos;
@@ -150,19 +151,101 @@ impl Supervisor {
         {
             return Err(RequestError::NoSuchUav(i));
         }
+        if command == LaeiCommand::LAEI_COMMAND_LAUNCH {
+            return Err(RequestError::Invalid(
+                "a launch goes through launch(), which checks each UAV's go/no-go".into(),
+            ));
+        }
+        let mut out = vec![Output::Journal(self.snapshot())];
+        self.push_command(target.unwrap_or(0), command, LaeiCommandFlags::empty(), &mut out);
+        Ok(out)
+    }
+
+    /// Commands are not retried by acknowledgement: three copies of a new sequence number.
+    fn push_command(
+        &mut self,
+        target: u8,
+        command: LaeiCommand,
+        flags: LaeiCommandFlags,
+        out: &mut Vec<Output>,
+    ) {
         self.command_seq += 1;
         let msg = MavMessage::LAEI_MISSION_COMMAND(LAEI_MISSION_COMMAND_DATA {
             term: self.term,
             seq: self.command_seq,
-            target_uav: target.unwrap_or(0),
+            target_uav: target,
             command,
+            flags,
         });
-        // Commands are not retried by acknowledgement: send three copies.
-        Ok(vec![
-            Output::Journal(self.snapshot()),
+        out.extend([
             Output::Send(msg.clone()),
             Output::Send(msg.clone()),
             Output::Send(msg),
-        ])
+        ]);
     }
+
+    /// LAUNCH to `targets` (every UAV of the fleet when `None`): sent, UAV by UAV, only to those
+    /// whose last state reports go (LAEI_UAV_FLAGS_GO), unless `force`; failed UAVs never. A
+    /// forced launch still needs the checks the bridge does not let an operator override.
+    pub fn launch(
+        &mut self,
+        targets: Option<&[u8]>,
+        force: bool,
+    ) -> Result<(LaunchPlan, Vec<Output>), RequestError> {
+        self.require_active()?;
+        let ids: Vec<u8> = match targets {
+            Some(t) => {
+                for id in t {
+                    if !self.uavs.contains_key(id) {
+                        return Err(RequestError::NoSuchUav(*id));
+                    }
+                }
+                t.to_vec()
+            }
+            None => self.uavs.keys().copied().collect(),
+        };
+        let mut plan = LaunchPlan::default();
+        for id in ids {
+            let state = self.uavs.get(&id).and_then(|r| r.state.as_ref());
+            let why_not = if self.failed.contains(&id) {
+                Some("failed".to_string())
+            } else {
+                match state {
+                    None => Some("not heard".to_string()),
+                    Some(s) if s.flags.contains(LaeiUavFlags::LAEI_UAV_FLAGS_GO) => None,
+                    Some(_) if force => None,
+                    Some(s) if s.phase != LaeiPhase::LAEI_PHASE_READY => {
+                        Some(format!("not ready on the ground ({:?})", s.phase))
+                    }
+                    Some(s) => Some(format!("no-go: {}", check_names(s.checks_failed))),
+                }
+            };
+            match why_not {
+                Some(reason) => {
+                    plan.held.insert(id, reason);
+                }
+                None => plan.sent.push(id),
+            }
+        }
+        let mut out = Vec::new();
+        if !plan.sent.is_empty() {
+            out.push(Output::Journal(self.snapshot()));
+            let flags = if force {
+                LaeiCommandFlags::LAEI_COMMAND_FLAGS_FORCE
+            } else {
+                LaeiCommandFlags::empty()
+            };
+            for id in plan.sent.clone() {
+                self.push_command(id, LaeiCommand::LAEI_COMMAND_LAUNCH, flags, &mut out);
+            }
+        }
+        Ok((plan, out))
+    }
+}
+
+/// What a launch request did: the UAVs it was sent to, and why each other one was held back.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct LaunchPlan {
+    pub sent: Vec<u8>,
+    pub held: std::collections::BTreeMap<u8, String>,
 }

@@ -106,6 +106,10 @@ pub struct UavRecord {
     /// Distance to the goal when it was (re)assigned, for progress.
     pub assigned_distance: f64,
     pub(super) last_sent: Option<Duration>,
+    /// Its answer to the last mission command: (term, sequence, result).
+    pub command_ack: Option<(u32, u32, LaeiAckResult)>,
+    /// The last STATUSTEXT it sent (a refused or abandoned launch says why) and when.
+    pub last_text: Option<(Duration, String)>,
 }
 
 /// Counters.
@@ -151,6 +155,8 @@ pub struct SupervisorConfig {
     /// UAV ids and their fleet-file goals, in fleet order.
     pub uavs: Vec<(u8, VmasPos)>,
     pub seed: u64,
+    /// [`Fleet::mission_hash`], sent in every heartbeat: a bridge of another fleet file is no-go.
+    pub fleet_hash: u32,
 }
 
 impl SupervisorConfig {
@@ -172,6 +178,7 @@ impl SupervisorConfig {
                 .filter_map(|u| u8::try_from(u.id).ok().map(|id| (id, u.goal())))
                 .collect(),
             seed: 2024,
+            fleet_hash: fleet.mission_hash(),
         }
     }
 }

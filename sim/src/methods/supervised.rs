@@ -134,6 +134,7 @@ impl SupervisedLoop {
                     phase: LaeiPhase::LAEI_PHASE_MISSION,
                     battery_remaining: 100,
                     link_quality: 100,
+                    ..Default::default()
                 }),
             ));
         }
