@@ -2,7 +2,9 @@
 //! come out of a channel and encoded frames go in. UDP peers are re-learned from each datagram,
 //! TCP and serial links reopen after an error, so a lost link recovers without a restart. A paced
 //! UDP link ([`Link::open_paced`], the bridge's) has no task: its owner reads and writes the
-//! socket in its own turn (`paced`).
+//! socket in its own turn (`paced`). A paced `udpin` link can also be pinned to the autopilot
+//! ([`Link::open_paced_pinned`], [`Pin`]): the first address that sends one of the autopilot's
+//! frames is the only one heard or answered from then on.
 
 use crate::LinkError;
 use crate::conn::ConnectionSpec;
@@ -32,6 +34,9 @@ pub struct LinkStats {
     /// Outgoing frames that could not be sent (no peer yet, link down, queue full).
     pub send_failures: AtomicU64,
     pub reconnects: AtomicU64,
+    /// Datagrams a pinned link dropped ([`Pin`]): from another address than the autopilot's, or,
+    /// before it was pinned, with no frame of the autopilot in them.
+    pub foreign_datagrams: AtomicU64,
 }
 
 impl LinkStats {
@@ -45,6 +50,72 @@ impl LinkStats {
 
     pub fn get(c: &AtomicU64) -> u64 {
         c.load(Ordering::Relaxed)
+    }
+}
+
+/// The MAVLink address of an autopilot: the system and component id its frames carry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct AutopilotId {
+    pub system_id: u8,
+    pub component_id: u8,
+}
+
+impl AutopilotId {
+    /// PX4's autopilot as the bridge's fleet files have it: system 1, component 1
+    /// (`MAV_COMP_ID_AUTOPILOT1`).
+    pub const PX4: AutopilotId = AutopilotId {
+        system_id: 1,
+        component_id: 1,
+    };
+}
+
+/// Sans-IO: which datagrams a `udpin` link pinned to its autopilot takes. Until pinned, a
+/// datagram that holds a frame from the autopilot's system and component id pins its source
+/// address, and any other datagram is foreign; once pinned, a datagram from another address is
+/// foreign before it is even decoded. Foreign datagrams are dropped (and counted by the link).
+/// The pin holds for the life of the link: whoever sends the autopilot's ids first owns it, so a
+/// vehicle's bridge starts listening before anyone else can reach its port.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Pin {
+    autopilot: AutopilotId,
+    peer: Option<SocketAddr>,
+}
+
+impl Pin {
+    pub fn new(autopilot: AutopilotId) -> Self {
+        Self {
+            autopilot,
+            peer: None,
+        }
+    }
+
+    /// The autopilot's address, once pinned.
+    pub fn peer(&self) -> Option<SocketAddr> {
+        self.peer
+    }
+
+    /// Whether a datagram from `from` is worth decoding: anything before pinning, the pinned
+    /// address's only after.
+    pub fn admits(&self, from: SocketAddr) -> bool {
+        self.peer.is_none_or(|p| p == from)
+    }
+
+    /// Whether the decoded frames of a datagram from `from` are taken; pins `from` when they are
+    /// the first to hold one of the autopilot's.
+    pub fn take(&mut self, from: SocketAddr, frames: &[Received]) -> bool {
+        match self.peer {
+            Some(p) => p == from,
+            None => {
+                let ours = frames.iter().any(|f| {
+                    f.header.system_id == u32::from(self.autopilot.system_id)
+                        && f.header.component_id == self.autopilot.component_id
+                });
+                if ours {
+                    self.peer = Some(from);
+                }
+                ours
+            }
+        }
     }
 }
 
@@ -130,8 +201,26 @@ impl Link {
     /// positions at 30–50 Hz, each at its own instant). A frame is then up to one tick older when
     /// it is handled. The link has no task: `pace` reads and [`Link::send`] writes the socket in
     /// the caller's turn, so sends are not delayed either. A `udpout` link's socket is connected
-    /// to its peer. TCP and serial links are opened as by `open`.
+    /// to its peer. The socket's receive buffer is made as large as the kernel allows, up to
+    /// 4 MiB ([`Link::receive_buffer`]). TCP and serial links are opened as by `open`.
     pub async fn open_paced(spec: &ConnectionSpec) -> Result<Link, LinkError> {
+        Self::paced(spec, None).await
+    }
+
+    /// [`Link::open_paced`], and on a `udpin` link pinned to `autopilot` ([`Pin`]): the first
+    /// address that sends a frame from its system and component id is the only one whose
+    /// datagrams are read (the others are dropped and counted in
+    /// [`LinkStats::foreign_datagrams`]) and the only one sent to; until then nothing is sent.
+    /// A `udpout` link's socket is connected to its peer already, and TCP and serial links are
+    /// point to point: those are opened as by `open_paced`.
+    pub async fn open_paced_pinned(
+        spec: &ConnectionSpec,
+        autopilot: AutopilotId,
+    ) -> Result<Link, LinkError> {
+        Self::paced(spec, Some(Pin::new(autopilot))).await
+    }
+
+    async fn paced(spec: &ConnectionSpec, pin: Option<Pin>) -> Result<Link, LinkError> {
         let Some((sock, remote)) = bind_udp(spec).await? else {
             return Self::open(spec).await;
         };
@@ -146,7 +235,8 @@ impl Link {
         let (tx, out_rx) = mpsc::channel(CHANNEL);
         let (_, rx) = mpsc::channel(1);
         let stats = Arc::new(LinkStats::default());
-        let paced = paced::PacedUdp::new(sock, remote, out_rx, stats.clone()).map_err(open_err)?;
+        let paced =
+            paced::PacedUdp::new(sock, remote, pin, out_rx, stats.clone()).map_err(open_err)?;
         Ok(Link {
             rx,
             sender: LinkSender {
@@ -197,6 +287,17 @@ impl Link {
 
     pub fn local_addr(&self) -> Option<SocketAddr> {
         self.local_addr
+    }
+
+    /// On a pinned link ([`Link::open_paced_pinned`]), the autopilot's address once pinned.
+    pub fn autopilot(&self) -> Option<SocketAddr> {
+        self.paced.as_ref().and_then(|p| p.pinned())
+    }
+
+    /// On a paced UDP link, the receive buffer the kernel granted (`SO_RCVBUF` as read back; Linux
+    /// reports twice what was asked, its bookkeeping included).
+    pub fn receive_buffer(&self) -> Option<usize> {
+        self.paced.as_ref().and_then(|p| p.receive_buffer())
     }
 
     /// The next decoded frame; `None` once the link task has ended. On a paced link, a frame
@@ -461,5 +562,38 @@ async fn serial(path: String, baud: u32, first: tokio_serial::SerialStream, mut 
         tokio::time::sleep(REOPEN_DELAY).await;
         io.stats.reconnects.fetch_add(1, Ordering::Relaxed);
         port = open_serial(&path, baud).ok();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frame::Encoder;
+    use mavlink::dialects::common::{HEARTBEAT_DATA, MavMessage};
+
+    fn frames(sys: u8, comp: u8) -> Vec<Received> {
+        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
+        Framer::new().push_datagram(&Encoder::new(sys, comp).encode(&hb))
+    }
+
+    #[test]
+    fn the_first_address_with_the_autopilots_ids_is_pinned_for_good() {
+        let (px4, rogue): (SocketAddr, SocketAddr) = (
+            "127.0.0.1:14580".parse().expect("addr"),
+            "127.0.0.1:9999".parse().expect("addr"),
+        );
+        let mut pin = Pin::new(AutopilotId::PX4);
+        assert!(pin.admits(rogue));
+        assert!(!pin.take(rogue, &frames(66, 1)), "another system");
+        assert!(!pin.take(rogue, &frames(1, 190)), "another component");
+        assert!(!pin.take(rogue, &[]), "garbage");
+        assert_eq!(pin.peer(), None);
+        assert!(pin.take(px4, &frames(1, 1)));
+        assert_eq!(pin.peer(), Some(px4));
+        // From now on only PX4's address, whatever the frames say.
+        assert!(!pin.admits(rogue));
+        assert!(!pin.take(rogue, &frames(1, 1)));
+        assert!(pin.admits(px4) && pin.take(px4, &frames(1, 100)));
+        assert_eq!(pin.peer(), Some(px4));
     }
 }

@@ -1,5 +1,6 @@
 //! The tokio transports over real loopback sockets (port 0 everywhere) and a pseudo-terminal pair.
 
+use laei_link::transport::AutopilotId;
 use laei_link::{ConnectionSpec, Encoder, Link, LinkStats, MavMessage};
 use mavlink::dialects::common::*;
 use std::time::Duration;
@@ -240,4 +241,199 @@ async fn a_paced_tcp_link_is_an_ordinary_one() {
         }
     };
     assert_eq!(heard.header.system_id, 4);
+}
+
+/// Paces `link` until PX4's frame (system 1) with `marker` as its sequence number has been read
+/// (every datagram sent before it is in the socket's buffer then), and returns the system ids
+/// read on the way.
+fn pace_until(link: &mut Link, marker: u8) -> Vec<u32> {
+    pace_until_frame(link, 1, marker)
+}
+
+fn pace_until_frame(link: &mut Link, system: u32, marker: u8) -> Vec<u32> {
+    let mut got = Vec::new();
+    for _ in 0..100_000 {
+        link.pace();
+        let mut seen = false;
+        while let Some(f) = link.try_recv() {
+            seen |= f.header.system_id == system && f.header.sequence == marker;
+            got.push(f.header.system_id);
+        }
+        if seen {
+            return got;
+        }
+        std::thread::yield_now();
+    }
+    panic!("the marker frame never arrived; read {got:?}");
+}
+
+fn heartbeat_seq(sys: u8, comp: u8, seq: u8) -> Vec<u8> {
+    let mut enc = Encoder::new(sys, comp);
+    for _ in 0..seq {
+        enc.encode(&hb());
+    }
+    enc.encode(&hb())
+}
+
+async fn pinned_link() -> (Link, std::net::SocketAddr) {
+    let link = Link::open_paced_pinned(
+        &ConnectionSpec::parse("udpin:127.0.0.1:0").expect("spec"),
+        AutopilotId::PX4,
+    )
+    .await
+    .expect("bind");
+    let addr = link.local_addr().expect("addr");
+    (link, addr)
+}
+
+/// Nothing waits for a datagram that must not come: the frame the link sent to PX4 has
+/// arrived, and loopback delivers in order, so one to the rogue would be there too.
+fn nothing_waiting(sock: &std::net::UdpSocket) -> bool {
+    sock.set_nonblocking(true).expect("nonblocking");
+    let mut buf = [0u8; 280];
+    matches!(sock.recv_from(&mut buf), Err(e) if e.kind() == std::io::ErrorKind::WouldBlock)
+}
+
+#[tokio::test]
+async fn a_pinned_udpin_link_drops_and_counts_other_addresses_after_pinning() {
+    let (mut link, addr) = pinned_link().await;
+    let px4 = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let rogue = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    px4.send_to(&heartbeat_seq(1, 1, 1), addr).expect("send");
+    assert_eq!(pace_until(&mut link, 1), vec![1]);
+    assert_eq!(link.autopilot(), Some(px4.local_addr().expect("addr")));
+    // A rogue posing as PX4 (same ids), with garbage and another system id, then PX4 again.
+    rogue.send_to(&heartbeat_seq(1, 1, 7), addr).expect("send");
+    rogue.send_to(&[0xfd, 1, 2, 3], addr).expect("send");
+    rogue.send_to(&heartbeat_seq(66, 1, 0), addr).expect("send");
+    px4.send_to(&heartbeat_seq(1, 1, 2), addr).expect("send");
+    assert_eq!(pace_until(&mut link, 2), vec![1], "only PX4's frame");
+    let stats = link.stats();
+    assert_eq!(LinkStats::get(&stats.foreign_datagrams), 3);
+    assert_eq!(LinkStats::get(&stats.frames_in), 2);
+    assert_eq!(
+        LinkStats::get(&stats.garbage_bytes),
+        0,
+        "foreign datagrams are not decoded"
+    );
+    // Setpoints go to PX4 only, even though the rogue sent last.
+    link.send(Encoder::new(191, 191).encode(&hb()));
+    let mut buf = [0u8; 280];
+    px4.set_read_timeout(Some(Duration::from_secs(5)))
+        .expect("timeout");
+    let (_, from) = px4.recv_from(&mut buf).expect("PX4 hears the link");
+    assert_eq!(from, addr);
+    assert!(nothing_waiting(&rogue), "the rogue was answered");
+    assert_eq!(LinkStats::get(&link.stats().frames_out), 1);
+}
+
+#[tokio::test]
+async fn a_rogue_that_talks_first_with_other_ids_does_not_pin() {
+    let (mut link, addr) = pinned_link().await;
+    let px4 = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let rogue = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    // Another system, and PX4's system with another component: neither pins, neither is read.
+    rogue.send_to(&heartbeat_seq(66, 1, 0), addr).expect("send");
+    rogue
+        .send_to(&heartbeat_seq(1, 191, 3), addr)
+        .expect("send");
+    // A marker from a third socket (a GCS, system 255) tells when the rogue's have been read.
+    let gcs = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    gcs.send_to(&heartbeat_seq(255, 1, 0), addr).expect("send");
+    px4.send_to(&heartbeat_seq(1, 1, 5), addr).expect("send");
+    assert_eq!(pace_until(&mut link, 5), vec![1], "PX4's frame only");
+    assert_eq!(LinkStats::get(&link.stats().foreign_datagrams), 3);
+    assert_eq!(link.autopilot(), Some(px4.local_addr().expect("addr")));
+    link.send(Encoder::new(191, 191).encode(&hb()));
+    let mut buf = [0u8; 280];
+    px4.set_read_timeout(Some(Duration::from_secs(5)))
+        .expect("timeout");
+    px4.recv_from(&mut buf).expect("PX4 hears the link");
+    assert!(nothing_waiting(&rogue), "the rogue was answered");
+    assert!(nothing_waiting(&gcs), "the GCS was answered");
+}
+
+#[tokio::test]
+async fn a_pinned_link_sends_nothing_before_the_autopilot_is_heard() {
+    let (mut link, addr) = pinned_link().await;
+    let rogue = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    rogue.send_to(&heartbeat_seq(66, 1, 0), addr).expect("send");
+    let px4 = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    // PX4's first datagram only tells when the rogue's has been read; sending before it fails.
+    let mut seen_rogue = false;
+    for _ in 0..100_000 {
+        link.pace();
+        if LinkStats::get(&link.stats().foreign_datagrams) == 1 {
+            seen_rogue = true;
+            break;
+        }
+        std::thread::yield_now();
+    }
+    assert!(seen_rogue);
+    assert!(link.try_recv().is_none());
+    assert_eq!(link.autopilot(), None);
+    link.send(Encoder::new(191, 191).encode(&hb()));
+    assert_eq!(LinkStats::get(&link.stats().send_failures), 1);
+    assert_eq!(LinkStats::get(&link.stats().frames_out), 0);
+    px4.send_to(&heartbeat_seq(1, 1, 9), addr).expect("send");
+    assert_eq!(pace_until(&mut link, 9), vec![1]);
+    assert!(nothing_waiting(&rogue), "the rogue was answered");
+}
+
+/// An unpinned paced link and a `udpout` one keep today's behaviour (see the tests above); the
+/// pin does not apply to `udpout`, whose socket is connected.
+#[tokio::test]
+async fn a_pinned_udpout_link_is_a_connected_one() {
+    let px4 = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let spec = format!("udpout:{}", px4.local_addr().expect("addr"));
+    let mut link = Link::open_paced_pinned(
+        &ConnectionSpec::parse(&spec).expect("spec"),
+        AutopilotId::PX4,
+    )
+    .await
+    .expect("open");
+    link.send(Encoder::new(191, 191).encode(&hb()));
+    let mut buf = [0u8; 280];
+    let (_, bridge) = px4.recv_from(&mut buf).expect("reaches its peer");
+    // PX4 here sends with another id: a connected link takes it (no pin applies).
+    px4.send_to(&heartbeat_seq(7, 7, 4), bridge).expect("send");
+    assert_eq!(pace_until_frame(&mut link, 7, 4), vec![7]);
+    assert_eq!(link.autopilot(), None);
+    assert_eq!(LinkStats::get(&link.stats().foreign_datagrams), 0);
+}
+
+/// The paced socket's receive buffer is as large as the kernel allows up to 4 MiB, so that an
+/// owner stalled for seconds finds what PX4 sent meanwhile: 3 s of SITL's onboard link (~470
+/// datagrams a second) all wait for one pace.
+#[cfg(target_os = "linux")]
+#[tokio::test]
+async fn a_paced_link_buffers_seconds_of_px4_traffic() {
+    let mut link = Link::open_paced(&ConnectionSpec::parse("udpin:127.0.0.1:0").expect("spec"))
+        .await
+        .expect("bind");
+    let addr = link.local_addr().expect("addr");
+    let rmem_max: usize = std::fs::read_to_string("/proc/sys/net/core/rmem_max")
+        .expect("rmem_max")
+        .trim()
+        .parse()
+        .expect("a number");
+    let granted = link.receive_buffer().expect("granted");
+    assert_eq!(
+        granted,
+        2 * rmem_max.min(4 << 20),
+        "Linux reports twice the size set"
+    );
+    if rmem_max < 1 << 20 {
+        eprintln!("net.core.rmem_max is {rmem_max}: too small to buffer seconds of traffic");
+        return;
+    }
+    let px4 = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let mut enc = Encoder::new(2, 1);
+    let n = 1410;
+    for _ in 0..n {
+        px4.send_to(&enc.encode(&hb()), addr).expect("send");
+    }
+    px4.send_to(&heartbeat_seq(1, 1, 0), addr).expect("send");
+    let got = pace_until(&mut link, 0);
+    assert_eq!(got.len(), n + 1, "datagrams lost while the owner was away");
 }

@@ -1,8 +1,13 @@
 //! The socket of a paced UDP link ([`super::Link::open_paced`]), read and written in its
 //! owner's turn instead of by a task of its own: one wake-up per tick reads what arrived, runs the
 //! owner's step and sends its output, with no hand-over between tasks.
+//!
+//! Its receive buffer is made as large as the kernel allows, up to [`RECEIVE_BUFFER`]: an owner
+//! that stalls for a few seconds then finds what PX4 sent meanwhile (about 470 datagrams a second
+//! on SITL's onboard link, up to 280 bytes each) instead of losing the newest of it. A pinned link
+//! ([`super::Pin`]) drops other addresses' datagrams before decoding them.
 
-use super::LinkStats;
+use super::{LinkStats, Pin};
 use crate::frame::{Framer, FramerStats, Received};
 use std::collections::VecDeque;
 use std::net::{SocketAddr, UdpSocket};
@@ -13,13 +18,43 @@ use tokio::sync::mpsc;
 /// Datagrams read in one pace at most (a flood cannot hold the owner).
 const PACED_BURST: usize = 4096;
 
+/// The receive buffer asked for (bytes). Linux grants at most `net.core.rmem_max`.
+pub(super) const RECEIVE_BUFFER: usize = 4 << 20;
+
+/// Asks for [`RECEIVE_BUFFER`], halving on refusal (some kernels refuse instead of capping) down
+/// to 64 KiB, and returns what the kernel reports it granted.
+fn size_receive_buffer(sock: &UdpSocket) -> Option<usize> {
+    let s = socket2::SockRef::from(sock);
+    let mut ask = RECEIVE_BUFFER;
+    while ask >= 64 << 10 && s.set_recv_buffer_size(ask).is_err() {
+        ask /= 2;
+    }
+    match s.recv_buffer_size() {
+        Ok(granted) => {
+            tracing::info!(
+                "udp receive buffer: asked {ask} bytes, the kernel granted {granted} \
+                 (Linux caps it at net.core.rmem_max and reports it doubled)"
+            );
+            Some(granted)
+        }
+        Err(e) => {
+            tracing::warn!("udp receive buffer unknown: {e}");
+            None
+        }
+    }
+}
+
 #[derive(Debug)]
 pub(super) struct PacedUdp {
     sock: UdpSocket,
-    /// The peer: fixed (`udpout`; the socket is connected to it), or learned from the last
-    /// datagram that held a frame (`udpin`, as PX4's UDP links answer whoever sent last).
+    /// The peer: fixed (`udpout`; the socket is connected to it), learned from the last
+    /// datagram that held a frame (`udpin`, as PX4's UDP links answer whoever sent last), or the
+    /// pinned autopilot (`udpin` with a [`Pin`]).
     remote: Option<SocketAddr>,
     learn: bool,
+    /// On a pinned `udpin` link: the autopilot's address, once known (`remote` follows it).
+    pin: Option<Pin>,
+    receive_buffer: Option<usize>,
     framer: Framer,
     seen: FramerStats,
     buf: Vec<u8>,
@@ -30,21 +65,26 @@ pub(super) struct PacedUdp {
 }
 
 impl PacedUdp {
-    /// Sets the socket non-blocking and, with a fixed peer, connects it: the kernel then keeps
-    /// the route instead of looking it up for every datagram, and drops datagrams from others.
+    /// Sets the socket non-blocking, sizes its receive buffer and, with a fixed peer, connects
+    /// it: the kernel then keeps the route instead of looking it up for every datagram, and drops
+    /// datagrams from others. `pin` applies without a fixed peer only.
     pub(super) fn new(
         sock: UdpSocket,
         remote: Option<SocketAddr>,
+        pin: Option<Pin>,
         outbound: mpsc::Receiver<Vec<u8>>,
         stats: Arc<LinkStats>,
     ) -> std::io::Result<Self> {
         sock.set_nonblocking(true)?;
+        let receive_buffer = size_receive_buffer(&sock);
         if let Some(to) = remote {
             sock.connect(to)?;
         }
         Ok(Self {
             sock,
             learn: remote.is_none(),
+            pin: pin.filter(|_| remote.is_none()),
+            receive_buffer,
             remote,
             framer: Framer::new(),
             seen: FramerStats::default(),
@@ -60,8 +100,24 @@ impl PacedUdp {
         for _ in 0..PACED_BURST {
             match self.sock.recv_from(&mut self.buf) {
                 Ok((n, from)) => {
+                    if self.pin.as_ref().is_some_and(|p| !p.admits(from)) {
+                        self.stats.foreign_datagrams.fetch_add(1, Ordering::Relaxed);
+                        continue;
+                    }
                     let frames = self.framer.push_datagram(&self.buf[..n]);
-                    if self.learn && !frames.is_empty() {
+                    if let Some(pin) = &mut self.pin {
+                        let was = pin.peer();
+                        if !pin.take(from, &frames) {
+                            self.stats.foreign_datagrams.fetch_add(1, Ordering::Relaxed);
+                            continue;
+                        }
+                        if was.is_none() {
+                            tracing::info!(
+                                "autopilot pinned at {from}: other addresses are dropped"
+                            );
+                        }
+                        self.remote = pin.peer();
+                    } else if self.learn && !frames.is_empty() {
                         self.remote = Some(from);
                     }
                     self.stats
@@ -82,6 +138,16 @@ impl PacedUdp {
         while let Ok(frame) = self.outbound.try_recv() {
             self.send(&frame);
         }
+    }
+
+    /// The autopilot's address on a pinned link, once pinned.
+    pub(super) fn pinned(&self) -> Option<SocketAddr> {
+        self.pin.as_ref().and_then(Pin::peer)
+    }
+
+    /// What the kernel reported granting for the receive buffer.
+    pub(super) fn receive_buffer(&self) -> Option<usize> {
+        self.receive_buffer
     }
 
     /// The oldest frame read and not yet handed out.
