@@ -1,20 +1,32 @@
 //! The safety filter between any controller (learned or fallback) and the setpoint stream.
 //!
 //! In order: a non-finite command becomes a hold (zero velocity); speed is clamped to `v_max`;
-//! near the geofence the outward part of the velocity is removed; toward a neighbour (centre to
+//! toward each side of the geofence the outward speed is limited to what the vehicle can still
+//! stop from before the fence (the bounds are where its centre stays), and within the margin
+//! (`uav_radius` inside the fence) nothing moves outward at all; toward a neighbour (centre to
 //! centre) or an obstacle surface at clearance `c`, the closing speed is limited to what the
-//! vehicle can still stop from before reaching `α_safe` — reacting after `t_r`, then braking at
-//! `a`: the `v` with `v·t_r + v²/(2a) = c − α_safe` — less the
-//! speed at which the other one is coming (each UAV takes the whole closing speed on itself), so
-//! within `α_safe` nothing closes at all. The filter never adds speed, so `|out| ≤ min(|in|, v_max)`
-//! always holds.
+//! vehicle can still stop from before reaching `α_safe`, less the speed at which the other one
+//! is coming (each UAV takes the whole closing speed on itself), so within `α_safe` nothing
+//! closes at all. Both envelopes are [`brakeable_speed`] of the distance left (to the fence, or
+//! `c − α_safe`): reacting after `t_r`, then braking at `a`, the `v` with
+//! `v·t_r + v²/(2a) = distance`. Each limit is taken off in turn, the fence first, in up to four
+//! rounds (where two meet at an angle, taking off one can leave a closing part on the other); a
+//! command they still disagree on becomes a stop. The output therefore keeps every envelope, and
+//! since each limit is a half-plane of velocities that holds zero, the filter never adds speed:
+//! `|out| ≤ min(|in|, v_max)` always holds.
+//!
+//! A neighbour (or an obstacle's centre) at the vehicle's own position, where the line between
+//! the two is undefined, is guarded along [`coincident_away`]: the relative velocity, which the
+//! other UAV sees reversed, or with none a fixed half-plane both keep out of.
 //!
 //! [`filter_tracking`] also knows the vehicle's measured velocity. An autopilot's velocity loop
 //! follows a new setpoint to first order, so a vehicle closing at `u` (its own measured closing
-//! speed plus the other's approach) still covers about `u·lag` before a lower command takes hold.
-//! That distance comes off the margin first. Without it, the vehicle decelerates only as fast as
-//! each step's slightly lower limit asks and runs past the envelope: in the simulator the learned
-//! policy's closest pairs came to 1.16–1.34 m at 20 UAVs with α_safe = 1.5 m (docs/scale.md).
+//! speed plus the other's approach, or its measured speed toward a fence side) still covers
+//! about `u·lag` before a lower command takes hold. That distance comes off the margin first.
+//! Without it, the vehicle decelerates only as fast as each step's slightly lower limit asks and
+//! runs past the envelope: in the simulator the learned policy's closest pairs came to
+//! 1.16–1.34 m at 20 UAVs with α_safe = 1.5 m (docs/scale.md); at the fence, a vehicle at full
+//! speed whose outward speed was only removed within `uav_radius` of it ran through it.
 
 use crate::controller::{CircleObstacle, Neighbor};
 use laei_transforms::{VmasPos, VmasVel};
@@ -67,10 +79,6 @@ fn limit_closing(v: VmasVel, n: VmasVel, max_closing: f64) -> (VmasVel, bool) {
     }
 }
 
-fn remove_closing(v: VmasVel, n: VmasVel) -> (VmasVel, bool) {
-    limit_closing(v, n, 0.0)
-}
-
 pub fn filter(
     pos: VmasPos,
     cmd: VmasVel,
@@ -94,6 +102,34 @@ pub fn filter_tracking(
 ) -> (VmasVel, Interventions) {
     filter_inner(pos, Some(vel), cmd, neighbors, obstacles, lim)
 }
+
+/// One constraint on the output: `n` is the unit vector pointing away from what is guarded, and
+/// the output's speed along `-n` may be at most `allowed`.
+#[derive(Debug, Clone, Copy)]
+struct Limit {
+    n: VmasVel,
+    allowed: f64,
+}
+
+/// The direction away from something at the same position as the vehicle (closer than
+/// [`COINCIDENT`]), where the line between the two is undefined: along the relative velocity,
+/// own (measured; unknown counts as still) minus the other's. The other UAV, applying the same
+/// rule to the same two velocities, gets the opposite direction, so the two move apart. With no
+/// relative motion either (a [`Neighbor`] carries no identity to break the tie), both keep out
+/// of the same half-plane, `x < 0`: deterministic and finite, and neither may follow the other
+/// through it.
+pub fn coincident_away(own: VmasVel, other: VmasVel) -> VmasVel {
+    let r = own - other;
+    let len = r.norm();
+    if len.is_finite() && len > 1e-9 {
+        r * (1.0 / len)
+    } else {
+        VmasVel::new(1.0, 0.0)
+    }
+}
+
+/// Centre distances at or below this count as the same position (see [`coincident_away`]).
+pub const COINCIDENT: f64 = 1e-12;
 
 fn filter_inner(
     pos: VmasPos,
@@ -119,62 +155,102 @@ fn filter_inner(
         iv.speed = true;
         v = v.clamp_norm(lim.v_max);
     }
-    let [x0, y0, x1, y1] = lim.bounds;
-    let m = lim.uav_radius;
-    for (outside, n) in [
-        (pos.x <= x0 + m, VmasVel::new(1.0, 0.0)),
-        (pos.x >= x1 - m, VmasVel::new(-1.0, 0.0)),
-        (pos.y <= y0 + m, VmasVel::new(0.0, 1.0)),
-        (pos.y >= y1 - m, VmasVel::new(0.0, -1.0)),
-    ] {
-        if outside {
-            let (nv, changed) = remove_closing(v, n);
-            v = nv;
-            iv.geofence |= changed;
-        }
-    }
+    // What the vehicle covers toward `n`'s back side before a new command takes hold.
+    let reserve = |n: VmasVel| vel.map_or(0.0, |u| (-u.dot(n)).max(0.0) * lag);
     // `approach` is how fast the other one is coming at us along the line between us: both UAVs
     // apply the same rule, and each takes the whole closing speed on itself.
-    let mut guard = |center: VmasPos, clearance: f64, other_vel: VmasVel| {
+    let own = vel.unwrap_or(VmasVel::ZERO);
+    let guard = |center: VmasPos, clearance: f64, other_vel: VmasVel| {
         let away = center.to(pos);
         let d = away.norm();
-        if d <= 1e-12 {
-            return;
-        }
-        let n = away * (1.0 / d);
+        let n = if d <= COINCIDENT {
+            coincident_away(own, other_vel)
+        } else {
+            away * (1.0 / d)
+        };
         let approach = other_vel.dot(n).max(0.0);
         // Covered before a new command takes hold: both closings, for one time constant.
-        let ahead = vel.map_or(0.0, |u| ((-u.dot(n)).max(0.0) + approach) * lag);
+        let ahead = vel.map_or(0.0, |_| reserve(n) + approach * lag);
         let margin = clearance - lim.alpha_safe - ahead;
         let max_closing = brakeable_speed(margin, lim.brake_accel, lim.reaction);
         let allowed = (max_closing - approach).max(0.0);
-        if allowed >= lim.v_max {
-            return;
-        }
-        let (nv, changed) = limit_closing(v, n, allowed);
-        v = nv;
-        iv.separation |= changed;
+        (Limit { n, allowed }, Kind::Separation)
     };
-    for n in neighbors {
-        guard(n.pos, n.pos.distance(pos), n.vel);
-    }
-    for o in obstacles {
-        guard(o.center, o.center.distance(pos) - o.radius, VmasVel::ZERO);
-    }
-    // Removing components one constraint at a time can leave a closing part on an earlier one
-    // when two constraints meet at an angle: stop rather than push into either.
-    let still_closing = neighbors
-        .iter()
-        .map(|n| (n.pos, n.pos.distance(pos)))
+    let limits: Vec<(Limit, Kind)> = fence_limits(pos, lim, reserve)
+        .into_iter()
+        .map(|l| (l, Kind::Fence))
+        .chain(
+            neighbors
+                .iter()
+                .map(|n| guard(n.pos, n.pos.distance(pos), n.vel)),
+        )
         .chain(
             obstacles
                 .iter()
-                .map(|o| (o.center, o.center.distance(pos) - o.radius)),
+                .map(|o| guard(o.center, o.center.distance(pos) - o.radius, VmasVel::ZERO)),
         )
-        .any(|(c, clearance)| clearance < lim.alpha_safe && c.to(pos).dot(v) < -1e-12);
-    if still_closing {
+        .filter(|(l, _)| l.allowed < lim.v_max)
+        .collect();
+    // Each limit is a half-plane of velocities that holds zero, so taking off one closing part
+    // after another never adds speed; when two meet at an angle, one can leave a closing part on
+    // another: go round again, and stop if that does not settle it.
+    for _ in 0..PASSES {
+        let mut changed = false;
+        for (l, kind) in &limits {
+            let (nv, c) = limit_closing(v, l.n, l.allowed);
+            if c {
+                v = nv;
+                changed = true;
+                kind.mark(&mut iv);
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    if let Some((_, kind)) = limits.iter().find(|(l, _)| -v.dot(l.n) > l.allowed + 1e-12) {
         v = VmasVel::ZERO;
-        iv.separation = true;
+        kind.mark(&mut iv);
     }
     (v, iv)
+}
+
+/// Rounds of the limits before a command they still disagree on becomes a stop.
+const PASSES: usize = 4;
+
+#[derive(Debug, Clone, Copy)]
+enum Kind {
+    Fence,
+    Separation,
+}
+
+impl Kind {
+    fn mark(self, iv: &mut Interventions) {
+        match self {
+            Kind::Fence => iv.geofence = true,
+            Kind::Separation => iv.separation = true,
+        }
+    }
+}
+
+/// The geofence as four limits, one per side: toward a side `c` away, the outward speed is what
+/// can still be braked within `c` after the reserve (see the module documentation), so the
+/// vehicle's centre stops before the fence; within the margin (`uav_radius` inside the fence) or
+/// beyond the fence, nothing outward at all.
+fn fence_limits(pos: VmasPos, lim: &SafetyLimits, reserve: impl Fn(VmasVel) -> f64) -> [Limit; 4] {
+    let [x0, y0, x1, y1] = lim.bounds;
+    [
+        (pos.x - x0, VmasVel::new(1.0, 0.0)),
+        (x1 - pos.x, VmasVel::new(-1.0, 0.0)),
+        (pos.y - y0, VmasVel::new(0.0, 1.0)),
+        (y1 - pos.y, VmasVel::new(0.0, -1.0)),
+    ]
+    .map(|(c, n)| Limit {
+        n,
+        allowed: if c <= lim.uav_radius {
+            0.0
+        } else {
+            brakeable_speed(c - reserve(n), lim.brake_accel, lim.reaction)
+        },
+    })
 }

@@ -1,7 +1,9 @@
 //! Property tests of the safety filter against its definition.
 
 use laei_bridge::controller::{CircleObstacle, Neighbor};
-use laei_bridge::safety::{SafetyLimits, brakeable_speed, filter, filter_tracking};
+use laei_bridge::safety::{
+    SafetyLimits, brakeable_speed, coincident_away, filter, filter_tracking,
+};
 use laei_transforms::{VmasPos, VmasVel};
 use proptest::prelude::*;
 
@@ -118,6 +120,138 @@ proptest! {
     }
 }
 
+/// The filter's braking model along one fence side, stepped through in time: the vehicle covers
+/// its measured outward speed `u_out` for one lag, then flies the output's outward speed `s_out`
+/// for the reaction time, then brakes at `brake_accel` until it stops. Returns how far outward
+/// it went.
+fn outward_excursion(u_out: f64, s_out: f64, lim: &SafetyLimits) -> f64 {
+    let dt: f64 = 1e-3;
+    let (mut x, mut t) = (0.0, 0.0);
+    while t < lim.lag {
+        let h = dt.min(lim.lag - t);
+        x += u_out.max(0.0) * h;
+        t += h;
+    }
+    let mut t = 0.0;
+    while t < lim.reaction {
+        let h = dt.min(lim.reaction - t);
+        x += s_out.max(0.0) * h;
+        t += h;
+    }
+    let mut s = s_out.max(0.0);
+    while s > 0.0 {
+        let h = dt.min(s / lim.brake_accel);
+        x += s * h - 0.5 * lim.brake_accel * h * h;
+        s -= lim.brake_accel * h;
+    }
+    x
+}
+
+/// Under that model `out` keeps the vehicle at `p`, measured at `u`, inside the fence on every
+/// side, and moves nothing outward on a side it is within the margin (`uav_radius`) of or
+/// beyond, or that its lag alone carries it past.
+fn stays_inside_the_fence(p: VmasPos, u: VmasVel, out: VmasVel) -> Result<(), TestCaseError> {
+    let [x0, y0, x1, y1] = LIM.bounds;
+    for (left, outward, u_out) in [
+        (p.x - x0, -out.x, -u.x),
+        (x1 - p.x, out.x, u.x),
+        (p.y - y0, -out.y, -u.y),
+        (y1 - p.y, out.y, u.y),
+    ] {
+        // What the lag alone carries it is beyond any command: then nothing outward at all.
+        if left <= LIM.uav_radius || left <= u_out.max(0.0) * LIM.lag {
+            prop_assert!(
+                outward <= 1e-12,
+                "moves out within the margin: {outward} ({left} left)"
+            );
+        } else {
+            let went = outward_excursion(u_out, outward, &LIM);
+            prop_assert!(went <= left + 1e-9, "goes {went} outward with {left} left");
+        }
+    }
+    Ok(())
+}
+
+fn scene(ns: &[(VmasPos, VmasVel)], os: &[(VmasPos, f64)]) -> (Vec<Neighbor>, Vec<CircleObstacle>) {
+    (
+        ns.iter()
+            .map(|(p, v)| Neighbor { pos: *p, vel: *v })
+            .collect(),
+        os.iter()
+            .map(|(c, r)| CircleObstacle {
+                center: *c,
+                radius: *r,
+            })
+            .collect(),
+    )
+}
+
+proptest! {
+    /// Whatever the neighbours and obstacles do to the command, the output never takes the
+    /// vehicle through the fence under the filter's own braking model.
+    #[test]
+    fn the_fence_is_never_crossed_under_the_braking_model(p in pos(), v in vel(), u in vel(),
+        ns in proptest::collection::vec((pos(), vel()), 0..4),
+        os in proptest::collection::vec((pos(), 0.02f64..0.3), 0..4)) {
+        let (neighbors, obstacles) = scene(&ns, &os);
+        let (out, _) = filter_tracking(p, u, v, &neighbors, &obstacles, &LIM);
+        stays_inside_the_fence(p, u, out)?;
+        let (out, _) = filter(p, v, &neighbors, &obstacles, &LIM);
+        stays_inside_the_fence(p, VmasVel::ZERO, out)?;
+    }
+
+    /// Near the fence (within what v_max needs to stop) the outward speed is exactly the
+    /// brakeable one after the lag reserve, no less.
+    #[test]
+    fn the_fence_allows_the_whole_brakeable_speed(x in 1.0f64..1.449, ux in 0.0f64..0.3) {
+        let p = VmasPos::new(x, 0.0);
+        let (out, _) = filter_tracking(p, VmasVel::new(ux, 0.0), VmasVel::new(0.3, 0.0), &[], &[], &LIM);
+        let left = 1.5 - x;
+        let expected = brakeable_speed(left - ux * LIM.lag, LIM.brake_accel, LIM.reaction).min(0.3);
+        prop_assert!((out.x - expected).abs() < 1e-12, "{} vs {}", out.x, expected);
+    }
+
+    /// Neighbours (and obstacle centres) exactly at the vehicle's position: a finite output, no
+    /// faster than the command or v_max, that does not close along the documented direction.
+    #[test]
+    fn coincident_neighbours_give_a_finite_command(p in pos(), v in vel(), u in vel(),
+        vs in proptest::collection::vec(prop_oneof![vel(), Just(VmasVel::ZERO)], 1..4),
+        same_as_own in any::<bool>(), obstacle in any::<bool>()) {
+        let mut neighbors: Vec<Neighbor> = vs.iter().map(|w| Neighbor { pos: p, vel: *w }).collect();
+        if same_as_own {
+            neighbors.push(Neighbor { pos: p, vel: u });
+        }
+        let obstacles: Vec<CircleObstacle> = obstacle
+            .then_some(CircleObstacle { center: p, radius: 0.1 })
+            .into_iter()
+            .collect();
+        for (own, (out, _)) in [
+            (u, filter_tracking(p, u, v, &neighbors, &obstacles, &LIM)),
+            (VmasVel::ZERO, filter(p, v, &neighbors, &obstacles, &LIM)),
+        ] {
+            prop_assert!(out.is_finite(), "{out:?}");
+            prop_assert!(out.norm() <= LIM.v_max + 1e-12);
+            prop_assert!(out.norm() <= v.norm() + 1e-12);
+            for n in &neighbors {
+                prop_assert!(out.dot(coincident_away(own, n.vel)) >= -1e-9, "closes on {n:?}: {out:?}");
+            }
+        }
+    }
+
+    /// Two UAVs at one position, each filtering with its own measured velocity and the other's:
+    /// with any relative motion they never move toward each other along the line they chose.
+    #[test]
+    fn two_coincident_uavs_choose_opposite_directions(p in pos(), ua in vel(), ub in vel(),
+        ca in vel(), cb in vel()) {
+        prop_assume!((ua - ub).norm() > 1e-6);
+        let (a, _) = filter_tracking(p, ua, ca, &[Neighbor { pos: p, vel: ub }], &[], &LIM);
+        let (b, _) = filter_tracking(p, ub, cb, &[Neighbor { pos: p, vel: ua }], &[], &LIM);
+        let n = coincident_away(ua, ub);
+        prop_assert!((coincident_away(ub, ua) + n).norm() < 1e-12);
+        prop_assert!((a - b).dot(n) >= -1e-9, "a {a:?} b {b:?} along {n:?}");
+    }
+}
+
 proptest! {
     /// Closing speed toward anything is at most what can still be braked away before `α_safe`.
     #[test]
@@ -137,6 +271,78 @@ proptest! {
         prop_assert!(v >= 0.0);
         prop_assert!((v * t + v * v / (2.0 * a) - margin).abs() <= 1e-9 * (1.0 + margin));
     }
+}
+
+/// The case the fence envelope exists for: a vehicle at full speed toward the fence whose
+/// velocity loop lags its setpoints by `lag` (first order, at most 3 m/s² at 10 m per unit),
+/// commanded outward every control period. The filter stops it before the fence; the former
+/// rule, which removed the outward part only within `uav_radius` of the fence, let it through.
+#[test]
+fn a_lagging_vehicle_at_full_speed_stops_before_the_fence() {
+    let fence = LIM.bounds[2];
+    let fly = |rule: &dyn Fn(VmasPos, VmasVel) -> VmasVel| {
+        let (dt, period, a_max): (f64, f64, f64) = (0.005, 0.1, 0.3);
+        let (mut p, mut u, mut cmd) = (
+            VmasPos::new(0.0, 0.0),
+            VmasVel::new(0.3, 0.0),
+            VmasVel::ZERO,
+        );
+        let mut farthest = f64::NEG_INFINITY;
+        for k in 0..2000 {
+            if k % ((period / dt).round() as usize) == 0 {
+                cmd = rule(p, u);
+            }
+            u = u + ((cmd - u) * (1.0 / LIM.lag)).clamp_norm(a_max) * dt;
+            p = p.advanced(u, dt);
+            farthest = farthest.max(p.x);
+        }
+        farthest
+    };
+    let want = VmasVel::new(0.3, 0.0);
+    let now = fly(&|p, u| filter_tracking(p, u, want, &[], &[], &LIM).0);
+    let before = fly(&|p, _| {
+        if p.x >= fence - LIM.uav_radius {
+            VmasVel::new(want.x.min(0.0), want.y)
+        } else {
+            want
+        }
+    });
+    eprintln!("farthest: {now:.3} now, {before:.3} with the former rule (fence at {fence})");
+    assert!(now < fence, "went to {now}");
+    assert!(
+        before > fence,
+        "the former rule stopped in time ({before}): the case shows nothing"
+    );
+}
+
+#[test]
+fn a_neighbour_at_the_same_position_is_not_skipped() {
+    let me = VmasPos::new(0.0, 0.0);
+    // Still, and so is the neighbour: neither may go toward -x.
+    let on_me = [Neighbor {
+        pos: me,
+        vel: VmasVel::ZERO,
+    }];
+    let (out, iv) = filter(me, VmasVel::new(-0.2, 0.1), &on_me, &[], &LIM);
+    assert_eq!(out, VmasVel::new(0.0, 0.1));
+    assert!(iv.separation);
+    // The neighbour moving +y: this one, still, keeps out of its way (no +y).
+    let moving = [Neighbor {
+        pos: me,
+        vel: VmasVel::new(0.0, 0.2),
+    }];
+    let (out, _) = filter_tracking(
+        me,
+        VmasVel::ZERO,
+        VmasVel::new(0.1, 0.2),
+        &moving,
+        &[],
+        &LIM,
+    );
+    assert!(
+        out.is_finite() && out.y <= 1e-12 && (out.x - 0.1).abs() < 1e-12,
+        "{out:?}"
+    );
 }
 
 #[test]
