@@ -268,7 +268,10 @@ pub async fn run(a: FleetArgs) -> Result<()> {
             let answer = c.call("POST", "/launch", Some(body)).await?;
             let report = launch_answers(&c, &answer, *wait).await?;
             if a.json {
-                println!("{}", serde_json::json!({ "request": answer, "uavs": report }));
+                println!(
+                    "{}",
+                    serde_json::json!({ "request": answer, "uavs": report })
+                );
             } else {
                 for (id, line) in &report {
                     println!("UAV {id}: {}", line["answer"].as_str().unwrap_or("?"));
@@ -296,7 +299,13 @@ pub async fn run(a: FleetArgs) -> Result<()> {
 }
 
 /// Phases a UAV is in only after it accepted a launch.
-const LAUNCHED: [&str; 5] = ["priming", "arming", "entering_offboard", "climbing", "mission"];
+const LAUNCHED: [&str; 5] = [
+    "priming",
+    "arming",
+    "entering_offboard",
+    "climbing",
+    "mission",
+];
 
 /// Each addressed UAV's own answer to a launch: held back by the mothership (and why), its
 /// LAEI_ACK (accepted, or refused with its no-go checks), or none within `wait` seconds.
@@ -335,9 +344,11 @@ async fn launch_answers(
             let Some(seq) = waiting.get(&id).copied() else {
                 continue;
             };
-            let Some(ack) = u.command_ack.as_ref().filter(|a| {
-                u64::from(a.seq) == seq && term.is_none_or(|t| u64::from(a.term) == t)
-            }) else {
+            let Some(ack) = u
+                .command_ack
+                .as_ref()
+                .filter(|a| u64::from(a.seq) == seq && term.is_none_or(|t| u64::from(a.term) == t))
+            else {
                 // Every answer lost: the UAV's own state still says whether it launched.
                 if LAUNCHED.contains(&u.phase.as_str()) {
                     waiting.remove(&id);
@@ -359,7 +370,11 @@ async fn launch_answers(
                     .filter(|(_, v)| *v == "no-go")
                     .map(|(k, _)| k.as_str())
                     .collect();
-                format!("refused by the UAV: {} ({})", ack.result, failing.join(", "))
+                format!(
+                    "refused by the UAV: {} ({})",
+                    ack.result,
+                    failing.join(", ")
+                )
             };
             report.insert(id, json!({ "launched": launched, "answer": detail }));
         }

@@ -314,9 +314,12 @@ fn a_5_s_px4_link_cut_lets_the_failsafe_fly_and_the_swarm_recovers_without_it() 
     // It stops when its stream stops (no position, past COM_OF_LOSS_T) or when it sees PX4's
     // failsafe, whichever it learns first; either way it never takes the vehicle back.
     assert!(
-        cut["bridge_yield_kind"]
-            .as_str()
-            .is_some_and(|k| ["own_stall", "failsafe", "px4_link_lost"].contains(&k)),
+        cut["bridge_yield_kind"].as_str().is_some_and(|k| [
+            "own_stall",
+            "failsafe",
+            "px4_link_lost"
+        ]
+        .contains(&k)),
         "{cut}"
     );
     assert_eq!(cut["bridge_set_mode_after_failsafe"], 0, "{cut}");

@@ -386,7 +386,9 @@ class Stub:
                 self.self_land_t = t
                 if self.mode not in (LAND, RTL) and self.armed:
                     self.set_mode(LAND, t)
-        if self.ever_armed and not self.armed and self.landed == ON_GROUND and self.done_reason is None:
+        watching = self.scenario in ("disarm-after-arm", "posctl-before-offboard", "refuse-arm", "no-launch")
+        if self.ever_armed and not self.armed and self.landed == ON_GROUND and self.done_reason is None \
+                and not watching:
             self.done_reason = "landed and disarmed"
 
     def scenario_step(self, t, dt):

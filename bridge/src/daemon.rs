@@ -44,6 +44,8 @@ pub struct RunSummary {
     pub px4_frames_in: u64,
     pub px4_garbage_bytes: u64,
     pub px4_bad_frames: u64,
+    /// Datagrams on a udpin PX4 link from an address other than the pinned autopilot, dropped.
+    pub px4_foreign_datagrams: u64,
     /// Swarm-link frames refused (damaged, or failing signature checks) and peer states refused.
     pub swarm_rejected: u64,
     /// Of those, refused for signing reasons (unsigned, forged, replayed).
@@ -76,7 +78,15 @@ pub async fn run(
     stop: impl std::future::Future<Output = ()>,
 ) -> Result<RunSummary, BridgeError> {
     // Read on the setpoint tick, not per PX4 burst: most of the bridge's CPU was wake-ups.
-    let mut link = Link::open_paced(&opts.px4).await?;
+    // On a udpin link the first peer that speaks as PX4's autopilot is the only one heard.
+    let mut link = Link::open_paced_pinned(
+        &opts.px4,
+        laei_link::transport::AutopilotId {
+            system_id: bridge.config().px4_sysid,
+            component_id: 1,
+        },
+    )
+    .await?;
     let swarm = UdpSocket::bind(&opts.swarm_bind)
         .await
         .map_err(|source| BridgeError::Socket {
@@ -107,7 +117,14 @@ pub async fn run(
         px4 = %opts.px4,
         local = ?link.local_addr(),
         swarm = ?swarm.local_addr().ok(),
-        "bridge up; waiting for PX4 (system {})", bridge.config().px4_sysid
+        receive_buffer = ?link.receive_buffer(),
+        "bridge up; waiting for PX4 (system {}); {}",
+        bridge.config().px4_sysid,
+        if bridge.config().auto_launch {
+            "it launches itself once its checklist is go (--auto-launch)"
+        } else {
+            "on the ground until the leading mothership sends a launch (laei fleet launch)"
+        }
     );
     let mut enc = Encoder::new(bridge.config().px4_sysid, ONBOARD_COMPONENT);
     let signing = opts.swarm_key.is_some();
@@ -248,6 +265,7 @@ pub async fn run(
         px4_frames_in: laei_link::LinkStats::get(&stats.frames_in),
         px4_garbage_bytes: laei_link::LinkStats::get(&stats.garbage_bytes),
         px4_bad_frames: laei_link::LinkStats::get(&stats.bad_frames),
+        px4_foreign_datagrams: laei_link::LinkStats::get(&stats.foreign_datagrams),
         swarm_rejected: bridge.neighbors().rejected() + codec.stats().rejected_total(),
         swarm_auth_rejected: codec.stats().auth_rejected(),
         guidance: bridge.guidance().stats(),

@@ -86,9 +86,18 @@ impl Navigator {
         let grid = match self.grid.take() {
             Some(grid) if !stale => grid,
             _ => {
-                let cell = (p.alpha_safe / 4.0)
-                    .max((bounds[2] - bounds[0]).max(bounds[3] - bounds[1]) / 120.0);
-                Grid::new(bounds, cell, &keepouts)
+                // Paths stay where the safety filter lets the vehicle go: a body radius off the
+                // geofence, where no outward motion is allowed.
+                let m = p.uav_radius;
+                let inner = [bounds[0] + m, bounds[1] + m, bounds[2] - m, bounds[3] - m];
+                let area = if inner[0] < inner[2] && inner[1] < inner[3] {
+                    inner
+                } else {
+                    bounds
+                };
+                let cell =
+                    (p.alpha_safe / 4.0).max((area[2] - area[0]).max(area[3] - area[1]) / 120.0);
+                Grid::new(area, cell, &keepouts)
             }
         };
         if stale {

@@ -424,7 +424,7 @@ impl Bridge {
                 self.px4.mode = Some(Px4Mode::from_custom_mode(hb.custom_mode));
                 self.px4.armed = px4::is_armed(hb.base_mode);
                 self.px4.system_status = Some(hb.system_status);
-                self.check_authority(&mut out);
+                self.check_authority(now, &mut out);
             }
             MavMessage::LOCAL_POSITION_NED(p) => {
                 let pos = NedPos::new(f64::from(p.x), f64::from(p.y), f64::from(p.z));
@@ -585,8 +585,7 @@ impl Bridge {
             }
             (Phase::EnteringOffboard { .. }, MavCmd::MAV_CMD_DO_SET_MODE) if !accepted => {
                 if let Some(l) = self.launch.as_mut() {
-                    l.last_refusal =
-                        Some(result.map_or("no answer".to_string(), px4::result_name));
+                    l.last_refusal = Some(result.map_or("no answer".to_string(), px4::result_name));
                 }
                 self.retry_at = Some(now + RETRY_AFTER_REJECT);
             }

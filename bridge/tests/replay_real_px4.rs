@@ -284,7 +284,10 @@ fn a_stall_replayed_from_real_px4_ends_in_yielding_and_nothing_is_sent_after_it(
     assert!(to - from > 4.0, "the recorded stall: {from:.2}..{to:.2} s");
     let rtl = first_heartbeat_in(&rec, Px4Mode::RTL, from);
     let back = first_heartbeat_in(&rec, Px4Mode::OFFBOARD, rtl);
-    assert!(rtl < to && back > to, "PX4: RTL {rtl:.2}, back in OFFBOARD {back:.2}");
+    assert!(
+        rtl < to && back > to,
+        "PX4: RTL {rtl:.2}, back in OFFBOARD {back:.2}"
+    );
     // The worst case the recording shows: the socket filled before the RTL heartbeat came.
     let (r, offset) = replay(&rec, Some((from, to, rtl)), to);
     assert_eq!(
@@ -324,12 +327,7 @@ fn a_pilot_takeover_replayed_from_real_px4_yields_at_the_posctl_heartbeat() {
     let rec = load("bridge-pilot-takeover-real-px4.tlog");
     let posctl = first_heartbeat_in(&rec, Px4Mode::POSCTL, rec.arm + 5.0);
     let (r, offset) = replay(&rec, None, posctl + 0.001);
-    assert_eq!(
-        r.phase_before(posctl + offset),
-        "mission",
-        "{:?}",
-        r.phases
-    );
+    assert_eq!(r.phase_before(posctl + offset), "mission", "{:?}", r.phases);
     assert_eq!(
         r.b.yield_reason(),
         Some(YieldReason::ModeChanged {

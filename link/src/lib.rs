@@ -23,7 +23,7 @@ pub use conn::ConnectionSpec;
 pub use frame::{Encoder, Framer, FramerStats, Received};
 pub use mavlink::MavHeader;
 pub use mavlink::dialects::common::MavMessage;
-pub use transport::{Link, LinkStats};
+pub use transport::{AutopilotId, Link, LinkStats};
 
 /// Errors of the link layer.
 #[derive(Debug, thiserror::Error)]

@@ -151,9 +151,9 @@ impl FleetStatus {
                             m
                         })
                         .unwrap_or_default(),
-                    px4_mode: st
-                        .filter(|x| x.px4_custom_mode != 0)
-                        .map(|x| laei_link::px4::Px4Mode::from_custom_mode(x.px4_custom_mode).name()),
+                    px4_mode: st.filter(|x| x.px4_custom_mode != 0).map(|x| {
+                        laei_link::px4::Px4Mode::from_custom_mode(x.px4_custom_mode).name()
+                    }),
                     yield_reason: st
                         .filter(|x| x.yield_reason != LaeiYieldReason::LAEI_YIELD_REASON_NONE)
                         .map(|x| enum_name(format!("{:?}", x.yield_reason), "LAEI_YIELD_REASON_")),

@@ -27,6 +27,8 @@ use std::time::Duration;
 /// Share of `offboard_loss_s` after which a gap in the stream counts as lost: PX4 measures the
 /// gap on its own clock, and the link adds its jitter.
 const LOSS_SHARE: f64 = 0.9;
+/// A heartbeat this long after PX4's ARM ACK was sent after the vehicle armed.
+const DISARM_AFTER_ACK: Duration = Duration::from_millis(250);
 
 /// Why the bridge gave up control for the rest of its run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -165,7 +167,7 @@ impl Bridge {
     }
 
     /// A heartbeat arrived: a disarm or mode change the bridge did not ask for ends its control.
-    pub(super) fn check_authority(&mut self, out: &mut Vec<Output>) {
+    pub(super) fn check_authority(&mut self, now: Duration, out: &mut Vec<Output>) {
         let Some(mode) = self.px4.mode else { return };
         let armed = self.px4.armed;
         let on_ground = self.px4.landed == Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND);
@@ -180,13 +182,18 @@ impl Bridge {
                 };
                 launch.seen_armed |= armed;
                 launch.seen_offboard |= mode.is_offboard() && entering;
+                // PX4 acknowledges ARM once the vehicle is armed: a heartbeat that says disarmed
+                // well after that ACK is a disarm, even if no heartbeat in between said armed.
+                let disarmed_after_ack = launch
+                    .arm_accepted_at
+                    .is_some_and(|t| now.saturating_sub(t) >= DISARM_AFTER_ACK);
                 // Until OFFBOARD takes the vehicle stays in the mode it was in at the first ARM.
                 let allowed = if entering {
                     mode.is_offboard() || (!launch.seen_offboard && mode == launch_mode)
                 } else {
                     mode == launch_mode
                 };
-                if !armed && launch.seen_armed {
+                if !armed && (launch.seen_armed || disarmed_after_ack) {
                     Some(YieldReason::OutsideDisarm)
                 } else if !allowed {
                     Some(self.classify(mode))

@@ -91,23 +91,16 @@ impl Bridge {
         let raw = match self.learned.as_mut() {
             Some(learned) => {
                 self.counters.policy_steps += 1;
-                match learned.command(
-                    pos,
-                    vel,
-                    goal,
-                    &moving,
-                    &self.cfg.obstacles,
-                    g.to_array(),
-                ) {
-                    // The last stretch flown directly when the way is clear (terminal.rs).
-                    Ok(v) => crate::terminal::approach(
+                match learned.command(pos, vel, goal, &moving, &self.cfg.obstacles, g.to_array()) {
+                    // The last stretch flown directly when the way is clear, at a speed the
+                    // lagging velocity loop can stop from on the goal (terminal.rs).
+                    Ok(v) => crate::terminal::approach_tracking(
                         pos,
+                        vel,
                         goal,
                         &moving,
                         &self.cfg.obstacles,
-                        g.alpha_safe,
-                        g.v_max,
-                        1.0 / (self.cfg.control.rate_hz * t.time_scale()),
+                        &self.terminal_params(),
                     )
                     .unwrap_or(v),
                     Err(e) => {
@@ -158,6 +151,20 @@ impl Bridge {
             _ => {}
         }
         safe
+    }
+
+    /// The terminal approach's limits in VMAS units.
+    fn terminal_params(&self) -> crate::terminal::Approach {
+        let t = self.cfg.transform;
+        let ts = t.time_scale();
+        let g = self.guidance.eta();
+        crate::terminal::Approach {
+            alpha_safe: g.alpha_safe,
+            v_max: g.v_max,
+            period: 1.0 / (self.cfg.control.rate_hz * ts),
+            lag: self.cfg.control.velocity_lag_s / ts,
+            brake_accel: self.cfg.control.brake_mps2 * ts * ts / t.scale(),
+        }
     }
 
     fn vertical_speed(&self, p: NedPos) -> f64 {

@@ -99,6 +99,8 @@ pub(super) struct Launch {
     pub last_refusal: Option<String>,
     /// When the last ARM went unanswered: the vehicle armed soon after is armed by it.
     pub arm_unanswered_at: Option<Duration>,
+    /// When PX4 acknowledged ARM (ACCEPTED).
+    pub arm_accepted_at: Option<Duration>,
 }
 
 impl Bridge {
@@ -220,7 +222,12 @@ impl Bridge {
         }
     }
 
-    pub(super) fn advance_priming(&mut self, now: Duration, since: Duration, out: &mut Vec<Output>) {
+    pub(super) fn advance_priming(
+        &mut self,
+        now: Duration,
+        since: Duration,
+        out: &mut Vec<Output>,
+    ) {
         if self.holding {
             return self.abandon_launch("operator HOLD".into(), out);
         }
@@ -297,6 +304,9 @@ impl Bridge {
         out: &mut Vec<Output>,
     ) {
         if result == Some(MavResult::MAV_RESULT_ACCEPTED) {
+            if let Some(l) = self.launch.as_mut() {
+                l.arm_accepted_at = Some(now);
+            }
             self.commands.cancel();
             self.request_offboard(now, out);
             return;
@@ -380,12 +390,7 @@ impl Bridge {
             out,
         );
         if disarm {
-            self.send_command(
-                now,
-                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-                [0.0; 7],
-                out,
-            );
+            self.send_command(now, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [0.0; 7], out);
         }
     }
 

@@ -181,7 +181,8 @@ impl Bridge {
                     }));
                 }
             }
-            ld::MavMessage::LAEI_MISSION_COMMAND(c) => match self.guidance.on_command(now, from, c) {
+            ld::MavMessage::LAEI_MISSION_COMMAND(c) => match self.guidance.on_command(now, from, c)
+            {
                 Some(CommandIn::New(cmd)) => {
                     let forced = c
                         .flags

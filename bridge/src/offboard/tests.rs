@@ -418,7 +418,11 @@ fn primes_then_arms_then_offboard_then_climbs() {
         ..ground.flying()
     };
     let out = rising.run(&mut b, t, 2600);
-    assert!(matches!(b.phase(), Phase::Climbing { .. }), "{:?}", b.phase());
+    assert!(
+        matches!(b.phase(), Phase::Climbing { .. }),
+        "{:?}",
+        b.phase()
+    );
     let sp = setpoints(&out);
     assert!(
         sp.last().expect("climb setpoints").vz < -1.0,
@@ -514,9 +518,11 @@ fn a_stream_it_never_reads_is_asked_off_on_its_link_once_px4_accepts() {
             MavResult::MAV_RESULT_ACCEPTED,
         ),
     );
-    assert!(out.contains(&Output::Event(Event::Stream(StreamEvent::Muted {
-        name: "ATTITUDE"
-    }))));
+    assert!(
+        out.contains(&Output::Event(Event::Stream(StreamEvent::Muted {
+            name: "ATTITUDE"
+        })))
+    );
     assert_eq!(b.muted_streams(), ["ATTITUDE"]);
     assert_eq!(b.commands.duplicate_acks(), 0, "not taken for a stray ACK");
 }

@@ -2,8 +2,8 @@
 //! journal snapshot first, then the guidance.
 
 use super::{Goal, Output, RequestError, Supervisor, eta_message};
-use crate::status::check_names;
 use crate::eta::Eta;
+use crate::status::check_names;
 use laei_proto::dialect::*;
 use laei_transforms::VmasPos;
 use std::time::Duration;
@@ -157,7 +157,12 @@ impl Supervisor {
             ));
         }
         let mut out = vec![Output::Journal(self.snapshot())];
-        self.push_command(target.unwrap_or(0), command, LaeiCommandFlags::empty(), &mut out);
+        self.push_command(
+            target.unwrap_or(0),
+            command,
+            LaeiCommandFlags::empty(),
+            &mut out,
+        );
         Ok(out)
     }
 

@@ -36,9 +36,16 @@ fn phases() -> Vec<(&'static str, Bridge, u64, Script)> {
     let mut b = auto_bridge();
     let t = into_entering_offboard(&mut b, &ground);
     let climbing = ground.flying().mode(Px4Mode::OFFBOARD);
-    let climbing = Script { z: -1.0, ..climbing };
+    let climbing = Script {
+        z: -1.0,
+        ..climbing
+    };
     climbing.run(&mut b, t, 2600);
-    assert!(matches!(b.phase(), Phase::Climbing { .. }), "{:?}", b.phase());
+    assert!(
+        matches!(b.phase(), Phase::Climbing { .. }),
+        "{:?}",
+        b.phase()
+    );
     v.push(("climbing", b, 2600, climbing));
     let mut b = auto_bridge();
     let t = into_mission(&mut b);
@@ -165,20 +172,29 @@ fn failsafe_rtl_makes_it_yield_and_never_take_the_vehicle_back() {
     let out = rtl.run(&mut b, t, t + 2000);
     assert_eq!(
         b.yield_reason(),
-        Some(YieldReason::Failsafe {
-            mode: Px4Mode::RTL
-        })
+        Some(YieldReason::Failsafe { mode: Px4Mode::RTL })
     );
-    assert!(setpoints(&out).len() <= 50, "stops streaming within a heartbeat");
+    assert!(
+        setpoints(&out).len() <= 50,
+        "stops streaming within a heartbeat"
+    );
     assert!(commands(&out).is_empty(), "does not fight for control");
     sends_nothing_after(&mut b, &Script::ground().flying(), t + 2000);
-    let state = last_state(&Script::ground().flying().run(&mut b, t + 30_000, t + 31_000))
-        .expect("state");
+    let state = last_state(
+        &Script::ground()
+            .flying()
+            .run(&mut b, t + 30_000, t + 31_000),
+    )
+    .expect("state");
     assert_eq!(
         state.yield_reason,
         ld::LaeiYieldReason::LAEI_YIELD_REASON_FAILSAFE
     );
-    assert!(state.flags.contains(ld::LaeiUavFlags::LAEI_UAV_FLAGS_FAILSAFE));
+    assert!(
+        state
+            .flags
+            .contains(ld::LaeiUavFlags::LAEI_UAV_FLAGS_FAILSAFE)
+    );
 }
 
 #[test]
@@ -206,7 +222,10 @@ fn a_3_s_stall_of_its_own_loop_yields_and_it_never_resumes_though_px4_returns_to
         "{:?}",
         b.phase()
     );
-    assert!(setpoints(&out).is_empty(), "not one setpoint after the stall");
+    assert!(
+        setpoints(&out).is_empty(),
+        "not one setpoint after the stall"
+    );
     sends_nothing_after(&mut b, &stale, t + 3020);
 }
 
@@ -243,7 +262,10 @@ fn a_5_s_px4_link_cut_ends_in_yielding_and_exiting_once_px4_has_landed() {
     for now in (t..t + 5000).step_by(20) {
         cut.extend(b.tick(ms(now)));
     }
-    assert!(commands(&cut).is_empty(), "no mode or arm command while cut");
+    assert!(
+        commands(&cut).is_empty(),
+        "no mode or arm command while cut"
+    );
     assert!(
         cut.iter()
             .any(|o| matches!(o, Output::Event(Event::Px4Link(LinkEvent::Lost { .. })))),
@@ -277,7 +299,10 @@ fn the_climb_has_a_timeout() {
         ..ground.flying()
     };
     let out = stuck.run(&mut b, t, t + 35_000);
-    assert!(out.iter().any(|o| matches!(o, Output::Event(Event::ClimbTimedOut))));
+    assert!(
+        out.iter()
+            .any(|o| matches!(o, Output::Event(Event::ClimbTimedOut)))
+    );
     assert!(commands(&out).contains(&(MavCmd::MAV_CMD_NAV_LAND, 0.0, 0.0)));
     assert_eq!(b.phase(), &Phase::Landing);
 }
@@ -304,7 +329,11 @@ fn an_operator_rtl_hands_over_and_retries_nothing_once_yielded() {
         ),
     );
     assert_eq!(b.yield_reason(), Some(YieldReason::OperatorRtl));
-    sends_nothing_after(&mut b, &Script::ground().flying().mode(Px4Mode::RTL), t + 20);
+    sends_nothing_after(
+        &mut b,
+        &Script::ground().flying().mode(Px4Mode::RTL),
+        t + 20,
+    );
 }
 
 #[test]
@@ -323,7 +352,10 @@ fn landing_ends_in_landed_when_px4_disarms_on_the_ground() {
         &PX4,
         &ack(MavCmd::MAV_CMD_NAV_LAND, MavResult::MAV_RESULT_ACCEPTED),
     );
-    Script::ground().flying().mode(Px4Mode::LAND).run(&mut b, t, t + 3000);
+    Script::ground()
+        .flying()
+        .mode(Px4Mode::LAND)
+        .run(&mut b, t, t + 3000);
     // Touchdown (the land detector), then PX4 disarms 2 s later; its heartbeat may read
     // OFFBOARD again afterwards.
     let touched = Script {
@@ -332,9 +364,13 @@ fn landing_ends_in_landed_when_px4_disarms_on_the_ground() {
     };
     touched.run(&mut b, t + 3000, t + 5000);
     assert_eq!(b.phase(), &Phase::Landing);
-    Script::ground().mode(Px4Mode::LAND).run(&mut b, t + 5000, t + 7000);
+    Script::ground()
+        .mode(Px4Mode::LAND)
+        .run(&mut b, t + 5000, t + 7000);
     assert_eq!(b.phase(), &Phase::Landed);
-    let out = Script::ground().mode(Px4Mode::OFFBOARD).run(&mut b, t + 7000, t + 10_000);
+    let out = Script::ground()
+        .mode(Px4Mode::OFFBOARD)
+        .run(&mut b, t + 7000, t + 10_000);
     assert!(commands(&out).is_empty() && setpoints(&out).is_empty());
     assert!(b.finished());
 }
