@@ -146,6 +146,16 @@ fn fly_with(f: Flight) -> serde_json::Value {
             std::thread::sleep(Duration::from_millis(100));
         }
     }
+    // LAEI_STUB_VERDICTS=DIR keeps each verdict (DIR/<scenario>.json) for the docs' figures.
+    if let Some(keep) = std::env::var_os("LAEI_STUB_VERDICTS") {
+        let name = f
+            .stub
+            .windows(2)
+            .find(|w| w[0] == "--scenario")
+            .map_or("mission", |w| w[1]);
+        let _ = std::fs::create_dir_all(&keep);
+        let _ = std::fs::write(Path::new(&keep).join(format!("{name}.json")), &verdict_text);
+    }
     serde_json::from_str(&verdict_text).expect("verdict JSON")
 }
 
