@@ -27,7 +27,8 @@
 //!   at current position"), NAV_RETURN_TO_LAUNCH, anything else UNSUPPORTED.
 //! * Offboard: SET_POSITION_TARGET_LOCAL_NED in LOCAL_NED or BODY_NED; all-ignored masks rejected;
 //!   position, velocity, acceleration per axis; "present" after > 2 Hz for ≥ 1 s; lost after
-//!   COM_OF_LOSS_T = 1 s → "Failsafe activated" (severity 2), AUTO.RTL, CRITICAL.
+//!   COM_OF_LOSS_T = 1 s → "Failsafe activated" (severity 2), AUTO.RTL, CRITICAL; setpoints that
+//!   arrive again put it back in OFFBOARD by itself (a user's RTL or LAND stays).
 //! * RTL (climb to 5 m above home if lower, return, land), LAND at 0.7 m/s (0.25 below 1 m) with
 //!   landed_state LANDING, "Takeoff detected" above 0.5 m, "Landing detected", disarm 2 s after
 //!   touchdown, or 10 s after arming without taking off. Spool-up (1 s) and take-off ramp (3 s).
@@ -37,8 +38,7 @@
 //!   CURRENT_MODE, …), PX4's self-addressed gimbal commands, parameters, missions, MAVLink
 //!   signing, RC and manual modes (rejected), battery failsafes, geofence, yaw (heading stays 0;
 //!   BODY_NED is therefore LOCAL_NED), the EKF's ground offset (ground is `down = 0` here), sensor
-//!   noise (optional, off by default), wind, lockstep timing. Failsafe RTL is held until a mode
-//!   change or disarm, even if setpoints resume.
+//!   noise (optional, off by default), wind, lockstep timing.
 
 mod control;
 pub mod shell;

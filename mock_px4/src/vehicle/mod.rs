@@ -232,7 +232,8 @@ impl Vehicle {
     pub fn landed_state(&self) -> MavLandedState {
         self.landed
     }
-    /// Whether an offboard-loss failsafe is active (cleared by a mode change or disarming).
+    /// Whether an offboard-loss failsafe is active (cleared by a mode change, disarming, or
+    /// setpoints arriving again, which return the vehicle to OFFBOARD).
     pub fn in_failsafe(&self) -> bool {
         self.failsafe
     }
@@ -383,11 +384,7 @@ impl Vehicle {
             }
             return;
         }
-        if self.mode.is_offboard() && self.offboard_signal_lost(now) {
-            self.announce(MavSeverity::MAV_SEVERITY_CRITICAL, "Failsafe activated");
-            self.set_mode(Px4Mode::RTL);
-            self.failsafe = true;
-        }
+        self.offboard_failsafe(now);
         let on_ground = self.landed == MavLandedState::MAV_LANDED_STATE_ON_GROUND;
         let spooling = now.saturating_sub(self.armed_at).as_secs_f64() < self.p.spoolup_s;
         let mut r = if spooling && on_ground {
@@ -410,6 +407,23 @@ impl Vehicle {
         self.land_detector(now);
         self.auto_disarm(now);
         self.battery = (self.battery - self.p.battery_drain_per_s * dt_s).max(0.0);
+    }
+
+    /// PX4's failsafe framework for the offboard signal (`COM_OBL_RC_ACT` 0, the default: Position
+    /// mode, which without manual control falls back to Return). The action holds only while its
+    /// condition does: once setpoints arrive again the vehicle is back in the mode the user chose,
+    /// OFFBOARD, with no command (`bridge-stall-real-px4.tlog`). A mode the user sets ends the
+    /// failsafe, so a user's RTL or LAND stays.
+    fn offboard_failsafe(&mut self, now: Duration) {
+        let lost = self.offboard_signal_lost(now);
+        if self.mode.is_offboard() && lost {
+            self.announce(MavSeverity::MAV_SEVERITY_CRITICAL, "Failsafe activated");
+            self.set_mode(Px4Mode::RTL);
+            self.failsafe = true;
+        } else if self.failsafe && !lost {
+            self.set_mode(Px4Mode::OFFBOARD);
+            self.failsafe = false;
+        }
     }
 
     /// The reference the mode asks of the position controller; moves between task phases.

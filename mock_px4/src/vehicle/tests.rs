@@ -533,4 +533,5 @@ fn disarm_in_the_air_needs_force() {
     assert_eq!(s.v.position().down, 0.0);
 }
 
+mod failsafe;
 mod streams;
