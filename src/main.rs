@@ -228,6 +228,10 @@ mod mock {
         /// Battery drain, fraction of a full battery per second (default 0.001: ~17 min).
         #[arg(long)]
         pub battery_drain_per_s: Option<f64>,
+        /// PX4's pre-arm checks pass this many seconds after boot (default 2, as on PX4 SITL;
+        /// ARM is refused before); 0 = ready at boot.
+        #[arg(long)]
+        pub prearm_s: Option<f64>,
     }
 
     fn parse_at(s: &str) -> Result<(u32, f64, Option<f64>)> {
@@ -287,6 +291,7 @@ mod mock {
             physics_hz: a.physics_hz,
             faults,
             duration: a.duration.map(std::time::Duration::from_secs_f64),
+            prearm_s: a.prearm_s,
         })
     }
 

@@ -137,6 +137,9 @@ pub async fn run(
     if let Some(d) = opts.faults.battery_drain_per_s {
         params.battery_drain_per_s = d;
     }
+    if let Some(p) = opts.prearm_s {
+        params.prearm_s = p;
+    }
     let world = World::from_fleet(&opts.fleet, &params)?;
     let remote_ip = resolve(&opts.remote_host).await?;
     let (in_tx, mut in_rx) = mpsc::channel::<Datagram>(4096);

@@ -42,6 +42,9 @@ pub struct MockOptions {
     pub faults: Faults,
     /// Stops by itself after this long.
     pub duration: Option<Duration>,
+    /// Overrides how long after boot PX4's pre-arm checks pass ([`crate::VehicleParams`]'
+    /// `prearm_s`, 2 s as the recordings show; 0 = ready at boot).
+    pub prearm_s: Option<f64>,
 }
 
 impl MockOptions {
@@ -57,6 +60,7 @@ impl MockOptions {
             physics_hz: 100.0,
             faults: Faults::default(),
             duration: None,
+            prearm_s: None,
         }
     }
 
@@ -121,6 +125,11 @@ pub(crate) fn check_options(o: &MockOptions) -> Result<(), MockError> {
         && !(d.is_finite() && (0.0..=1.0).contains(&d))
     {
         return bad(format!("battery_drain_per_s = {d}: must be 0..=1"));
+    }
+    if let Some(p) = o.prearm_s
+        && !(p.is_finite() && (0.0..=3600.0).contains(&p))
+    {
+        return bad(format!("prearm_s = {p}: must be 0..=3600"));
     }
     if !(0.0..=100.0).contains(&o.faults.loss_pct) {
         return bad(format!("loss_pct = {}: must be 0..=100", o.faults.loss_pct));

@@ -217,9 +217,18 @@ async fn example_fleet_over_udp_arm_offboard_control_and_garbage() {
         [MavResult::MAV_RESULT_ACCEPTED; 2]
     );
 
-    // Prime, arm, OFFBOARD, climb.
+    // Prime, wait for PX4's pre-arm checks (STANDBY), arm, OFFBOARD, climb.
     let streaming = c.stream(vel_sp(-1.0));
     tokio::time::sleep(Duration::from_millis(1500)).await;
+    let standby = c
+        .recv_until(WAIT, |_, m| match m {
+            MavMessage::HEARTBEAT(hb) if hb.system_status == MavState::MAV_STATE_STANDBY => {
+                Some(())
+            }
+            _ => None,
+        })
+        .await;
+    assert!(standby.is_some(), "never STANDBY");
     // Resend like a GCS would if the ACK is lost on a loaded machine.
     let mut arm = Vec::new();
     for _ in 0..3 {
@@ -467,4 +476,9 @@ fn bad_options_are_refused() {
     o.faults.kill.clear();
     o.physics_hz = f64::NAN;
     assert!(check_options(&o).is_err());
+    o.physics_hz = 100.0;
+    o.prearm_s = Some(-1.0);
+    assert!(check_options(&o).is_err());
+    o.prearm_s = Some(0.0);
+    assert!(check_options(&o).is_ok());
 }

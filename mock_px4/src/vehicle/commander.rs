@@ -143,6 +143,9 @@ impl Vehicle {
     /// A mode change the user asked for: it ends any failsafe.
     fn user_mode(&mut self, mode: Px4Mode) {
         self.failsafe = false;
+        if !Self::prevents_arming(mode) {
+            self.mode_after_disarm = mode;
+        }
         self.set_mode(mode);
     }
 
@@ -155,7 +158,7 @@ impl Vehicle {
             if self.landed != MavLandedState::MAV_LANDED_STATE_ON_GROUND {
                 return MAV_RESULT_TEMPORARILY_REJECTED;
             }
-            if self.mode.is_offboard() && !self.offboard_signal_present(now) {
+            if !self.can_arm_in(self.mode, now) {
                 out.extend(self.statustext(
                     MavSeverity::MAV_SEVERITY_CRITICAL,
                     "Arming denied: Resolve system health failures first",

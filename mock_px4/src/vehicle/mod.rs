@@ -10,6 +10,7 @@
 
 mod commander;
 mod dynamics;
+mod health;
 mod streams;
 #[cfg(test)]
 mod tests;
@@ -35,6 +36,12 @@ pub struct VehicleParams {
     pub origin_alt_m: f64,
     /// ATTITUDE stream rate (PX4 onboard link: 100 Hz).
     pub attitude_hz: f64,
+    /// PX4's pre-arm checks (sensors, estimator) pass this long after boot (s): until then the
+    /// heartbeat reads UNINIT and ARM is TEMPORARILY_REJECTED. The bridge recordings: UNINIT at
+    /// 1.0 s, STANDBY at 2.0 s after the first heartbeat. 0 = ready at boot.
+    pub prearm_s: f64,
+    /// The first health report (SYS_STATUS sensors present) comes this long after boot (s).
+    pub sensors_s: f64,
     /// `COM_OF_LOSS_T`: offboard signal lost after this long without a setpoint (s).
     pub of_loss_t_s: f64,
     /// Setpoints must arrive faster than this to count as a stream (Hz).
@@ -88,6 +95,8 @@ impl Default for VehicleParams {
             origin_lon_deg: 8.545593,
             origin_alt_m: 488.0,
             attitude_hz: 100.0,
+            prearm_s: 2.0,
+            sensors_s: 1.0,
             of_loss_t_s: 1.0,
             offboard_min_rate_hz: 2.0,
             offboard_prime_s: 1.0,
@@ -153,6 +162,9 @@ pub struct Vehicle {
     p: VehicleParams,
     k: Kinematics,
     mode: Px4Mode,
+    /// Where PX4 goes when it disarms: the last mode the user chose that allows arming
+    /// (`UserModeIntention`'s nav state after disarming).
+    mode_after_disarm: Px4Mode,
     task: Task,
     armed: bool,
     armed_at: Duration,
@@ -187,6 +199,7 @@ impl Vehicle {
             p: params,
             k: Kinematics::default(),
             mode: Px4Mode::LOITER,
+            mode_after_disarm: Px4Mode::LOITER,
             task: Task::Hold(None),
             armed: false,
             armed_at: Duration::ZERO,
@@ -249,10 +262,15 @@ impl Vehicle {
         (self.sp_accepted, self.sp_rejected)
     }
 
-    /// STANDBY disarmed, ACTIVE armed, CRITICAL during a failsafe.
-    pub fn system_status(&self) -> MavState {
+    /// Disarmed: STANDBY when it could arm in its mode, else UNINIT (at boot, or disarmed in
+    /// OFFBOARD without setpoints); armed: ACTIVE, CRITICAL during a failsafe.
+    pub fn system_status(&self, now: Duration) -> MavState {
         if !self.armed {
-            MavState::MAV_STATE_STANDBY
+            if self.can_arm_in(self.mode, now) {
+                MavState::MAV_STATE_STANDBY
+            } else {
+                MavState::MAV_STATE_UNINIT
+            }
         } else if self.failsafe {
             MavState::MAV_STATE_CRITICAL
         } else {
@@ -323,11 +341,17 @@ impl Vehicle {
         };
     }
 
+    /// Disarms; the mode goes back to the last one the user chose that allows arming (after a
+    /// LAND, RTL or the failsafe's RTL, e.g. OFFBOARD: `bridge-mission-real-px4.tlog` reads
+    /// OFFBOARD, UNINIT once the landed vehicle disarmed).
     pub(crate) fn disarm(&mut self) {
         self.armed = false;
         self.failsafe = false;
         self.ramp_start = None;
         self.touchdown_at = None;
+        if self.mode != self.mode_after_disarm {
+            self.set_mode(self.mode_after_disarm);
+        }
     }
 
     /// Switches mode and sets up what the mode does from here.

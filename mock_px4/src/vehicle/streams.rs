@@ -39,10 +39,6 @@ pub const DEFAULT_STREAMS: [(u32, f64); 10] = {
 };
 
 const EARTH_RADIUS_M: f64 = 6_378_137.0;
-const SENSORS_PRESENT: u32 = 0x0300_402f;
-const SENSORS_ENABLED: u32 = 0x0301_402f;
-const SENSORS_HEALTH: u32 = 0x1320_c83f;
-const PREARM_CHECK: u32 = 0x1000_0000;
 
 #[derive(Debug, Clone)]
 struct Stream {
@@ -179,7 +175,7 @@ impl Vehicle {
                 mavtype: MavType::MAV_TYPE_QUADROTOR,
                 autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
                 base_mode: self.base_mode(),
-                system_status: self.system_status(),
+                system_status: self.system_status(now),
                 mavlink_version: 3,
             }),
             ATTITUDE => {
@@ -225,22 +221,15 @@ impl Vehicle {
                 landed_state: self.landed,
             }),
             SYS_STATUS => {
-                // PX4 clears PREARM_CHECK while a disarmed vehicle sits in OFFBOARD unprimed.
-                let prearm_fail =
-                    !self.armed && self.mode.is_offboard() && !self.offboard_signal_present(now);
-                let health = if prearm_fail {
-                    SENSORS_HEALTH & !PREARM_CHECK
-                } else {
-                    SENSORS_HEALTH
-                };
+                let b = self.sensor_bits(now);
                 MavMessage::SYS_STATUS(SYS_STATUS_DATA {
                     onboard_control_sensors_present: MavSysStatusSensor::from_bits_retain(
-                        SENSORS_PRESENT,
+                        b.present,
                     ),
                     onboard_control_sensors_enabled: MavSysStatusSensor::from_bits_retain(
-                        SENSORS_ENABLED,
+                        b.enabled,
                     ),
-                    onboard_control_sensors_health: MavSysStatusSensor::from_bits_retain(health),
+                    onboard_control_sensors_health: MavSysStatusSensor::from_bits_retain(b.health),
                     load: 264,
                     voltage_battery: self.battery_mv(),
                     current_battery: -100,

@@ -88,14 +88,25 @@ struct Sim {
 }
 
 impl Sim {
-    fn new() -> Self {
+    /// Just booted (t = 0), PX4's default parameters.
+    fn booting() -> Self {
+        Self::booting_with(VehicleParams::default())
+    }
+    fn booting_with(p: VehicleParams) -> Self {
         let mut s = Self {
-            v: Vehicle::new(1, VehicleParams::default()),
+            v: Vehicle::new(1, p),
             t: Duration::ZERO,
             out: Vec::new(),
             last_sp: None,
         };
         s.tick();
+        s
+    }
+    /// Booted and idle until the pre-arm checks have passed and SYS_STATUS shows it (3 s).
+    fn new() -> Self {
+        let mut s = Self::booting();
+        s.run(3.0, None, never);
+        assert!(s.v.prearm_checks_passed(s.t));
         s
     }
     fn tick(&mut self) {
@@ -211,11 +222,12 @@ fn airborne() -> Sim {
 
 #[test]
 fn boots_disarmed_in_loiter_like_px4() {
-    let s = Sim::new();
+    let s = Sim::booting();
     let hb = s.last_heartbeat();
     assert_eq!(hb.custom_mode, 0x0304_0000);
     assert_eq!(hb.base_mode.bits(), 0x1d);
-    assert_eq!(hb.system_status, MavState::MAV_STATE_STANDBY);
+    // The pre-arm checks have not passed yet (tests/prearm.rs).
+    assert_eq!(hb.system_status, MavState::MAV_STATE_UNINIT);
     assert_eq!(hb.mavtype, MavType::MAV_TYPE_QUADROTOR);
     assert_eq!(hb.autopilot, MavAutopilot::MAV_AUTOPILOT_PX4);
     assert_eq!(hb.mavlink_version, 3);
@@ -336,7 +348,7 @@ fn offboard_flight_climb_velocity_failsafe_rtl_land_disarm() {
         "failsafe {after} s after the last setpoint"
     );
     assert_eq!(s.v.mode(), Px4Mode::RTL);
-    assert_eq!(s.v.system_status(), MavState::MAV_STATE_CRITICAL);
+    assert_eq!(s.v.system_status(s.t), MavState::MAV_STATE_CRITICAL);
     s.run(1.1, None, never);
     let hb = s.last_heartbeat();
     assert_eq!(
@@ -344,7 +356,7 @@ fn offboard_flight_climb_velocity_failsafe_rtl_land_disarm() {
         (0x9d, 0x0504_0000, MavState::MAV_STATE_CRITICAL)
     );
 
-    // RTL: home, land, disarm; the heartbeat keeps the mode.
+    // RTL: home, land, disarm.
     assert!(s.run(60.0, None, |v| !v.armed()), "never disarmed");
     assert!(s.v.position().horizontal_distance(s.v.home()) < 1.0);
     assert!(s.v.position().down > -0.05);
@@ -357,11 +369,13 @@ fn offboard_flight_climb_velocity_failsafe_rtl_land_disarm() {
             .iter()
             .any(|(_, t)| t == "Landing detected")
     );
+    // Disarmed, PX4 is back in the mode the user chose, OFFBOARD, and cannot arm there
+    // without setpoints: UNINIT (bridge-stall-real-px4.tlog ends so).
     s.run(1.1, None, never);
     let hb = s.last_heartbeat();
     assert_eq!(
         (hb.base_mode.bits(), hb.custom_mode, hb.system_status),
-        (0x1d, 0x0504_0000, MavState::MAV_STATE_STANDBY)
+        (0x11, 0x0006_0000, MavState::MAV_STATE_UNINIT)
     );
 }
 
@@ -407,7 +421,8 @@ fn nav_land_descends_at_land_speed_and_disarms_two_seconds_after_touchdown() {
         (2.0..2.05).contains(&wait),
         "disarmed {wait} s after touchdown"
     );
-    assert_eq!(s.v.mode(), Px4Mode::LAND);
+    // LAND prevents arming: disarmed, PX4 returns to the user's OFFBOARD.
+    assert_eq!(s.v.mode(), Px4Mode::OFFBOARD);
 }
 
 #[test]
@@ -534,4 +549,5 @@ fn disarm_in_the_air_needs_force() {
 }
 
 mod failsafe;
+mod prearm;
 mod streams;

@@ -89,7 +89,8 @@ impl Pilot {
             t: Duration::ZERO,
             targets: vec![[0.0, 0.0, -5.0]; w.len()],
         };
-        p.run(w, 1.2);
+        // Past PX4's pre-arm checks (2 s after boot) with a primed setpoint stream.
+        p.run(w, 2.2);
         for i in 0..w.len() {
             let t = p.t;
             let v = w.vehicle_mut(i).expect("vehicle");

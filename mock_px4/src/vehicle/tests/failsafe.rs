@@ -11,7 +11,7 @@ fn in_offboard_loss_rtl() -> Sim {
     assert_eq!(s.v.mode(), Px4Mode::RTL);
     s.run(2.0, None, never);
     assert_eq!(s.v.mode(), Px4Mode::RTL);
-    assert_eq!(s.v.system_status(), MavState::MAV_STATE_CRITICAL);
+    assert_eq!(s.v.system_status(s.t), MavState::MAV_STATE_CRITICAL);
     s
 }
 
@@ -28,7 +28,7 @@ fn setpoints_resuming_after_an_offboard_loss_rtl_put_it_back_in_offboard_by_itse
     );
     assert!((s.t - resumed) <= Duration::from_millis(60));
     assert!(!s.v.in_failsafe());
-    assert_eq!(s.v.system_status(), MavState::MAV_STATE_ACTIVE);
+    assert_eq!(s.v.system_status(s.t), MavState::MAV_STATE_ACTIVE);
     // It flies the setpoints again, and the heartbeat says so.
     s.run(3.0, Some(&sp), never);
     assert!(s.v.velocity().north > 0.5, "vx {}", s.v.velocity().north);
@@ -59,7 +59,7 @@ fn a_user_rtl_is_not_left_when_setpoints_resume() {
     assert_eq!(acks(&s.set_mode(4, 5)).len(), 2);
     s.run(2.0, Some(&sp), never);
     assert_eq!(s.v.mode(), Px4Mode::RTL);
-    assert_eq!(s.v.system_status(), MavState::MAV_STATE_ACTIVE);
+    assert_eq!(s.v.system_status(s.t), MavState::MAV_STATE_ACTIVE);
 
     // And a user LAND after the failsafe.
     let mut s = in_offboard_loss_rtl();
