@@ -10,25 +10,36 @@
 //!   fault injection (kill, cut, loss, latency), `.tlog` recording, a JSON control socket
 //!   (requests in the `control` module docs).
 //!
-//! # Reproduced (from `docs/px4-sitl-observed.md`, a real PX4 SITL recording)
+//! # Reproduced (`docs/px4-sitl-observed.md` lists each behaviour with the recording it is from)
 //! * HEARTBEAT: QUADROTOR, PX4, mavlink_version 3; boots disarmed in AUTO.LOITER (custom_mode
-//!   0x03040000, base_mode 0x1d, STANDBY); armed OFFBOARD 0x91, armed AUTO 0x9d, ACTIVE; CRITICAL
-//!   during the offboard-loss failsafe; the last mode stays after an auto-disarm.
+//!   0x03040000, base_mode 0x1d); UNINIT until the pre-arm checks pass (2 s), then STANDBY while
+//!   it can arm in its mode (UNINIT again disarmed in OFFBOARD without setpoints); armed OFFBOARD
+//!   0x91, armed AUTO 0x9d, Position 0x51 / 0xd1, ACTIVE; CRITICAL during a failsafe; disarming
+//!   returns to the last user mode that allows arming (after NAV_LAND: OFFBOARD).
 //! * Streams from boot, without waiting for a client, at PX4's rates: HEARTBEAT 1, ATTITUDE 100,
 //!   GLOBAL_POSITION_INT 50, LOCAL_POSITION_NED 30, TIMESYNC (requests: tc1 0, ts1 boot ns) 10,
-//!   ALTITUDE 10, EXTENDED_SYS_STATE 5, SYS_STATUS 5 (sensor bits, battery -1 A, PREARM_CHECK
-//!   health cleared while disarmed in OFFBOARD unprimed), BATTERY_STATUS 0.5, HOME_POSITION 0.5 Hz;
-//!   SET_MESSAGE_INTERVAL and REQUEST_MESSAGE for these.
+//!   ALTITUDE 10, EXTENDED_SYS_STATE 5, SYS_STATUS 5 (sensor bits as at boot, after 1 s and
+//!   after 3 s; PREARM_CHECK health = can arm in the current mode; battery -1 A),
+//!   BATTERY_STATUS 0.5, HOME_POSITION 0.5 Hz; SET_MESSAGE_INTERVAL and REQUEST_MESSAGE for these.
+//! * STATUSTEXT only while a GCS heartbeat (MAV_TYPE_GCS) was heard on the link in the last
+//!   1.5 s: the bridge (an onboard controller) gets none.
 //! * Commands (COMMAND_LONG and COMMAND_INT): for this sysid or 0 only; ACKs addressed to the
-//!   sender; ARM (TEMPORARILY_REJECTED + "Arming denied: Resolve system health failures first" in
-//!   OFFBOARD without a primed setpoint stream, "Armed by external command"), disarm (landed, or
-//!   forced with 21196), DO_SET_MODE (every accepted one acked twice; OFFBOARD accepted disarmed
-//!   without setpoints, TEMPORARILY_REJECTED armed without them), NAV_TAKEOFF, NAV_LAND ("Landing
-//!   at current position"), NAV_RETURN_TO_LAUNCH, anything else UNSUPPORTED.
+//!   sender; ARM (TEMPORARILY_REJECTED + "Arming denied: Resolve system health failures first"
+//!   before the pre-arm checks pass or where it cannot arm: OFFBOARD without a setpoint stream,
+//!   Position without manual control; "Armed by external command"), disarm (landed, or forced
+//!   with 21196), DO_SET_MODE (every accepted one acked twice; OFFBOARD accepted disarmed without
+//!   setpoints, TEMPORARILY_REJECTED armed without them; a manual mode without MANUAL_CONTROL
+//!   ACCEPTED then TEMPORARILY_REJECTED + "Switching to Position is currently not available"),
+//!   NAV_TAKEOFF, NAV_LAND ("Landing at current position"), NAV_RETURN_TO_LAUNCH, anything else
+//!   UNSUPPORTED.
 //! * Offboard: SET_POSITION_TARGET_LOCAL_NED in LOCAL_NED or BODY_NED; all-ignored masks rejected;
 //!   position, velocity, acceleration per axis; "present" after > 2 Hz for ≥ 1 s; lost after
-//!   COM_OF_LOSS_T = 1 s → "Failsafe activated" (severity 2), AUTO.RTL, CRITICAL; setpoints that
-//!   arrive again put it back in OFFBOARD by itself (a user's RTL or LAND stays).
+//!   COM_OF_LOSS_T = 1 s → "Failsafe activated" (severity 2), AUTO.RTL (Position with manual
+//!   control), CRITICAL; setpoints that arrive again put it back in OFFBOARD by itself (a user's
+//!   RTL or LAND stays).
+//! * Manual control: MANUAL_CONTROL (a GCS's virtual joystick), lost after COM_RC_LOSS_T 0.5 s;
+//!   Position mode flies the sticks and holds when centred (the other manual modes are flown as
+//!   Position); manual control lost there → RTL, back when it returns.
 //! * RTL (climb to 5 m above home if lower, return, land), LAND at 0.7 m/s (0.25 below 1 m) with
 //!   landed_state LANDING, "Takeoff detected" above 0.5 m, "Landing detected", disarm 2 s after
 //!   touchdown, or 10 s after arming without taking off. Spool-up (1 s) and take-off ramp (3 s).
@@ -36,9 +47,10 @@
 //! # Not reproduced
 //! * The many other PX4 messages (HIGHRES_IMU, ODOMETRY, VFR_HUD, GPS_RAW_INT, EVENT,
 //!   CURRENT_MODE, …), PX4's self-addressed gimbal commands, parameters, missions, MAVLink
-//!   signing, RC and manual modes (rejected), battery failsafes, geofence, yaw (heading stays 0;
-//!   BODY_NED is therefore LOCAL_NED), the EKF's ground offset (ground is `down = 0` here), sensor
-//!   noise (optional, off by default), wind, lockstep timing.
+//!   signing, RC, Altitude/Manual/Stabilized/Acro as modes of their own, battery failsafes,
+//!   geofence, yaw (heading stays 0; BODY_NED is therefore LOCAL_NED), the EKF's ground offset
+//!   (ground is `down = 0` here), sensor noise (optional, off by default), wind, lockstep timing;
+//!   one link per vehicle (STATUSTEXT follows whoever last sent a GCS heartbeat on it).
 
 mod control;
 pub mod shell;

@@ -1,7 +1,7 @@
 //! What PX4's commander and mavlink receiver do with incoming messages: commands and their ACKs,
 //! offboard setpoints, TIMESYNC requests.
 
-use super::{Setpoint, Vehicle};
+use super::{Setpoint, Vehicle, failsafe};
 use laei_link::px4::{Px4Mode, auto_sub, main_mode};
 use mavlink::MavHeader;
 use mavlink::dialects::common::*;
@@ -21,6 +21,13 @@ impl Vehicle {
         header: MavHeader,
         msg: &MavMessage,
     ) -> Vec<MavMessage> {
+        self.observe(now, msg);
+        let mut out = self.reply(now, header, msg);
+        self.gate_statustext(now, &mut out);
+        out
+    }
+
+    fn reply(&mut self, now: Duration, header: MavHeader, msg: &MavMessage) -> Out {
         match msg {
             MavMessage::COMMAND_LONG(c) => {
                 if !self.is_for_me(c.target_system, c.target_component) {
@@ -78,6 +85,22 @@ impl Vehicle {
             MAV_CMD_COMPONENT_ARM_DISARM => self.cmd_arm(now, p, &mut extra),
             MAV_CMD_DO_SET_MODE => {
                 let r = self.cmd_set_mode(now, p);
+                if r == MAV_RESULT_TEMPORARILY_REJECTED
+                    && failsafe::is_manual(Px4Mode {
+                        main: p[1] as u8,
+                        sub: 0,
+                    })
+                {
+                    // A manual mode without manual control: PX4 acks ACCEPTED, then (2 ms
+                    // later) TEMPORARILY_REJECTED and says why; the mode stays.
+                    let name = failsafe::manual_mode_name(p[1] as u8);
+                    let mut out = vec![ack(MAV_RESULT_ACCEPTED), ack(r)];
+                    out.extend(self.statustext(
+                        MavSeverity::MAV_SEVERITY_CRITICAL,
+                        &format!("Switching to {name} is currently not available"),
+                    ));
+                    return out;
+                }
                 if r == MAV_RESULT_ACCEPTED {
                     // PX4 acknowledges every accepted DO_SET_MODE twice.
                     let mut out = vec![ack(r)];
@@ -142,7 +165,7 @@ impl Vehicle {
 
     /// A mode change the user asked for: it ends any failsafe.
     fn user_mode(&mut self, mode: Px4Mode) {
-        self.failsafe = false;
+        self.failsafe = None;
         if !Self::prevents_arming(mode) {
             self.mode_after_disarm = mode;
         }
@@ -216,12 +239,14 @@ impl Vehicle {
                 auto_sub::MISSION | auto_sub::READY => return MAV_RESULT_TEMPORARILY_REJECTED,
                 _ => return MAV_RESULT_DENIED,
             },
-            // Manual modes need RC or a joystick, which SITL on the onboard link does not have.
-            main_mode::MANUAL
-            | main_mode::ALTCTL
-            | main_mode::POSCTL
-            | main_mode::ACRO
-            | main_mode::STABILIZED => return MAV_RESULT_TEMPORARILY_REJECTED,
+            // Manual modes need manual control input (RC, or a GCS's MANUAL_CONTROL). Position
+            // mode is flown; the others are flown as Position too.
+            m if failsafe::is_manual(Px4Mode { main: m, sub: 0 }) => {
+                if !self.manual_control_present(now) {
+                    return MAV_RESULT_TEMPORARILY_REJECTED;
+                }
+                Px4Mode { main, sub: 0 }
+            }
             _ => return MAV_RESULT_DENIED,
         };
         self.user_mode(mode);

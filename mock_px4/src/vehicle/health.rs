@@ -46,11 +46,6 @@ impl Vehicle {
         now.as_secs_f64() >= self.p.prearm_s
     }
 
-    /// Manual control input (RC, or a ground station's MANUAL_CONTROL): none is modelled yet.
-    pub fn manual_control_present(&self, _now: Duration) -> bool {
-        false
-    }
-
     /// Whether PX4 would arm in `mode` now (its `can_arm_mode_flags` bit for that mode): the
     /// pre-arm checks, plus what the mode needs: OFFBOARD a setpoint stream, the manual modes
     /// manual control input, AUTO.MISSION a mission (there is none).

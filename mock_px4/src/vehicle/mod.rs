@@ -10,6 +10,7 @@
 
 mod commander;
 mod dynamics;
+mod failsafe;
 mod health;
 mod streams;
 #[cfg(test)]
@@ -144,6 +145,8 @@ enum Task {
     },
     /// Following the offboard setpoint.
     Offboard,
+    /// Position mode: the sticks ask for velocity; centred, it holds where it stopped.
+    Posctl(Option<NedPos>),
 }
 
 /// The last accepted offboard setpoint: per axis (north, east, down), what is not ignored.
@@ -170,7 +173,12 @@ pub struct Vehicle {
     armed_at: Duration,
     took_off: bool,
     landed: MavLandedState,
-    failsafe: bool,
+    /// While a failsafe holds: the user's mode it gives back when its condition clears.
+    failsafe: Option<Px4Mode>,
+    /// When a GCS heartbeat (MAV_TYPE_GCS) was last heard on the link.
+    gcs_heard_at: Option<Duration>,
+    /// The last MANUAL_CONTROL (x, y, z, r) and when it came.
+    manual: Option<(Duration, [i16; 4])>,
     home: NedPos,
     takeoff_alt: f64,
     touchdown_at: Option<Duration>,
@@ -205,7 +213,9 @@ impl Vehicle {
             armed_at: Duration::ZERO,
             took_off: false,
             landed: MavLandedState::MAV_LANDED_STATE_ON_GROUND,
-            failsafe: false,
+            failsafe: None,
+            gcs_heard_at: None,
+            manual: None,
             home: NedPos::default(),
             touchdown_at: None,
             ramp_start: None,
@@ -248,7 +258,7 @@ impl Vehicle {
     /// Whether an offboard-loss failsafe is active (cleared by a mode change, disarming, or
     /// setpoints arriving again, which return the vehicle to OFFBOARD).
     pub fn in_failsafe(&self) -> bool {
-        self.failsafe
+        self.failsafe.is_some()
     }
     pub fn home(&self) -> NedPos {
         self.home
@@ -271,7 +281,7 @@ impl Vehicle {
             } else {
                 MavState::MAV_STATE_UNINIT
             }
-        } else if self.failsafe {
+        } else if self.failsafe.is_some() {
             MavState::MAV_STATE_CRITICAL
         } else {
             MavState::MAV_STATE_ACTIVE
@@ -287,6 +297,10 @@ impl Vehicle {
         if self.mode.main == laei_link::px4::main_mode::AUTO {
             m |=
                 MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
+        }
+        if failsafe::is_manual(self.mode) {
+            // POSCTL: 0x51 disarmed, 0xd1 armed (bridge-pilot-takeover-real-px4.tlog).
+            m |= MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED;
         }
         if self.armed {
             m |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
@@ -331,7 +345,7 @@ impl Vehicle {
         self.took_off = false;
         self.touchdown_at = None;
         self.ramp_start = None;
-        self.failsafe = false;
+        self.failsafe = None;
         // PX4 resets home when it arms.
         self.home = self.k.pos;
         self.task = match self.task {
@@ -346,7 +360,7 @@ impl Vehicle {
     /// OFFBOARD, UNINIT once the landed vehicle disarmed).
     pub(crate) fn disarm(&mut self) {
         self.armed = false;
-        self.failsafe = false;
+        self.failsafe = None;
         self.ramp_start = None;
         self.touchdown_at = None;
         if self.mode != self.mode_after_disarm {
@@ -362,6 +376,8 @@ impl Vehicle {
         self.mode = mode;
         self.task = if mode.is_offboard() {
             Task::Offboard
+        } else if failsafe::is_manual(mode) {
+            Task::Posctl(None)
         } else {
             match mode.sub {
                 auto_sub::TAKEOFF => Task::Takeoff(None),
@@ -408,7 +424,7 @@ impl Vehicle {
             }
             return;
         }
-        self.offboard_failsafe(now);
+        self.failsafes(now);
         let on_ground = self.landed == MavLandedState::MAV_LANDED_STATE_ON_GROUND;
         let spooling = now.saturating_sub(self.armed_at).as_secs_f64() < self.p.spoolup_s;
         let mut r = if spooling && on_ground {
@@ -433,23 +449,6 @@ impl Vehicle {
         self.battery = (self.battery - self.p.battery_drain_per_s * dt_s).max(0.0);
     }
 
-    /// PX4's failsafe framework for the offboard signal (`COM_OBL_RC_ACT` 0, the default: Position
-    /// mode, which without manual control falls back to Return). The action holds only while its
-    /// condition does: once setpoints arrive again the vehicle is back in the mode the user chose,
-    /// OFFBOARD, with no command (`bridge-stall-real-px4.tlog`). A mode the user sets ends the
-    /// failsafe, so a user's RTL or LAND stays.
-    fn offboard_failsafe(&mut self, now: Duration) {
-        let lost = self.offboard_signal_lost(now);
-        if self.mode.is_offboard() && lost {
-            self.announce(MavSeverity::MAV_SEVERITY_CRITICAL, "Failsafe activated");
-            self.set_mode(Px4Mode::RTL);
-            self.failsafe = true;
-        } else if self.failsafe && !lost {
-            self.set_mode(Px4Mode::OFFBOARD);
-            self.failsafe = false;
-        }
-    }
-
     /// The reference the mode asks of the position controller; moves between task phases.
     fn guidance(&mut self) -> Reference {
         let p = self.p.clone();
@@ -466,6 +465,7 @@ impl Vehicle {
                 Reference::hold(pos, &p)
             }
             Task::Hold(Some(h)) => Reference::hold(h, &p),
+            Task::Posctl(hold) => self.posctl(hold),
             Task::Takeoff(None) => {
                 let target = NedPos::new(pos.north, pos.east, pos.down - self.takeoff_alt);
                 self.task = Task::Takeoff(Some(target));

@@ -124,6 +124,7 @@ impl Vehicle {
     /// Everything due on the onboard link at `now`: queued STATUSTEXTs first, then the streams.
     pub fn streams(&mut self, now: Duration) -> Vec<MavMessage> {
         let mut out = std::mem::take(&mut self.outbox);
+        self.gate_statustext(now, &mut out);
         for id in self.sched.due(now) {
             if let Some(m) = self.message(id, now) {
                 out.push(m);

@@ -79,12 +79,26 @@ fn texts(out: &[MavMessage]) -> Vec<String> {
     v
 }
 
-/// A vehicle on a virtual clock, stepped at 100 Hz, collecting what it streams.
+fn heartbeat(mavtype: MavType) -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+/// A vehicle on a virtual clock, stepped at 100 Hz, collecting what it streams. The client is a
+/// ground station (a GCS heartbeat every second, so PX4 sends it STATUSTEXT) unless `peer` says
+/// otherwise.
 struct Sim {
     v: Vehicle,
     t: Duration,
     out: Vec<(Duration, MavMessage)>,
     last_sp: Option<Duration>,
+    peer: MavType,
 }
 
 impl Sim {
@@ -98,9 +112,15 @@ impl Sim {
             t: Duration::ZERO,
             out: Vec::new(),
             last_sp: None,
+            peer: MavType::MAV_TYPE_GCS,
         };
+        s.beat();
         s.tick();
         s
+    }
+    fn beat(&mut self) {
+        let hb = heartbeat(self.peer);
+        assert!(self.send(&hb).is_empty());
     }
     /// Booted and idle until the pre-arm checks have passed and SYS_STATUS shows it (3 s).
     fn new() -> Self {
@@ -139,15 +159,29 @@ impl Sim {
         setpoint: Option<&MavMessage>,
         until: impl Fn(&Vehicle) -> bool,
     ) -> bool {
+        self.run_many(secs, setpoint.as_slice(), until)
+    }
+    /// Runs `secs`, sending each of `msgs` at 20 Hz; stops early when `until` holds.
+    fn run_many(
+        &mut self,
+        secs: f64,
+        msgs: &[&MavMessage],
+        until: impl Fn(&Vehicle) -> bool,
+    ) -> bool {
         let end = self.t + Duration::from_secs_f64(secs);
         let mut n = 0u32;
         while self.t < end {
-            if let Some(m) = setpoint
-                && n.is_multiple_of(5)
-            {
-                let r = self.send(m);
-                assert!(r.is_empty());
-                self.last_sp = Some(self.t);
+            if self.t.as_millis().is_multiple_of(1000) {
+                self.beat();
+            }
+            if n.is_multiple_of(5) {
+                for m in msgs {
+                    let r = self.send(m);
+                    assert!(r.is_empty());
+                    if matches!(m, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)) {
+                        self.last_sp = Some(self.t);
+                    }
+                }
             }
             n += 1;
             self.t += DT;
@@ -549,5 +583,6 @@ fn disarm_in_the_air_needs_force() {
 }
 
 mod failsafe;
+mod gcs;
 mod prearm;
 mod streams;

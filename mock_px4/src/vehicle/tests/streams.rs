@@ -100,7 +100,10 @@ fn timesync_requests_are_answered_and_streamed_requests_carry_boot_time() {
     let MavMessage::TIMESYNC(t) = &out[0] else {
         panic!("{out:?}")
     };
-    assert_eq!((t.tc1, t.ts1, t.target_system), (s.t.as_nanos() as i64, 42, 255));
+    assert_eq!(
+        (t.tc1, t.ts1, t.target_system),
+        (s.t.as_nanos() as i64, 42, 255)
+    );
     let streamed = s.out.iter().rev().find_map(|(at, m)| match m {
         MavMessage::TIMESYNC(t) => Some((*at, t.clone())),
         _ => None,
