@@ -40,16 +40,21 @@
 //! * Manual control: MANUAL_CONTROL (a GCS's virtual joystick), lost after COM_RC_LOSS_T 0.5 s;
 //!   Position mode flies the sticks and holds when centred (the other manual modes are flown as
 //!   Position); manual control lost there → RTL, back when it returns.
-//! * RTL (climb to 5 m above home if lower, return, land), LAND at 0.7 m/s (0.25 below 1 m) with
-//!   landed_state LANDING, "Takeoff detected" above 0.5 m, "Landing detected", disarm 2 s after
-//!   touchdown, or 10 s after arming without taking off. Spool-up (1 s) and take-off ramp (3 s).
+//! * Flight fitted to PX4 SITL (SIH): velocity loop τ 0.6 s horizontal / 0.3 s vertical after a
+//!   0.1 s delay, settling at 0.875 / 0.8 of an offboard velocity setpoint, 4 m/s²; spool-up
+//!   (1 s) and PX4's take-off ramp (3 s, from below hover to MPC_TKO_SPEED 1.5 m/s); RTL (climb to
+//!   5 m above home if lower, return, land); LAND at 0.65 m/s, 0.3 m/s over the last 0.6 m, with
+//!   landed_state LANDING; "Takeoff detected" above 0.5 m, "Landing detected" 3.3 s after ground
+//!   contact, disarm 2 s later, or 10 s after arming without taking off; the EKF's ground offset
+//!   (reported z wanders over 0…0.65 m on the ground).
 //!
 //! # Not reproduced
 //! * The many other PX4 messages (HIGHRES_IMU, ODOMETRY, VFR_HUD, GPS_RAW_INT, EVENT,
 //!   CURRENT_MODE, …), PX4's self-addressed gimbal commands, parameters, missions, MAVLink
 //!   signing, RC, Altitude/Manual/Stabilized/Acro as modes of their own, battery failsafes,
-//!   geofence, yaw (heading stays 0; BODY_NED is therefore LOCAL_NED), the EKF's ground offset
-//!   (ground is `down = 0` here), sensor noise (optional, off by default), wind, lockstep timing;
+//!   geofence, yaw (heading stays 0; BODY_NED is therefore LOCAL_NED), the EKF's constant offset
+//!   (PX4 SITL read −0.56 m on the ground; the mock's ground truth is `down = 0`), sensor noise
+//!   (optional, off by default), wind, lockstep timing;
 //!   one link per vehicle (STATUSTEXT follows whoever last sent a GCS heartbeat on it).
 
 mod control;

@@ -286,6 +286,10 @@ impl Vehicle {
         }
         self.sp_accepted += 1;
         self.sp = Some(sp);
+        self.sp_queue.push_back((now, sp));
+        if self.sp_queue.len() > 256 {
+            self.sp_queue.pop_front();
+        }
         if self
             .sp_last
             .is_none_or(|t| now.saturating_sub(t).as_secs_f64() > self.max_gap())

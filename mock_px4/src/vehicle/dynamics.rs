@@ -1,6 +1,9 @@
-//! Point-mass multicopter under a cascaded position → velocity controller: the velocity tracks its
-//! reference to first order (`vel_gain`), bounded by the acceleration limits, the velocity by the
-//! speed limits; the ground (`down = 0`) stops it.
+//! Point-mass multicopter under a cascaded position → velocity controller, fitted to PX4 SITL
+//! (SIH quadrotor) as `docs/px4-sitl-observed.md` § 7 describes: the velocity follows its
+//! reference with a first-order lag (`vel_tau_xy`, `vel_tau_z`) towards a fraction of it
+//! (`offboard_gain_xy`, `offboard_gain_z` for offboard setpoints: PX4's P loop against SIH's
+//! drag), bounded by the acceleration limits, the velocity by the speed limits; the ground
+//! (`down = 0`) stops it.
 
 use super::{Setpoint, VehicleParams};
 use laei_transforms::{NedPos, NedVel};
@@ -22,8 +25,11 @@ pub(crate) struct Reference {
     pub vel: [Option<f64>; 3],
     pub acc: [Option<f64>; 3],
     pub max_xy: f64,
+    /// Upward speed limit; negative during the start of PX4's take-off ramp (it pushes down).
     pub max_up: f64,
     pub max_down: f64,
+    /// The fraction of the velocity reference the vehicle settles at, horizontal and vertical.
+    pub gain: [f64; 2],
 }
 
 impl Reference {
@@ -36,6 +42,7 @@ impl Reference {
             max_xy: p.vel_xy_max,
             max_up: p.vel_up_max,
             max_down: p.vel_down_max,
+            gain: [1.0, 1.0],
         }
     }
 
@@ -61,6 +68,7 @@ impl Reference {
             pos: sp.pos,
             vel: sp.vel,
             acc: sp.acc,
+            gain: [p.offboard_gain_xy, p.offboard_gain_z],
             ..Self::idle(p)
         }
     }
@@ -95,9 +103,15 @@ impl Reference {
             v[0] *= k;
             v[1] *= k;
         }
-        v[2] = v[2].clamp(-self.max_up, self.max_down);
+        v[2] = clamp_down(v[2], self.max_up, self.max_down);
         v
     }
+}
+
+/// A downward velocity within [-max_up, max_down]; max_up may be negative (then it must go down
+/// at least that fast), and the upper bound wins if the two cross.
+fn clamp_down(v: f64, max_up: f64, max_down: f64) -> f64 {
+    v.max(-max_up).min(max_down)
 }
 
 fn arr(v: NedVel) -> [f64; 3] {
@@ -109,11 +123,13 @@ pub(crate) fn integrate(k: &mut Kinematics, r: &Reference, p: &VehicleParams, dt
     let pos = [k.pos.north, k.pos.east, k.pos.down];
     let vel = arr(k.vel);
     let vref = r.velocity(pos, p);
+    let tau = [p.vel_tau_xy, p.vel_tau_xy, p.vel_tau_z].map(|t| t.max(dt));
+    let gain = [r.gain[0], r.gain[0], r.gain[1]];
     let mut a = [0.0; 3];
     for i in 0..3 {
         let tracked = r.pos[i].is_some() || r.vel[i].is_some() || r.acc[i].is_none();
         let fb = if tracked {
-            p.vel_gain * (vref[i] - vel[i])
+            (gain[i] * vref[i] - vel[i]) / tau[i]
         } else {
             0.0
         };
@@ -125,8 +141,8 @@ pub(crate) fn integrate(k: &mut Kinematics, r: &Reference, p: &VehicleParams, dt
         a[1] *= p.acc_xy / h;
     }
     a[2] = a[2].clamp(-p.acc_z, p.acc_z);
-    if k.pos.down >= 0.0 && a[2] >= 0.0 && vel[2] >= 0.0 {
-        // On the ground and not lifting off: the vehicle sits.
+    if k.pos.down >= 0.0 && vref[2] >= 0.0 && vel[2] >= 0.0 && r.acc[2].is_none_or(|a| a >= 0.0) {
+        // On the ground and not asked to lift off: the vehicle sits.
         k.pos.down = 0.0;
         k.vel = NedVel::ZERO;
         k.acc = NedVel::ZERO;
@@ -138,7 +154,7 @@ pub(crate) fn integrate(k: &mut Kinematics, r: &Reference, p: &VehicleParams, dt
         v[0] *= r.max_xy / h;
         v[1] *= r.max_xy / h;
     }
-    v[2] = v[2].clamp(-r.max_up, r.max_down);
+    v[2] = v[2].min(r.max_down).max(-r.max_up.max(0.0));
     k.pos.north += v[0] * dt;
     k.pos.east += v[1] * dt;
     k.pos.down += v[2] * dt;

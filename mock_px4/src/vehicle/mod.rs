@@ -4,30 +4,32 @@
 //! Time is always an input: [`Vehicle::handle`] takes what arrived, [`Vehicle::step`] advances the
 //! physics and the state machines, [`Vehicle::streams`] says what is due on the onboard link.
 //!
-//! Frame: the vehicle's PX4 local NED frame, origin where it booted, ground at `down = 0` (PX4 SITL
-//! reads about −0.56 m on the ground: its EKF origin is not the ground; this model does not copy
-//! that offset).
+//! Frame: the vehicle's PX4 local NED frame, origin where it booted, ground at `down = 0`. The
+//! reported LOCAL_POSITION_NED z carries the EKF's wandering ground offset (0…0.65 m, as the bridge
+//! recordings show); PX4 SITL's constant −0.56 m of `px4-sitl-sih-offboard.tlog` is not copied.
 
 mod commander;
 mod dynamics;
 mod failsafe;
+mod flight;
 mod health;
 mod streams;
 #[cfg(test)]
 mod tests;
 
-use dynamics::{Kinematics, Reference};
+use dynamics::Kinematics;
 use laei_link::px4::Px4Mode;
 use laei_transforms::{NedPos, NedVel};
 use mavlink::dialects::common::{MavLandedState, MavMessage, MavModeFlag, MavSeverity, MavState};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::collections::VecDeque;
 use std::time::Duration;
 
 pub use streams::{DEFAULT_STREAMS, stream_ids};
 
 /// PX4 parameters and the model's constants. Defaults are PX4's defaults (parameter names given)
-/// or what the SITL recording showed.
+/// or fitted to the SITL recordings (`docs/px4-sitl-observed.md` § 7 gives each fit).
 #[derive(Debug, Clone, PartialEq)]
 pub struct VehicleParams {
     /// Geodetic position of the local origin (where the vehicle booted).
@@ -55,8 +57,12 @@ pub struct VehicleParams {
     pub disarm_preland_s: f64,
     /// `MPC_SPOOLUP_TIME`: no motion this long after arming (s).
     pub spoolup_s: f64,
-    /// `MPC_TKO_RAMP_T`: the upward speed limit ramps from 0 over this long at take-off (s).
+    /// `MPC_TKO_RAMP_T`: the upward speed limit ramps from `takeoff_ramp_init` to
+    /// `takeoff_speed` over this long at take-off (s).
     pub takeoff_ramp_s: f64,
+    /// Where the take-off ramp starts (m/s up; negative: thrust below hover). PX4 starts it at
+    /// −g / `MPC_Z_VEL_P_ACC` = −2.45; SIH lifts off as if from −1.0 (fit, three recordings).
+    pub takeoff_ramp_init: f64,
     /// `MIS_TAKEOFF_ALT` (m above the take-off point).
     pub takeoff_alt_m: f64,
     /// `MPC_TKO_SPEED` (m/s).
@@ -65,23 +71,46 @@ pub struct VehicleParams {
     pub rtl_alt_m: f64,
     /// RTL horizontal speed (`MPC_XY_CRUISE`, m/s).
     pub rtl_speed: f64,
-    /// `MPC_LAND_SPEED` (m/s).
+    /// Descent speed of AUTO.LAND below `land_alt2_m` (m/s): `MPC_LAND_SPEED` is 0.7, SIH flies
+    /// 0.64–0.68 (three recordings).
     pub land_speed: f64,
-    /// Final descent speed below `land_crawl_alt_m` (m/s).
+    /// `MPC_LAND_ALT1`, `MPC_LAND_ALT2` (m): above ALT1 LAND descends at `vel_down_max`, blended
+    /// down to `land_speed` at ALT2.
+    pub land_alt1_m: f64,
+    pub land_alt2_m: f64,
+    /// `MPC_LAND_CRWL` (m/s), flown over the last `land_crawl_alt_m` (PX4: `MPC_LAND_ALT3` 1 m
+    /// by its distance sensor; the crawl began 0.55–0.62 m above the touchdown).
     pub land_crawl_speed: f64,
     pub land_crawl_alt_m: f64,
+    /// The land detector says ON_GROUND this long after ground contact (s): 3.35–3.37 s in the
+    /// bridge's mission and stall recordings (`LNDMC_TRIG_TIME` stages while the thrust winds
+    /// down).
+    pub land_detect_s: f64,
     /// Landed → in air above this height (m).
     pub takeoff_detect_alt_m: f64,
-    /// Acceleration limits (`MPC_ACC_HOR`, vertical), m/s².
+    /// Acceleration limits, m/s²: horizontal fitted (4.0), vertical `MPC_ACC_DOWN_MAX`-like.
     pub acc_xy: f64,
     pub acc_z: f64,
     /// `MPC_XY_VEL_MAX`, `MPC_Z_VEL_MAX_UP`, `MPC_Z_VEL_MAX_DN` (m/s).
     pub vel_xy_max: f64,
     pub vel_up_max: f64,
     pub vel_down_max: f64,
-    /// Position P gain (1/s) and velocity-tracking gain (1/s) of the controller model.
+    /// Position P gain (1/s; `MPC_XY_P` 0.95, `MPC_Z_P` 1.0).
     pub pos_gain: f64,
-    pub vel_gain: f64,
+    /// Velocity-loop time constants (s): horizontal 0.6, vertical 0.3 (fit).
+    pub vel_tau_xy: f64,
+    pub vel_tau_z: f64,
+    /// The fraction of an offboard velocity setpoint the vehicle settles at: horizontal 0.875,
+    /// vertical 0.8 (fit: PX4's velocity P loop against SIH's drag; the integrators do not catch
+    /// up within the recordings' steps).
+    pub offboard_gain_xy: f64,
+    pub offboard_gain_z: f64,
+    /// Offboard setpoints act this long after they arrive (s; fit 0.1).
+    pub offboard_delay_s: f64,
+    /// The EKF's ground offset: reported z on the ground wanders between 0 and this (m; the
+    /// bridge recordings: +0.01…+0.63), at `ground_z_drift_rate` (m/s). 0 = none.
+    pub ground_z_drift_m: f64,
+    pub ground_z_drift_rate: f64,
     /// Battery drain while armed, fraction of capacity per second.
     pub battery_drain_per_s: f64,
     /// Standard deviation of the (uniform, seeded) noise on reported positions, m; 0 = none.
@@ -105,21 +134,31 @@ impl Default for VehicleParams {
             disarm_preland_s: 10.0,
             spoolup_s: 1.0,
             takeoff_ramp_s: 3.0,
+            takeoff_ramp_init: -1.0,
             takeoff_alt_m: 2.5,
             takeoff_speed: 1.5,
             rtl_alt_m: 5.0,
             rtl_speed: 5.0,
-            land_speed: 0.7,
-            land_crawl_speed: 0.25,
-            land_crawl_alt_m: 1.0,
+            land_speed: 0.65,
+            land_alt1_m: 10.0,
+            land_alt2_m: 5.0,
+            land_crawl_speed: 0.3,
+            land_crawl_alt_m: 0.6,
+            land_detect_s: 3.3,
             takeoff_detect_alt_m: 0.5,
-            acc_xy: 3.0,
-            acc_z: 2.0,
+            acc_xy: 4.0,
+            acc_z: 3.0,
             vel_xy_max: 12.0,
             vel_up_max: 3.0,
             vel_down_max: 1.5,
             pos_gain: 1.0,
-            vel_gain: 2.5,
+            vel_tau_xy: 0.6,
+            vel_tau_z: 0.3,
+            offboard_gain_xy: 0.875,
+            offboard_gain_z: 0.8,
+            offboard_delay_s: 0.1,
+            ground_z_drift_m: 0.65,
+            ground_z_drift_rate: 0.05,
             battery_drain_per_s: 0.001,
             noise_m: 0.0,
             seed: 0,
@@ -181,9 +220,14 @@ pub struct Vehicle {
     manual: Option<(Duration, [i16; 4])>,
     home: NedPos,
     takeoff_alt: f64,
+    /// When landing was detected (the disarm timer runs from here).
     touchdown_at: Option<Duration>,
+    /// Since when the vehicle touches the ground (the land detector's timer).
+    contact_since: Option<Duration>,
     ramp_start: Option<Duration>,
     sp: Option<Setpoint>,
+    /// Setpoints by arrival, for the reaction delay.
+    sp_queue: VecDeque<(Duration, Setpoint)>,
     sp_last: Option<Duration>,
     sp_stream_start: Option<Duration>,
     sp_accepted: u64,
@@ -193,11 +237,20 @@ pub struct Vehicle {
     outbox: Vec<MavMessage>,
     text_id: u16,
     rng: ChaCha8Rng,
+    /// The EKF's ground offset (m, reported z minus true z), its rate and where it is heading.
+    z_drift: f64,
+    z_drift_rate: f64,
+    z_drift_target: f64,
+    drift_rng: ChaCha8Rng,
 }
 
 impl Vehicle {
     /// A vehicle booted at its local origin, on the ground, disarmed, in AUTO.LOITER.
     pub fn new(sysid: u8, params: VehicleParams) -> Self {
+        let mut drift_rng = ChaCha8Rng::seed_from_u64(params.seed ^ u64::from(sysid) ^ 0x5eed_d81f);
+        let max = params.ground_z_drift_m.max(0.0);
+        let z_drift = drift_rng.gen_range(0.0..=max / 2.0);
+        let z_drift_target = drift_rng.gen_range(0.0..=max);
         Self {
             sysid,
             compid: 1,
@@ -218,8 +271,10 @@ impl Vehicle {
             manual: None,
             home: NedPos::default(),
             touchdown_at: None,
+            contact_since: None,
             ramp_start: None,
             sp: None,
+            sp_queue: VecDeque::new(),
             sp_last: None,
             sp_stream_start: None,
             sp_accepted: 0,
@@ -227,6 +282,10 @@ impl Vehicle {
             battery: 1.0,
             outbox: Vec::new(),
             text_id: 0,
+            z_drift,
+            z_drift_rate: 0.0,
+            z_drift_target,
+            drift_rng,
         }
     }
 
@@ -344,6 +403,7 @@ impl Vehicle {
         self.armed_at = now;
         self.took_off = false;
         self.touchdown_at = None;
+        self.contact_since = None;
         self.ramp_start = None;
         self.failsafe = None;
         // PX4 resets home when it arms.
@@ -409,136 +469,6 @@ impl Vehicle {
             }
         } else {
             Task::RtlReturn { down }
-        }
-    }
-
-    /// Advances the vehicle to `now` by `dt`: failsafes, the mode's guidance, the physics, the
-    /// land detector and auto-disarm.
-    pub fn step(&mut self, now: Duration, dt: Duration) {
-        let dt_s = dt.as_secs_f64();
-        if !self.armed {
-            dynamics::unpowered(&mut self.k, dt_s);
-            if self.landed != MavLandedState::MAV_LANDED_STATE_ON_GROUND && self.k.pos.down >= -0.02
-            {
-                self.landed = MavLandedState::MAV_LANDED_STATE_ON_GROUND;
-            }
-            return;
-        }
-        self.failsafes(now);
-        let on_ground = self.landed == MavLandedState::MAV_LANDED_STATE_ON_GROUND;
-        let spooling = now.saturating_sub(self.armed_at).as_secs_f64() < self.p.spoolup_s;
-        let mut r = if spooling && on_ground {
-            Reference::idle(&self.p)
-        } else {
-            self.guidance()
-        };
-        if on_ground && !spooling && self.ramp_start.is_none() && r.wants_climb(self.k.pos) {
-            self.ramp_start = Some(now);
-        }
-        if let Some(start) = self.ramp_start {
-            let f = if self.p.takeoff_ramp_s > 0.0 {
-                (now.saturating_sub(start).as_secs_f64() / self.p.takeoff_ramp_s).min(1.0)
-            } else {
-                1.0
-            };
-            r.max_up *= f;
-        }
-        dynamics::integrate(&mut self.k, &r, &self.p, dt_s);
-        self.land_detector(now);
-        self.auto_disarm(now);
-        self.battery = (self.battery - self.p.battery_drain_per_s * dt_s).max(0.0);
-    }
-
-    /// The reference the mode asks of the position controller; moves between task phases.
-    fn guidance(&mut self) -> Reference {
-        let p = self.p.clone();
-        let pos = self.k.pos;
-        let in_air = self.landed != MavLandedState::MAV_LANDED_STATE_ON_GROUND;
-        match self.task {
-            Task::Offboard => match self.sp {
-                Some(sp) => Reference::from_setpoint(&sp, &p),
-                None => Reference::hold(pos, &p),
-            },
-            Task::Hold(None) if !in_air => Reference::idle(&p),
-            Task::Hold(None) => {
-                self.task = Task::Hold(Some(pos));
-                Reference::hold(pos, &p)
-            }
-            Task::Hold(Some(h)) => Reference::hold(h, &p),
-            Task::Posctl(hold) => self.posctl(hold),
-            Task::Takeoff(None) => {
-                let target = NedPos::new(pos.north, pos.east, pos.down - self.takeoff_alt);
-                self.task = Task::Takeoff(Some(target));
-                Reference::hold(target, &p).limit_up(p.takeoff_speed)
-            }
-            Task::Takeoff(Some(t)) => {
-                if in_air && pos.down <= t.down + 0.2 {
-                    self.mode = Px4Mode::LOITER;
-                    self.task = Task::Hold(Some(t));
-                }
-                Reference::hold(t, &p).limit_up(p.takeoff_speed)
-            }
-            Task::Land(n, e) => {
-                let speed = if self.altitude_above_ground() < p.land_crawl_alt_m {
-                    p.land_crawl_speed
-                } else {
-                    p.land_speed
-                };
-                Reference::descend(n, e, speed, &p)
-            }
-            Task::RtlClimb { north, east, down } => {
-                if pos.down <= down + 0.3 {
-                    self.task = Task::RtlReturn { down };
-                }
-                Reference::hold(NedPos::new(north, east, down), &p)
-            }
-            Task::RtlReturn { down } => {
-                let home = NedPos::new(self.home.north, self.home.east, down);
-                if pos.horizontal_distance(home) < 1.0 && self.k.vel.horizontal_speed() < 1.0 {
-                    self.task = Task::Land(home.north, home.east);
-                }
-                Reference::hold(home, &p).limit_xy(p.rtl_speed)
-            }
-        }
-    }
-
-    fn land_detector(&mut self, now: Duration) {
-        use MavLandedState::*;
-        let alt = self.altitude_above_ground();
-        if self.landed == MAV_LANDED_STATE_ON_GROUND {
-            if alt > self.p.takeoff_detect_alt_m {
-                self.landed = MAV_LANDED_STATE_IN_AIR;
-                self.took_off = true;
-                self.touchdown_at = None;
-                self.announce(MavSeverity::MAV_SEVERITY_INFO, "Takeoff detected");
-            }
-            return;
-        }
-        if alt <= 0.02 && self.k.vel.down.abs() < 0.3 {
-            self.landed = MAV_LANDED_STATE_ON_GROUND;
-            self.touchdown_at = Some(now);
-            self.ramp_start = None;
-            self.announce(MavSeverity::MAV_SEVERITY_INFO, "Landing detected");
-            return;
-        }
-        self.landed = if matches!(self.task, Task::Land(..)) {
-            MAV_LANDED_STATE_LANDING
-        } else {
-            MAV_LANDED_STATE_IN_AIR
-        };
-    }
-
-    fn auto_disarm(&mut self, now: Duration) {
-        if !self.armed || self.landed != MavLandedState::MAV_LANDED_STATE_ON_GROUND {
-            return;
-        }
-        let since = |t: Duration| now.saturating_sub(t).as_secs_f64();
-        let disarm = match self.touchdown_at {
-            Some(t) => since(t) >= self.p.disarm_land_s,
-            None => !self.took_off && since(self.armed_at) >= self.p.disarm_preland_s,
-        };
-        if disarm {
-            self.disarm();
         }
     }
 

@@ -197,10 +197,10 @@ impl Vehicle {
                     time_boot_ms: boot_ms,
                     x: (k.pos.north + n) as f32,
                     y: (k.pos.east + e) as f32,
-                    z: (k.pos.down + d) as f32,
+                    z: (k.pos.down + self.z_drift + d) as f32,
                     vx: k.vel.north as f32,
                     vy: k.vel.east as f32,
-                    vz: k.vel.down as f32,
+                    vz: (k.vel.down + self.z_drift_rate) as f32,
                 })
             }
             GLOBAL_POSITION_INT => {

@@ -356,17 +356,18 @@ fn offboard_flight_climb_velocity_failsafe_rtl_land_disarm() {
         (0x91, 0x0006_0000, MavState::MAV_STATE_ACTIVE)
     );
 
-    // Velocity-only setpoint north at 1 m/s.
+    // Velocity-only setpoint north at 1 m/s: PX4 SITL reached 0.87 m/s in 4 s, never 1.0
+    // (px4-sitl-sih-offboard.tlog; tests/dynamics.rs has the fit).
     let north0 = s.v.position().north;
     s.run(4.0, Some(&vel_sp(1.0, 0.0, 0.0)), never);
     assert!(
-        (s.v.velocity().north - 1.0).abs() < 0.05,
+        (s.v.velocity().north - 0.875).abs() < 0.02,
         "vx {}",
         s.v.velocity().north
     );
     assert!(s.v.velocity().east.abs() < 0.01 && s.v.velocity().down.abs() < 0.05);
     let moved = s.v.position().north - north0;
-    assert!((3.0..4.0).contains(&moved), "moved {moved}");
+    assert!((2.6..3.3).contains(&moved), "moved {moved}");
 
     // Setpoints stop: failsafe after COM_OF_LOSS_T.
     let last = s.last_sp.expect("setpoints were sent");
@@ -411,52 +412,6 @@ fn offboard_flight_climb_velocity_failsafe_rtl_land_disarm() {
         (hb.base_mode.bits(), hb.custom_mode, hb.system_status),
         (0x11, 0x0006_0000, MavState::MAV_STATE_UNINIT)
     );
-}
-
-#[test]
-fn nav_land_descends_at_land_speed_and_disarms_two_seconds_after_touchdown() {
-    let mut s = airborne();
-    s.run(2.0, Some(&vel_sp(0.0, 0.0, 0.0)), never);
-    let out = s.cmd(
-        MavCmd::MAV_CMD_NAV_LAND,
-        [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN],
-    );
-    assert_eq!(
-        acks(&out),
-        [(MavCmd::MAV_CMD_NAV_LAND, MavResult::MAV_RESULT_ACCEPTED)]
-    );
-    assert_eq!(texts(&out), ["Landing at current position"]);
-    assert_eq!(s.v.mode(), Px4Mode::LAND);
-    s.run(2.0, None, never);
-    assert_eq!(s.v.landed_state(), MavLandedState::MAV_LANDED_STATE_LANDING);
-    assert!(
-        (s.v.velocity().down - 0.7).abs() < 0.02,
-        "vz {}",
-        s.v.velocity().down
-    );
-    assert!(s.run(30.0, None, |v| v.position().down > -0.5));
-    assert!(
-        (s.v.velocity().down - 0.25).abs() < 0.02,
-        "crawl vz {}",
-        s.v.velocity().down
-    );
-    let t0 = s.t;
-    assert!(s.run(30.0, None, |v| v.landed_state()
-        == MavLandedState::MAV_LANDED_STATE_ON_GROUND));
-    let touchdown = s.t;
-    assert!(
-        s.texts_since(t0)
-            .iter()
-            .any(|(_, t)| t == "Landing detected")
-    );
-    assert!(s.run(5.0, None, |v| !v.armed()));
-    let wait = (s.t - touchdown).as_secs_f64();
-    assert!(
-        (2.0..2.05).contains(&wait),
-        "disarmed {wait} s after touchdown"
-    );
-    // LAND prevents arming: disarmed, PX4 returns to the user's OFFBOARD.
-    assert_eq!(s.v.mode(), Px4Mode::OFFBOARD);
 }
 
 #[test]
@@ -582,6 +537,7 @@ fn disarm_in_the_air_needs_force() {
     assert_eq!(s.v.position().down, 0.0);
 }
 
+mod dynamics;
 mod failsafe;
 mod gcs;
 mod prearm;
