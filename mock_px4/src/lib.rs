@@ -30,11 +30,13 @@
 //!   with 21196), DO_SET_MODE (every accepted one acked twice; OFFBOARD accepted disarmed without
 //!   setpoints, TEMPORARILY_REJECTED armed without them; a manual mode without MANUAL_CONTROL
 //!   ACCEPTED then TEMPORARILY_REJECTED + "Switching to Position is currently not available"),
-//!   NAV_TAKEOFF, NAV_LAND ("Landing at current position"), NAV_RETURN_TO_LAUNCH, anything else
-//!   UNSUPPORTED.
+//!   NAV_TAKEOFF, NAV_LAND ("Landing at current position"), NAV_RETURN_TO_LAUNCH,
+//!   REQUEST_MESSAGE (the streams and AUTOPILOT_VERSION: PX4's capability bits, v1.17 dev),
+//!   REQUEST_AUTOPILOT_CAPABILITIES, anything else UNSUPPORTED.
 //! * Offboard: SET_POSITION_TARGET_LOCAL_NED in LOCAL_NED or BODY_NED; all-ignored masks rejected;
-//!   position, velocity, acceleration per axis; "present" after > 2 Hz for ≥ 1 s; lost after
-//!   COM_OF_LOSS_T = 1 s → "Failsafe activated" (severity 2), AUTO.RTL (Position with manual
+//!   position, velocity, acceleration per axis; "present" while the last setpoint is under
+//!   COM_OF_LOSS_T = 1 s old (PX4's offboardCheck; so MAVSDK's arm, one setpoint, OFFBOARD flies),
+//!   lost after that → "Failsafe activated" (severity 2), AUTO.RTL (Position with manual
 //!   control), CRITICAL; setpoints that arrive again put it back in OFFBOARD by itself (a user's
 //!   RTL or LAND stays).
 //! * Manual control: MANUAL_CONTROL (a GCS's virtual joystick), lost after COM_RC_LOSS_T 0.5 s;

@@ -156,6 +156,14 @@ impl Vehicle {
                     None => MAV_RESULT_DENIED,
                 }
             }
+            // Superseded by REQUEST_MESSAGE(148), still sent by MAVSDK and QGroundControl.
+            #[allow(deprecated)]
+            MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
+                if p[0] >= 0.5 {
+                    extra.extend(self.message(super::stream_ids::AUTOPILOT_VERSION, now));
+                }
+                MAV_RESULT_ACCEPTED
+            }
             _ => MAV_RESULT_UNSUPPORTED,
         };
         let mut out = vec![ack(result)];

@@ -47,9 +47,13 @@ pub struct VehicleParams {
     pub sensors_s: f64,
     /// `COM_OF_LOSS_T`: offboard signal lost after this long without a setpoint (s).
     pub of_loss_t_s: f64,
-    /// Setpoints must arrive faster than this to count as a stream (Hz).
+    /// With `offboard_prime_s` > 0: setpoints must arrive faster than this to count as a
+    /// stream (Hz)...
     pub offboard_min_rate_hz: f64,
     /// ...and have done so for this long before OFFBOARD may be entered armed or armed into (s).
+    /// PX4 asks for none of this (its `offboardCheck`: one setpoint within `COM_OF_LOSS_T`; PX4's
+    /// docs advise a stream for ~1 s), so 0: MAVSDK's flow (arm, one setpoint, OFFBOARD at once)
+    /// is accepted as PX4 accepts it.
     pub offboard_prime_s: f64,
     /// `COM_DISARM_LAND`: disarm this long after landing (s).
     pub disarm_land_s: f64,
@@ -129,7 +133,7 @@ impl Default for VehicleParams {
             sensors_s: 1.0,
             of_loss_t_s: 1.0,
             offboard_min_rate_hz: 2.0,
-            offboard_prime_s: 1.0,
+            offboard_prime_s: 0.0,
             disarm_land_s: 2.0,
             disarm_preland_s: 10.0,
             spoolup_s: 1.0,
@@ -367,8 +371,15 @@ impl Vehicle {
         m
     }
 
-    /// Setpoints arrive above `offboard_min_rate_hz` and have for `offboard_prime_s`.
+    /// PX4's offboard signal: a setpoint within `COM_OF_LOSS_T`; with `offboard_prime_s` > 0 also
+    /// a stream above `offboard_min_rate_hz` for that long.
     pub fn offboard_signal_present(&self, now: Duration) -> bool {
+        if self.offboard_signal_lost(now) {
+            return false;
+        }
+        if self.p.offboard_prime_s <= 0.0 {
+            return true;
+        }
         match (self.sp_last, self.sp_stream_start) {
             (Some(last), Some(start)) => {
                 now.saturating_sub(last).as_secs_f64() <= self.max_gap()

@@ -15,6 +15,8 @@ pub mod stream_ids {
     pub const GLOBAL_POSITION_INT: u32 = 33;
     pub const TIMESYNC: u32 = 111;
     pub const ALTITUDE: u32 = 141;
+    /// Not streamed: sent when asked (REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES).
+    pub const AUTOPILOT_VERSION: u32 = 148;
     pub const BATTERY_STATUS: u32 = 147;
     pub const HOME_POSITION: u32 = 242;
     pub const EXTENDED_SYS_STATE: u32 = 245;
@@ -39,6 +41,13 @@ pub const DEFAULT_STREAMS: [(u32, f64); 10] = {
 };
 
 const EARTH_RADIUS_M: f64 = 6_378_137.0;
+/// AUTOPILOT_VERSION `capabilities` as PX4's `send_autopilot_capabilities()` sets them:
+/// MISSION_FLOAT, PARAM_FLOAT, MISSION_INT, COMMAND_INT, PARAM_ENCODE_BYTEWISE, FTP,
+/// SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED, SET_ACTUATOR_TARGET (now RESERVED3),
+/// FLIGHT_TERMINATION, MAVLINK2, MISSION_FENCE, MISSION_RALLY.
+const PX4_CAPABILITIES: u64 = 0xecff;
+/// `flight_sw_version`: PX4 v1.17.0, development build (major, minor, patch, type 0 = dev).
+const PX4_VERSION: u32 = 0x0111_0000;
 
 #[derive(Debug, Clone)]
 struct Stream {
@@ -277,6 +286,20 @@ impl Vehicle {
                     time_usec: now.as_micros() as u64,
                 })
             }
+            AUTOPILOT_VERSION => MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
+                capabilities: MavProtocolCapability::from_bits_retain(PX4_CAPABILITIES),
+                uid: 0x4c41_4549_0000_0000 | u64::from(self.sysid),
+                flight_sw_version: PX4_VERSION,
+                middleware_sw_version: PX4_VERSION,
+                os_sw_version: 0,
+                board_version: 0,
+                vendor_id: 0,
+                product_id: 0,
+                flight_custom_version: [0; 8],
+                middleware_custom_version: [0; 8],
+                os_custom_version: [0; 8],
+                uid2: [0; 18],
+            }),
             TIMESYNC => MavMessage::TIMESYNC(TIMESYNC_DATA {
                 tc1: 0,
                 ts1: now.as_nanos() as i64,

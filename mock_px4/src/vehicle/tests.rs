@@ -462,17 +462,17 @@ fn setpoints_in_other_frames_are_rejected() {
 }
 
 #[test]
-fn offboard_needs_a_second_of_setpoints_above_two_hz() {
+fn offboard_needs_a_setpoint_within_com_of_loss_t_like_px4() {
+    // PX4's offboardCheck: the last setpoint no older than COM_OF_LOSS_T (1 s).
     let mut s = Sim::new();
-    let m = vel_sp(0.0, 0.0, 0.0);
-    s.run(0.8, Some(&m), never);
     assert!(!s.v.offboard_signal_present(s.t));
-    s.run(0.3, Some(&m), never);
+    assert!(s.send(&vel_sp(0.0, 0.0, 0.0)).is_empty());
     assert!(s.v.offboard_signal_present(s.t));
-    // A gap above 0.5 s restarts the count.
-    s.run(0.6, None, never);
+    s.run(0.99, None, never);
+    assert!(s.v.offboard_signal_present(s.t));
+    s.run(0.02, None, never);
     assert!(!s.v.offboard_signal_present(s.t));
-    // Armed in LOITER, OFFBOARD is refused until the stream is primed again.
+    // Armed in LOITER without setpoints, OFFBOARD is refused.
     assert_eq!(acks(&s.arm())[0].1, MavResult::MAV_RESULT_ACCEPTED);
     assert_eq!(
         acks(&s.set_mode(6, 0)),
@@ -481,6 +481,25 @@ fn offboard_needs_a_second_of_setpoints_above_two_hz() {
             MavResult::MAV_RESULT_TEMPORARILY_REJECTED
         )]
     );
+}
+
+#[test]
+fn a_stricter_offboard_prime_wants_a_second_of_setpoints_above_two_hz() {
+    let mut s = Sim::booting_with(VehicleParams {
+        offboard_prime_s: 1.0,
+        ..VehicleParams::default()
+    });
+    s.run(3.0, None, never);
+    let m = vel_sp(0.0, 0.0, 0.0);
+    s.run(0.8, Some(&m), never);
+    assert!(!s.v.offboard_signal_present(s.t));
+    s.run(0.3, Some(&m), never);
+    assert!(s.v.offboard_signal_present(s.t));
+    // A gap above 0.5 s restarts the count.
+    s.run(0.6, None, never);
+    assert!(!s.v.offboard_signal_present(s.t));
+    s.run(0.2, Some(&m), never);
+    assert!(!s.v.offboard_signal_present(s.t));
 }
 
 #[test]
@@ -540,5 +559,6 @@ fn disarm_in_the_air_needs_force() {
 mod dynamics;
 mod failsafe;
 mod gcs;
+mod mavsdk;
 mod prearm;
 mod streams;
