@@ -15,6 +15,8 @@ pub mod stream_ids {
     pub const GLOBAL_POSITION_INT: u32 = 33;
     pub const TIMESYNC: u32 = 111;
     pub const ALTITUDE: u32 = 141;
+    /// Not streamed: sent when asked (REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES).
+    pub const AUTOPILOT_VERSION: u32 = 148;
     pub const BATTERY_STATUS: u32 = 147;
     pub const HOME_POSITION: u32 = 242;
     pub const EXTENDED_SYS_STATE: u32 = 245;
@@ -39,10 +41,13 @@ pub const DEFAULT_STREAMS: [(u32, f64); 10] = {
 };
 
 const EARTH_RADIUS_M: f64 = 6_378_137.0;
-const SENSORS_PRESENT: u32 = 0x0300_402f;
-const SENSORS_ENABLED: u32 = 0x0301_402f;
-const SENSORS_HEALTH: u32 = 0x1320_c83f;
-const PREARM_CHECK: u32 = 0x1000_0000;
+/// AUTOPILOT_VERSION `capabilities` as PX4's `send_autopilot_capabilities()` sets them:
+/// MISSION_FLOAT, PARAM_FLOAT, MISSION_INT, COMMAND_INT, PARAM_ENCODE_BYTEWISE, FTP,
+/// SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED, SET_ACTUATOR_TARGET (now RESERVED3),
+/// FLIGHT_TERMINATION, MAVLINK2, MISSION_FENCE, MISSION_RALLY.
+const PX4_CAPABILITIES: u64 = 0xecff;
+/// `flight_sw_version`: PX4 v1.17.0, development build (major, minor, patch, type 0 = dev).
+const PX4_VERSION: u32 = 0x0111_0000;
 
 #[derive(Debug, Clone)]
 struct Stream {
@@ -128,6 +133,7 @@ impl Vehicle {
     /// Everything due on the onboard link at `now`: queued STATUSTEXTs first, then the streams.
     pub fn streams(&mut self, now: Duration) -> Vec<MavMessage> {
         let mut out = std::mem::take(&mut self.outbox);
+        self.gate_statustext(now, &mut out);
         for id in self.sched.due(now) {
             if let Some(m) = self.message(id, now) {
                 out.push(m);
@@ -179,7 +185,7 @@ impl Vehicle {
                 mavtype: MavType::MAV_TYPE_QUADROTOR,
                 autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
                 base_mode: self.base_mode(),
-                system_status: self.system_status(),
+                system_status: self.system_status(now),
                 mavlink_version: 3,
             }),
             ATTITUDE => {
@@ -200,10 +206,10 @@ impl Vehicle {
                     time_boot_ms: boot_ms,
                     x: (k.pos.north + n) as f32,
                     y: (k.pos.east + e) as f32,
-                    z: (k.pos.down + d) as f32,
+                    z: (k.pos.down + self.z_drift + d) as f32,
                     vx: k.vel.north as f32,
                     vy: k.vel.east as f32,
-                    vz: k.vel.down as f32,
+                    vz: (k.vel.down + self.z_drift_rate) as f32,
                 })
             }
             GLOBAL_POSITION_INT => {
@@ -225,22 +231,15 @@ impl Vehicle {
                 landed_state: self.landed,
             }),
             SYS_STATUS => {
-                // PX4 clears PREARM_CHECK while a disarmed vehicle sits in OFFBOARD unprimed.
-                let prearm_fail =
-                    !self.armed && self.mode.is_offboard() && !self.offboard_signal_present(now);
-                let health = if prearm_fail {
-                    SENSORS_HEALTH & !PREARM_CHECK
-                } else {
-                    SENSORS_HEALTH
-                };
+                let b = self.sensor_bits(now);
                 MavMessage::SYS_STATUS(SYS_STATUS_DATA {
                     onboard_control_sensors_present: MavSysStatusSensor::from_bits_retain(
-                        SENSORS_PRESENT,
+                        b.present,
                     ),
                     onboard_control_sensors_enabled: MavSysStatusSensor::from_bits_retain(
-                        SENSORS_ENABLED,
+                        b.enabled,
                     ),
-                    onboard_control_sensors_health: MavSysStatusSensor::from_bits_retain(health),
+                    onboard_control_sensors_health: MavSysStatusSensor::from_bits_retain(b.health),
                     load: 264,
                     voltage_battery: self.battery_mv(),
                     current_battery: -100,
@@ -287,6 +286,20 @@ impl Vehicle {
                     time_usec: now.as_micros() as u64,
                 })
             }
+            AUTOPILOT_VERSION => MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
+                capabilities: MavProtocolCapability::from_bits_retain(PX4_CAPABILITIES),
+                uid: 0x4c41_4549_0000_0000 | u64::from(self.sysid),
+                flight_sw_version: PX4_VERSION,
+                middleware_sw_version: PX4_VERSION,
+                os_sw_version: 0,
+                board_version: 0,
+                vendor_id: 0,
+                product_id: 0,
+                flight_custom_version: [0; 8],
+                middleware_custom_version: [0; 8],
+                os_custom_version: [0; 8],
+                uid2: [0; 18],
+            }),
             TIMESYNC => MavMessage::TIMESYNC(TIMESYNC_DATA {
                 tc1: 0,
                 ts1: now.as_nanos() as i64,

@@ -79,23 +79,54 @@ fn texts(out: &[MavMessage]) -> Vec<String> {
     v
 }
 
-/// A vehicle on a virtual clock, stepped at 100 Hz, collecting what it streams.
+fn heartbeat(mavtype: MavType) -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+/// A vehicle on a virtual clock, stepped at 100 Hz, collecting what it streams. The client is a
+/// ground station (a GCS heartbeat every second, so PX4 sends it STATUSTEXT) unless `peer` says
+/// otherwise.
 struct Sim {
     v: Vehicle,
     t: Duration,
     out: Vec<(Duration, MavMessage)>,
     last_sp: Option<Duration>,
+    peer: MavType,
 }
 
 impl Sim {
-    fn new() -> Self {
+    /// Just booted (t = 0), PX4's default parameters.
+    fn booting() -> Self {
+        Self::booting_with(VehicleParams::default())
+    }
+    fn booting_with(p: VehicleParams) -> Self {
         let mut s = Self {
-            v: Vehicle::new(1, VehicleParams::default()),
+            v: Vehicle::new(1, p),
             t: Duration::ZERO,
             out: Vec::new(),
             last_sp: None,
+            peer: MavType::MAV_TYPE_GCS,
         };
+        s.beat();
         s.tick();
+        s
+    }
+    fn beat(&mut self) {
+        let hb = heartbeat(self.peer);
+        assert!(self.send(&hb).is_empty());
+    }
+    /// Booted and idle until the pre-arm checks have passed and SYS_STATUS shows it (3 s).
+    fn new() -> Self {
+        let mut s = Self::booting();
+        s.run(3.0, None, never);
+        assert!(s.v.prearm_checks_passed(s.t));
         s
     }
     fn tick(&mut self) {
@@ -128,15 +159,29 @@ impl Sim {
         setpoint: Option<&MavMessage>,
         until: impl Fn(&Vehicle) -> bool,
     ) -> bool {
+        self.run_many(secs, setpoint.as_slice(), until)
+    }
+    /// Runs `secs`, sending each of `msgs` at 20 Hz; stops early when `until` holds.
+    fn run_many(
+        &mut self,
+        secs: f64,
+        msgs: &[&MavMessage],
+        until: impl Fn(&Vehicle) -> bool,
+    ) -> bool {
         let end = self.t + Duration::from_secs_f64(secs);
         let mut n = 0u32;
         while self.t < end {
-            if let Some(m) = setpoint
-                && n.is_multiple_of(5)
-            {
-                let r = self.send(m);
-                assert!(r.is_empty());
-                self.last_sp = Some(self.t);
+            if self.t.as_millis().is_multiple_of(1000) {
+                self.beat();
+            }
+            if n.is_multiple_of(5) {
+                for m in msgs {
+                    let r = self.send(m);
+                    assert!(r.is_empty());
+                    if matches!(m, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)) {
+                        self.last_sp = Some(self.t);
+                    }
+                }
             }
             n += 1;
             self.t += DT;
@@ -211,11 +256,12 @@ fn airborne() -> Sim {
 
 #[test]
 fn boots_disarmed_in_loiter_like_px4() {
-    let s = Sim::new();
+    let s = Sim::booting();
     let hb = s.last_heartbeat();
     assert_eq!(hb.custom_mode, 0x0304_0000);
     assert_eq!(hb.base_mode.bits(), 0x1d);
-    assert_eq!(hb.system_status, MavState::MAV_STATE_STANDBY);
+    // The pre-arm checks have not passed yet (tests/prearm.rs).
+    assert_eq!(hb.system_status, MavState::MAV_STATE_UNINIT);
     assert_eq!(hb.mavtype, MavType::MAV_TYPE_QUADROTOR);
     assert_eq!(hb.autopilot, MavAutopilot::MAV_AUTOPILOT_PX4);
     assert_eq!(hb.mavlink_version, 3);
@@ -310,17 +356,18 @@ fn offboard_flight_climb_velocity_failsafe_rtl_land_disarm() {
         (0x91, 0x0006_0000, MavState::MAV_STATE_ACTIVE)
     );
 
-    // Velocity-only setpoint north at 1 m/s.
+    // Velocity-only setpoint north at 1 m/s: PX4 SITL reached 0.87 m/s in 4 s, never 1.0
+    // (px4-sitl-sih-offboard.tlog; tests/dynamics.rs has the fit).
     let north0 = s.v.position().north;
     s.run(4.0, Some(&vel_sp(1.0, 0.0, 0.0)), never);
     assert!(
-        (s.v.velocity().north - 1.0).abs() < 0.05,
+        (s.v.velocity().north - 0.875).abs() < 0.02,
         "vx {}",
         s.v.velocity().north
     );
     assert!(s.v.velocity().east.abs() < 0.01 && s.v.velocity().down.abs() < 0.05);
     let moved = s.v.position().north - north0;
-    assert!((3.0..4.0).contains(&moved), "moved {moved}");
+    assert!((2.6..3.3).contains(&moved), "moved {moved}");
 
     // Setpoints stop: failsafe after COM_OF_LOSS_T.
     let last = s.last_sp.expect("setpoints were sent");
@@ -336,7 +383,7 @@ fn offboard_flight_climb_velocity_failsafe_rtl_land_disarm() {
         "failsafe {after} s after the last setpoint"
     );
     assert_eq!(s.v.mode(), Px4Mode::RTL);
-    assert_eq!(s.v.system_status(), MavState::MAV_STATE_CRITICAL);
+    assert_eq!(s.v.system_status(s.t), MavState::MAV_STATE_CRITICAL);
     s.run(1.1, None, never);
     let hb = s.last_heartbeat();
     assert_eq!(
@@ -344,7 +391,7 @@ fn offboard_flight_climb_velocity_failsafe_rtl_land_disarm() {
         (0x9d, 0x0504_0000, MavState::MAV_STATE_CRITICAL)
     );
 
-    // RTL: home, land, disarm; the heartbeat keeps the mode.
+    // RTL: home, land, disarm.
     assert!(s.run(60.0, None, |v| !v.armed()), "never disarmed");
     assert!(s.v.position().horizontal_distance(s.v.home()) < 1.0);
     assert!(s.v.position().down > -0.05);
@@ -357,57 +404,14 @@ fn offboard_flight_climb_velocity_failsafe_rtl_land_disarm() {
             .iter()
             .any(|(_, t)| t == "Landing detected")
     );
+    // Disarmed, PX4 is back in the mode the user chose, OFFBOARD, and cannot arm there
+    // without setpoints: UNINIT (bridge-stall-real-px4.tlog ends so).
     s.run(1.1, None, never);
     let hb = s.last_heartbeat();
     assert_eq!(
         (hb.base_mode.bits(), hb.custom_mode, hb.system_status),
-        (0x1d, 0x0504_0000, MavState::MAV_STATE_STANDBY)
+        (0x11, 0x0006_0000, MavState::MAV_STATE_UNINIT)
     );
-}
-
-#[test]
-fn nav_land_descends_at_land_speed_and_disarms_two_seconds_after_touchdown() {
-    let mut s = airborne();
-    s.run(2.0, Some(&vel_sp(0.0, 0.0, 0.0)), never);
-    let out = s.cmd(
-        MavCmd::MAV_CMD_NAV_LAND,
-        [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN],
-    );
-    assert_eq!(
-        acks(&out),
-        [(MavCmd::MAV_CMD_NAV_LAND, MavResult::MAV_RESULT_ACCEPTED)]
-    );
-    assert_eq!(texts(&out), ["Landing at current position"]);
-    assert_eq!(s.v.mode(), Px4Mode::LAND);
-    s.run(2.0, None, never);
-    assert_eq!(s.v.landed_state(), MavLandedState::MAV_LANDED_STATE_LANDING);
-    assert!(
-        (s.v.velocity().down - 0.7).abs() < 0.02,
-        "vz {}",
-        s.v.velocity().down
-    );
-    assert!(s.run(30.0, None, |v| v.position().down > -0.5));
-    assert!(
-        (s.v.velocity().down - 0.25).abs() < 0.02,
-        "crawl vz {}",
-        s.v.velocity().down
-    );
-    let t0 = s.t;
-    assert!(s.run(30.0, None, |v| v.landed_state()
-        == MavLandedState::MAV_LANDED_STATE_ON_GROUND));
-    let touchdown = s.t;
-    assert!(
-        s.texts_since(t0)
-            .iter()
-            .any(|(_, t)| t == "Landing detected")
-    );
-    assert!(s.run(5.0, None, |v| !v.armed()));
-    let wait = (s.t - touchdown).as_secs_f64();
-    assert!(
-        (2.0..2.05).contains(&wait),
-        "disarmed {wait} s after touchdown"
-    );
-    assert_eq!(s.v.mode(), Px4Mode::LAND);
 }
 
 #[test]
@@ -458,17 +462,17 @@ fn setpoints_in_other_frames_are_rejected() {
 }
 
 #[test]
-fn offboard_needs_a_second_of_setpoints_above_two_hz() {
+fn offboard_needs_a_setpoint_within_com_of_loss_t_like_px4() {
+    // PX4's offboardCheck: the last setpoint no older than COM_OF_LOSS_T (1 s).
     let mut s = Sim::new();
-    let m = vel_sp(0.0, 0.0, 0.0);
-    s.run(0.8, Some(&m), never);
     assert!(!s.v.offboard_signal_present(s.t));
-    s.run(0.3, Some(&m), never);
+    assert!(s.send(&vel_sp(0.0, 0.0, 0.0)).is_empty());
     assert!(s.v.offboard_signal_present(s.t));
-    // A gap above 0.5 s restarts the count.
-    s.run(0.6, None, never);
+    s.run(0.99, None, never);
+    assert!(s.v.offboard_signal_present(s.t));
+    s.run(0.02, None, never);
     assert!(!s.v.offboard_signal_present(s.t));
-    // Armed in LOITER, OFFBOARD is refused until the stream is primed again.
+    // Armed in LOITER without setpoints, OFFBOARD is refused.
     assert_eq!(acks(&s.arm())[0].1, MavResult::MAV_RESULT_ACCEPTED);
     assert_eq!(
         acks(&s.set_mode(6, 0)),
@@ -477,6 +481,25 @@ fn offboard_needs_a_second_of_setpoints_above_two_hz() {
             MavResult::MAV_RESULT_TEMPORARILY_REJECTED
         )]
     );
+}
+
+#[test]
+fn a_stricter_offboard_prime_wants_a_second_of_setpoints_above_two_hz() {
+    let mut s = Sim::booting_with(VehicleParams {
+        offboard_prime_s: 1.0,
+        ..VehicleParams::default()
+    });
+    s.run(3.0, None, never);
+    let m = vel_sp(0.0, 0.0, 0.0);
+    s.run(0.8, Some(&m), never);
+    assert!(!s.v.offboard_signal_present(s.t));
+    s.run(0.3, Some(&m), never);
+    assert!(s.v.offboard_signal_present(s.t));
+    // A gap above 0.5 s restarts the count.
+    s.run(0.6, None, never);
+    assert!(!s.v.offboard_signal_present(s.t));
+    s.run(0.2, Some(&m), never);
+    assert!(!s.v.offboard_signal_present(s.t));
 }
 
 #[test]
@@ -533,4 +556,9 @@ fn disarm_in_the_air_needs_force() {
     assert_eq!(s.v.position().down, 0.0);
 }
 
+mod dynamics;
+mod failsafe;
+mod gcs;
+mod mavsdk;
+mod prearm;
 mod streams;
