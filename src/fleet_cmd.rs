@@ -431,8 +431,17 @@ pub(crate) async fn launch_when_go(c: &Client, n: usize, within: Duration) -> Re
     Ok(waited)
 }
 
-/// `go`, or `no-go: check, check` from the UAV's checklist.
+/// `go`, or `no-go: check, check` from the UAV's checklist while it waits on the ground; once
+/// launched the checklist no longer applies (it is never on the ground and ready in flight), so the
+/// column says where the launch went instead.
 fn go_column(u: &laei_mothership::status::UavStatus) -> String {
+    match u.phase.as_str() {
+        "priming" | "arming" | "entering_offboard" | "climbing" | "mission" | "landing"
+        | "returning" => return "launched".into(),
+        "landed" => return "landed".into(),
+        "yielded" => return "yielded".into(),
+        _ => {}
+    }
     if u.go {
         return "go".into();
     }
@@ -496,4 +505,61 @@ fn print_status(v: &serde_json::Value) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::go_column;
+    use laei_mothership::status::UavStatus;
+
+    fn uav(phase: &str, go: bool, failing: &[&str]) -> UavStatus {
+        UavStatus {
+            id: 1,
+            phase: phase.into(),
+            armed: false,
+            offboard: false,
+            mode: "guided".into(),
+            position: None,
+            goal: None,
+            goal_id: None,
+            distance: None,
+            link_age_s: None,
+            battery_pct: None,
+            link_quality_pct: None,
+            at_goal: false,
+            failed: false,
+            acked: None,
+            flying: None,
+            go,
+            checks: failing
+                .iter()
+                .map(|c| (c.to_string(), "no-go".to_string()))
+                .collect(),
+            px4_mode: None,
+            yield_reason: None,
+            command_ack: None,
+            last_text: None,
+        }
+    }
+
+    #[test]
+    fn the_launch_column_shows_the_checklist_on_the_ground_and_the_launch_after_it() {
+        assert_eq!(go_column(&uav("ready", true, &[])), "go");
+        assert_eq!(
+            go_column(&uav("ready", false, &["px4_prearm", "neighbors"])),
+            "no-go: neighbors, px4_prearm"
+        );
+        // In flight the on_ground check fails by design: the column must not call that no-go.
+        assert_eq!(
+            go_column(&uav("climbing", false, &["on_ground"])),
+            "launched"
+        );
+        assert_eq!(
+            go_column(&uav("mission", false, &["on_ground"])),
+            "launched"
+        );
+        assert_eq!(go_column(&uav("yielded", false, &[])), "yielded");
+        assert_eq!(go_column(&uav("landed", false, &[])), "landed");
+        assert_eq!(go_column(&uav("unknown", false, &[])), "-");
+    }
 }
