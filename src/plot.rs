@@ -122,11 +122,18 @@ fn render_svg(fleet: &Fleet, notes: &Notes, report: &WorldReport, v: &View) -> S
                     format!("{x:.1},{y:.1}")
                 })
                 .collect();
-            let _ = writeln!(
-                s,
-                r#"<polyline points="{}" fill="none" stroke="{color}" stroke-width="2"/>"#,
-                pts.join(" ")
-            );
+            // Consecutive equal pixels add nothing, and a line of one point has no direction to
+            // stroke (resvg warns "path stroking failed"): a UAV that never left its start, as
+            // one whose PX4 link was cut in the climb, is drawn by its start marker alone.
+            let mut pts = pts;
+            pts.dedup();
+            if pts.len() >= 2 {
+                let _ = writeln!(
+                    s,
+                    r#"<polyline points="{}" fill="none" stroke="{color}" stroke-width="2"/>"#,
+                    pts.join(" ")
+                );
+            }
             if veh.killed
                 && let Some(last) = veh.trajectory.last()
             {
