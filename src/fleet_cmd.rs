@@ -475,6 +475,13 @@ fn print_status(v: &serde_json::Value) -> Result<()> {
             "unsigned".into()
         }
     );
+    if s.stats.own_id_heard > 0 {
+        println!(
+            "ALARM: {} supervisor message(s) with this supervisor's own system id {} came from \
+             another sender: someone is impersonating it, or two supervisors share an id",
+            s.stats.own_id_heard, s.supervisor_id
+        );
+    }
     println!(
         "{:>4} {:>18} {:>12} {:>5} {:>8} {:>16} {:>16} {:>7} {:>8} {:>6}  launch",
         "uav", "phase", "px4", "armed", "mode", "position", "goal", "dist", "link_s", "batt"

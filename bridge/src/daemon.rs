@@ -132,7 +132,9 @@ pub async fn run(
         u8::try_from(id).unwrap_or(0),
         BRIDGE_COMPONENT,
         opts.swarm_key.clone(),
-    );
+    )
+    .with_clock_window(bridge.config().clock_window);
+    let mut refusals = laei_proto::RefusalLog::default();
     if signing {
         tracing::info!(
             uav = id,
@@ -191,10 +193,16 @@ pub async fn run(
                                 let from = u8::try_from(f.header.system_id).unwrap_or(0);
                                 outs.extend(bridge.on_swarm(start.elapsed(), from, &f.msg));
                             }
-                            Err(e) if e.is_auth() => {
-                                tracing::warn!(uav = id, %peer, "refused swarm message: {e}")
+                            Err(e) => {
+                                if let Some(n) = refusals.note(start.elapsed(), e.reason()) {
+                                    let more = laei_proto::refusals::more_since(n);
+                                    if e.is_auth() {
+                                        tracing::warn!(uav = id, %peer, "refused swarm message: {e}{more}");
+                                    } else {
+                                        tracing::debug!(uav = id, %peer, "dropped swarm bytes: {e}{more}");
+                                    }
+                                }
                             }
-                            Err(e) => tracing::debug!(uav = id, %peer, "dropped swarm bytes: {e}"),
                         }
                     }
                 }
@@ -208,6 +216,13 @@ pub async fn run(
                     let bytes = codec.encode(&s, signing_timestamp_now());
                     for e in &endpoints {
                         let _ = swarm.try_send_to(&bytes, *e);
+                    }
+                }
+                Output::Event(Event::Guidance(GuidanceEvent::Refused { what, from, reason })) => {
+                    // Counted in the guidance stats; logged at most once per kind per interval.
+                    if let Some(n) = refusals.note(start.elapsed(), what) {
+                        let more = laei_proto::refusals::more_since(n);
+                        tracing::warn!(uav = id, "ignored {what} from {from}: {reason}{more}");
                     }
                 }
                 Output::Event(ev) => log_event(id, &ev),
@@ -225,7 +240,9 @@ pub async fn run(
                     c.setpoints,
                     laei_link::LinkStats::get(&stats.frames_in),
                     laei_link::LinkStats::get(&stats.bad_frames),
-                    bridge.neighbors().rejected() + codec.stats().rejected_total(),
+                    bridge.neighbors().rejected()
+                        + bridge.neighbors().unknown()
+                        + codec.stats().rejected_total(),
                 );
                 let p = LatencySummary::from(&period_hist);
                 tracing::info!(
@@ -266,7 +283,9 @@ pub async fn run(
         px4_garbage_bytes: laei_link::LinkStats::get(&stats.garbage_bytes),
         px4_bad_frames: laei_link::LinkStats::get(&stats.bad_frames),
         px4_foreign_datagrams: laei_link::LinkStats::get(&stats.foreign_datagrams),
-        swarm_rejected: bridge.neighbors().rejected() + codec.stats().rejected_total(),
+        swarm_rejected: bridge.neighbors().rejected()
+            + bridge.neighbors().unknown()
+            + codec.stats().rejected_total(),
         swarm_auth_rejected: codec.stats().auth_rejected(),
         guidance: bridge.guidance().stats(),
         final_term: bridge.guidance().assignment().term,

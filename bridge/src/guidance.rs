@@ -109,6 +109,8 @@ pub struct GuidanceState {
     stats: GuidanceStats,
     /// The fleet-file hash in the leader's last heartbeat (0: it sends none).
     leader_fleet_hash: u32,
+    /// The system ids that may lead (the fleet file's supervisors); empty: any.
+    supervisors: Vec<u8>,
 }
 
 impl GuidanceState {
@@ -131,7 +133,19 @@ impl GuidanceState {
             in_fallback: true,
             stats: GuidanceStats::default(),
             leader_fleet_hash: 0,
+            supervisors: Vec::new(),
         }
+    }
+
+    /// Only these system ids may lead (`[mothership]` primary and backup): a heartbeat or
+    /// guidance from any other id is refused and counted, whatever its term.
+    pub fn with_supervisors(mut self, ids: &[u8]) -> Self {
+        self.supervisors = ids.to_vec();
+        self
+    }
+
+    fn may_lead(&self, id: u8) -> bool {
+        self.supervisors.is_empty() || self.supervisors.contains(&id)
     }
 
     pub fn assignment(&self) -> Assignment {
@@ -193,8 +207,18 @@ impl GuidanceState {
         if h.state != LaeiSupervisorState::LAEI_SUPERVISOR_STATE_ACTIVE {
             return Outcome::None;
         }
+        if !self.may_lead(from) {
+            self.stats.refused_not_leader += 1;
+            return Outcome::None;
+        }
         match self.leader {
-            Some((id, term)) if id == from => {
+            // A lower term from the leader's id refreshes nothing: a rogue that took the
+            // primary's id with a higher term is not kept alive by the real primary's heartbeats,
+            // it ages out after τ_comm unless it keeps talking.
+            Some((id, term)) if id == from && h.term < term && self.leader_fresh(now) => {
+                Outcome::None
+            }
+            Some((id, term)) if id == from && h.term >= term => {
                 self.last_from_leader = Some(now);
                 self.leader_fleet_hash = h.fleet_hash;
                 if h.term > term {
@@ -471,6 +495,50 @@ mod tests {
             Outcome::Associated { term: 1, .. }
         ));
         assert_eq!(s.poll(ms(3000)), Some(false));
+    }
+
+    #[test]
+    fn only_the_fleets_supervisors_lead() {
+        let mut s = g().with_supervisors(&[250, 251]);
+        // A rogue id with any term is not a leader, and its guidance is refused.
+        assert_eq!(s.on_heartbeat(ms(0), 66, &hb(u32::MAX)), Outcome::None);
+        assert_eq!(s.leader(), None);
+        assert!(matches!(
+            s.on_assignment(ms(10), 66, &assign(u32::MAX, 1, 0.1, 0.1)),
+            Outcome::Refused(Refusal::NotLeader { .. })
+        ));
+        assert!(matches!(
+            s.on_heartbeat(ms(20), 250, &hb(1)),
+            Outcome::Associated { sysid: 250, .. }
+        ));
+        assert_eq!(s.stats().refused_not_leader, 2);
+    }
+
+    #[test]
+    fn a_rogue_on_the_primarys_id_is_not_kept_alive_by_the_real_primary() {
+        let mut s = g().with_supervisors(&[250, 251]);
+        s.on_heartbeat(ms(0), 250, &hb(1));
+        s.poll(ms(0));
+        // A rogue takes id 250 with term 2 (unsigned link), then goes quiet.
+        s.on_heartbeat(ms(100), 250, &hb(2));
+        assert_eq!(s.leader(), Some((250, 2)));
+        // The real primary's term-1 heartbeats do not refresh the rogue's leadership...
+        for t in (200..2100).step_by(100) {
+            assert_eq!(s.on_heartbeat(ms(t), 250, &hb(1)), Outcome::None);
+        }
+        // ...so it ages out after τ_comm (2 s) and the real primary leads again, with its term.
+        assert!(matches!(
+            s.on_heartbeat(ms(2400), 250, &hb(1)),
+            Outcome::Associated {
+                term: 1,
+                sysid: 250,
+                ..
+            }
+        ));
+        assert_eq!(
+            s.on_assignment(ms(2500), 250, &assign(1, 1, 0.2, 0.2)),
+            Outcome::Obeyed
+        );
     }
 
     #[test]

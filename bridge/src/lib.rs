@@ -80,6 +80,11 @@ impl BridgeConfig {
             auto_launch: false,
             fleet_hash: fleet.mission_hash(),
             signed: !fleet.swarm.key_file.trim().is_empty(),
+            supervisors: vec![
+                fleet.mothership.primary_sysid,
+                fleet.mothership.backup_sysid,
+            ],
+            clock_window: fleet.swarm.clock_window_units(),
         })
     }
 }

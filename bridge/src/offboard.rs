@@ -209,6 +209,10 @@ pub struct BridgeConfig {
     pub fleet_hash: u32,
     /// Whether the swarm link is signed (reported in the checklist).
     pub signed: bool,
+    /// The fleet file's supervisor system ids (`[mothership]` primary, backup): only these lead.
+    pub supervisors: Vec<u8>,
+    /// `[swarm] clock_window_s` in signing-timestamp units.
+    pub clock_window: u64,
 }
 
 /// What the bridge knows of its PX4.
@@ -286,7 +290,7 @@ impl Bridge {
         let monitor = HeartbeatMonitor::new(secs(cfg.px4.heartbeat_timeout_s));
         let commands =
             CommandTracker::new(secs(cfg.px4.command_timeout_s), cfg.px4.command_attempts);
-        let neighbors = NeighborTable::new(cfg.id);
+        let neighbors = NeighborTable::new(cfg.id).with_allowed(&cfg.peers);
         let navigator = Navigator::new(cfg.gains);
         let streams = StreamTrimmer::new(
             &cfg.px4.mute_streams,
@@ -299,7 +303,8 @@ impl Bridge {
             cfg.goal,
             cfg.guidance,
             cfg.mission.bounds,
-        );
+        )
+        .with_supervisors(&cfg.supervisors);
         Self {
             guidance,
             next_state: Duration::ZERO,

@@ -296,7 +296,7 @@ impl Default for Px4Link {
 }
 
 /// `[swarm]`: the state exchange between bridges.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Swarm {
     /// Where every bridge sends its state (`HOST:PORT`); a relay, a supervisor or a broadcast
@@ -306,6 +306,27 @@ pub struct Swarm {
     /// the swarm link is unsigned. With a key every bridge and supervisor signs what it sends
     /// and refuses anything unsigned, forged or replayed (`docs/swarm-link.md`).
     pub key_file: String,
+    /// How far apart the hosts' clocks may be on a signed link (s): a frame stamped further ahead
+    /// of the local clock is refused (and its timestamp never adopted), and a stream first heard
+    /// further behind the newest timestamp is refused. Keep the hosts within it (GPS time, chrony).
+    pub clock_window_s: f64,
+}
+
+impl Default for Swarm {
+    fn default() -> Self {
+        Self {
+            endpoints: Vec::new(),
+            key_file: String::new(),
+            clock_window_s: 10.0,
+        }
+    }
+}
+
+impl Swarm {
+    /// [`Swarm::clock_window_s`] in signing-timestamp units (10 µs).
+    pub fn clock_window_units(&self) -> u64 {
+        (self.clock_window_s.max(0.0) * 100_000.0) as u64
+    }
 }
 
 /// `[mothership]`: the supervisors (`laei mothership`), their timing and failure detection.
@@ -565,6 +586,14 @@ impl Fleet {
             seconds(field, v, true)?;
         }
         seconds("control.climb_timeout_s", c.climb_timeout_s, false)?;
+        seconds("swarm.clock_window_s", self.swarm.clock_window_s, false)?;
+        if self.swarm.clock_window_s > 300.0 {
+            return Err(invalid(
+                "swarm.clock_window_s",
+                self.swarm.clock_window_s,
+                "must be at most 300 s (a wider window reopens replays of old captures)",
+            ));
+        }
         let ms = &self.mothership;
         if ms.primary_sysid == 0 || ms.backup_sysid == 0 || ms.primary_sysid == ms.backup_sysid {
             return Err(invalid(

@@ -68,6 +68,7 @@ fn every_invalid_fixture_is_refused_naming_the_field() {
         ("invalid-mute-needed-stream.toml", "px4.mute_streams[0]"),
         ("invalid-arm-attempts.toml", "px4.arm_attempts"),
         ("invalid-offboard-loss.toml", "px4.offboard_loss_s"),
+        ("invalid-clock-window.toml", "swarm.clock_window_s"),
     ];
     let mut seen = 0;
     for (name, path) in fixtures("invalid-") {

@@ -109,7 +109,13 @@ pub async fn run(
     };
     journal.store(&sup.snapshot())?;
     let fingerprint = opts.key.as_ref().map(SigningKey::fingerprint);
-    let mut codec = Codec::new(sup.sysid(), SUPERVISOR_COMPONENT, opts.key);
+    let mut codec = Codec::new(sup.sysid(), SUPERVISOR_COMPONENT, opts.key)
+        .with_clock_window(sup.config().clock_window);
+    let mut refusals = laei_proto::RefusalLog::default();
+    let mut echoes: std::collections::VecDeque<u64> = std::collections::VecDeque::new();
+    // The last journal write failed (its error): guidance is withheld until one succeeds.
+    let mut journal_failure: Option<String> = None;
+    let mut withheld = 0u64;
     let (tx, mut rx) = mpsc::channel::<(AdminRequest, oneshot::Sender<AdminReply>)>(32);
     if let Some(listener) = opts.admin {
         let addr = listener.local_addr().map_err(sock_err("admin listener"))?;
@@ -123,9 +129,8 @@ pub async fn run(
         let router = admin::router(tx.clone(), opts.admin_token.clone());
         tracing::info!("admin API on http://{addr}");
         tokio::spawn(async move {
-            if let Err(e) = axum::serve(listener, router).await {
-                tracing::error!("admin API stopped: {e}");
-            }
+            crate::admin_serve::serve(listener, router, crate::admin_serve::ServeLimits::default())
+                .await;
         });
     }
     tracing::info!(
@@ -171,15 +176,27 @@ pub async fn run(
                 work = Work::Message;
                 began = std::time::Instant::now();
                 let mut o = Vec::new();
-                if let Ok((n, peer)) = r {
+                if let Ok((n, peer)) = r
+                    // Our own datagram coming back (a broadcast endpoint): not a message, and
+                    // not an impersonation of our system id either.
+                    && !echoes.contains(&datagram_hash(&buf[..n]))
+                {
                     for f in codec.decode(&buf[..n], signing_timestamp_now()) {
                         match f {
                             Ok(f) => {
                                 let from = u8::try_from(f.header.system_id).unwrap_or(0);
                                 o.extend(sup.on_message(start.elapsed(), from, &f.msg));
                             }
-                            Err(e) if e.is_auth() => tracing::warn!(%peer, "refused swarm message: {e}"),
-                            Err(e) => tracing::debug!(%peer, "dropped swarm bytes: {e}"),
+                            Err(e) => {
+                                if let Some(n) = refusals.note(start.elapsed(), e.reason()) {
+                                    let more = laei_proto::refusals::more_since(n);
+                                    if e.is_auth() {
+                                        tracing::warn!(%peer, "refused swarm message: {e}{more}");
+                                    } else {
+                                        tracing::debug!(%peer, "dropped swarm bytes: {e}{more}");
+                                    }
+                                }
+                            }
                         }
                     }
                 }
@@ -199,16 +216,32 @@ pub async fn run(
         let recovery = outputs
             .iter()
             .any(|o| matches!(o, Output::Event(SupervisorEvent::Recovery { .. })));
+        let mut round_journal_failed = false;
         for o in outputs {
             match o {
                 // Persist first: nothing that is sent can be lost by a crash after it.
-                Output::Journal(snap) => {
-                    if let Err(e) = journal.store(&snap) {
-                        tracing::error!("{e}; guidance continues without a journal");
+                Output::Journal(snap) => match journal.store(&snap) {
+                    Ok(()) => journal_failure = None,
+                    Err(e) => {
+                        round_journal_failed = true;
+                        if journal_failure.is_none() {
+                            tracing::error!(
+                                "{e}; no guidance is sent until the journal can be written"
+                            );
+                        }
+                        journal_failure = Some(e.to_string());
                     }
+                },
+                // Guidance that is not journalled is not sent (a crash would lose it).
+                Output::Send(m) if journal_failure.is_some() && is_guidance(&m) => {
+                    withheld += 1;
                 }
                 Output::Send(m) => {
                     let bytes = codec.encode(&m, signing_timestamp_now());
+                    if echoes.len() == ECHO_MEMORY {
+                        echoes.pop_front();
+                    }
+                    echoes.push_back(datagram_hash(&bytes));
                     for e in &opts.endpoints {
                         let _ = swarm.try_send_to(&bytes, *e);
                     }
@@ -224,7 +257,32 @@ pub async fn run(
             }
         }
         if let Some((reply, answer)) = pending_reply.take() {
+            let answer = match (
+                journal_failure.as_ref().filter(|_| round_journal_failed),
+                answer,
+            ) {
+                (Some(e), AdminReply::Ok(_)) => AdminReply::Err(
+                    503,
+                    format!(
+                        "not sent: the journal cannot be written ({e}); it goes out once the journal can be written again"
+                    ),
+                ),
+                (_, a) => a,
+            };
             let _ = reply.send(answer);
+        }
+        // Retry the journal with the current state; guidance resumes once it is written (the
+        // supervisor resends what was not acknowledged).
+        if journal_failure.is_some() && matches!(work, Work::Tick) {
+            match journal.store(&sup.snapshot()) {
+                Ok(()) => {
+                    tracing::warn!(
+                        "the journal can be written again; guidance resumes ({withheld} message(s) were withheld)"
+                    );
+                    journal_failure = None;
+                }
+                Err(e) => journal_failure = Some(e.to_string()),
+            }
         }
         let round = began.elapsed();
         match work {
@@ -411,6 +469,25 @@ fn handle(
     }
 }
 
+/// Guidance, which must be journalled before it is sent (heartbeats are not).
+fn is_guidance(m: &laei_proto::dialect::MavMessage) -> bool {
+    use laei_proto::dialect::MavMessage as M;
+    matches!(
+        m,
+        M::LAEI_GOAL_ASSIGNMENT(_) | M::LAEI_ETA(_) | M::LAEI_MISSION_COMMAND(_)
+    )
+}
+
+/// How many of its own last datagrams the daemon recognises when they come back.
+const ECHO_MEMORY: usize = 256;
+
+fn datagram_hash(bytes: &[u8]) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    bytes.hash(&mut h);
+    h.finish()
+}
+
 fn log_event(e: &SupervisorEvent) {
     match e {
         SupervisorEvent::UavFailed { id, reason, .. } => {
@@ -443,6 +520,13 @@ fn log_event(e: &SupervisorEvent) {
         }
         SupervisorEvent::Mirrored { term, from } => {
             tracing::info!("standby: mirroring supervisor {from} (term {term})")
+        }
+        SupervisorEvent::OwnIdHeard { msgid, count } => tracing::error!(
+            "ALARM: message {msgid} with this supervisor's own system id came from another \
+             sender ({count} so far): someone is impersonating it, or two supervisors share an id"
+        ),
+        SupervisorEvent::MirrorRefused { from, reason } => {
+            tracing::warn!("standby: not mirroring supervisor {from}: {reason}")
         }
     }
 }

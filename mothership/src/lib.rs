@@ -21,6 +21,7 @@
 //! supervisor live in the shell, not here.
 
 pub mod admin;
+pub mod admin_serve;
 pub mod assign;
 pub mod coverage;
 pub mod daemon;

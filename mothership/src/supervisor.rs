@@ -51,6 +51,8 @@ pub struct Supervisor {
     command_seq: u32,
     /// Last time an active supervisor other than this one was heard, its term and id.
     peer: Option<(Duration, u32, u8)>,
+    /// When the own-id alarm was last raised.
+    own_id_alarm: Option<Duration>,
     started: Option<Duration>,
     next_heartbeat: Duration,
     next_reassign: Duration,
@@ -126,6 +128,7 @@ impl Supervisor {
             recoveries: 0,
             command_seq: 0,
             peer: None,
+            own_id_alarm: None,
             started: None,
             next_heartbeat: Duration::ZERO,
             next_reassign: Duration::ZERO,
@@ -249,7 +252,26 @@ impl Supervisor {
                     rec.last_text = Some((now, text));
                 }
             }
-            MavMessage::LAEI_SUPERVISOR_HEARTBEAT(h) if from != self.cfg.sysid => {
+            MavMessage::LAEI_SUPERVISOR_HEARTBEAT(_) if from == self.cfg.sysid => {
+                self.own_id_heard(now, laei_proto::ids::SUPERVISOR_HEARTBEAT, &mut out)
+            }
+            MavMessage::LAEI_GOAL_ASSIGNMENT(_) if from == self.cfg.sysid => {
+                self.own_id_heard(now, laei_proto::ids::GOAL_ASSIGNMENT, &mut out)
+            }
+            MavMessage::LAEI_ETA(_) if from == self.cfg.sysid => {
+                self.own_id_heard(now, laei_proto::ids::ETA, &mut out)
+            }
+            MavMessage::LAEI_MISSION_COMMAND(_) if from == self.cfg.sysid => {
+                self.own_id_heard(now, laei_proto::ids::MISSION_COMMAND, &mut out)
+            }
+            MavMessage::LAEI_SUPERVISOR_HEARTBEAT(_)
+            | MavMessage::LAEI_GOAL_ASSIGNMENT(_)
+            | MavMessage::LAEI_ETA(_)
+                if !self.is_supervisor(from) =>
+            {
+                self.stats.refused_not_supervisor += 1;
+            }
+            MavMessage::LAEI_SUPERVISOR_HEARTBEAT(h) => {
                 self.on_peer_heartbeat(now, from, h, &mut out)
             }
             MavMessage::LAEI_GOAL_ASSIGNMENT(a)
@@ -258,6 +280,14 @@ impl Supervisor {
                     && a.term >= self.term
                     && self.uavs.contains_key(&a.target_uav) =>
             {
+                if let Err(reason) = self.mirrorable(a) {
+                    self.stats.mirror_refused += 1;
+                    out.push(Output::Event(SupervisorEvent::MirrorRefused {
+                        from,
+                        reason,
+                    }));
+                    return out;
+                }
                 let changed = self.goals.get(&a.target_uav).map(|g| (g.id, g.pos))
                     != Some((a.goal_id, [f64::from(a.goal_x), f64::from(a.goal_y)]));
                 self.goals.insert(
@@ -289,6 +319,45 @@ impl Supervisor {
             _ => {}
         }
         out
+    }
+
+    /// One of the fleet file's two supervisors.
+    fn is_supervisor(&self, id: u8) -> bool {
+        id == self.cfg.ms.primary_sysid || id == self.cfg.ms.backup_sysid
+    }
+
+    fn own_id_heard(&mut self, now: Duration, msgid: u32, out: &mut Vec<Output>) {
+        self.stats.own_id_heard += 1;
+        let due = self
+            .own_id_alarm
+            .is_none_or(|t| now.saturating_sub(t) >= Duration::from_secs(10));
+        if due {
+            self.own_id_alarm = Some(now);
+            out.push(Output::Event(SupervisorEvent::OwnIdHeard {
+                msgid,
+                count: self.stats.own_id_heard,
+            }));
+        }
+    }
+
+    /// Whether the standby may mirror the leader's assignment: checked as a bridge checks it
+    /// (finite, inside the geofence) and against the fleet (a UAV it has).
+    fn mirrorable(&self, a: &LAEI_GOAL_ASSIGNMENT_DATA) -> Result<(), String> {
+        let (x, y) = (f64::from(a.goal_x), f64::from(a.goal_y));
+        if !x.is_finite() || !y.is_finite() {
+            return Err(format!(
+                "goal ({x}, {y}) for UAV {} is not finite",
+                a.target_uav
+            ));
+        }
+        let b = self.cfg.bounds;
+        if x < b[0] || x > b[2] || y < b[1] || y > b[3] {
+            return Err(format!(
+                "goal ({x:.3}, {y:.3}) for UAV {} is outside the geofence {b:?}",
+                a.target_uav
+            ));
+        }
+        Ok(())
     }
 
     fn is_leader(&self, from: u8) -> bool {
@@ -503,7 +572,12 @@ impl Supervisor {
     fn take_over(&mut self, now: Duration, silent: Duration, out: &mut Vec<Output>) {
         self.active = true;
         self.resumed = false;
-        self.term = self.term.max(self.peer.map(|p| p.1).unwrap_or(0)) + 1;
+        // Saturates: at u32::MAX a takeover keeps the term rather than wrapping to 0, which every
+        // bridge would refuse as stale.
+        self.term = self
+            .term
+            .max(self.peer.map(|p| p.1).unwrap_or(0))
+            .saturating_add(1);
         self.peer = None;
         self.stats.takeovers += 1;
         // UAV states reach the standby directly, so its failure clocks are already right.
@@ -613,7 +687,7 @@ impl Supervisor {
             .map(|(i, _)| i)
             .collect();
         self.goals.remove(&id);
-        self.epoch += 1;
+        self.epoch = self.epoch.saturating_add(1);
         if ops.is_empty() {
             out.push(Output::Journal(self.snapshot()));
             return;
@@ -711,7 +785,7 @@ impl Supervisor {
                 }
             }
         }
-        self.epoch += 1;
+        self.epoch = self.epoch.saturating_add(1);
         self.stats.reassignments += 1;
         out.push(Output::Journal(self.snapshot()));
         out.push(Output::Event(SupervisorEvent::Reassigned {

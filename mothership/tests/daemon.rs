@@ -162,3 +162,125 @@ async fn a_damaged_journal_is_a_clear_start_up_error() {
         "{text}"
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn slow_clients_that_never_finish_their_headers_cannot_starve_the_admin_api() {
+    use laei_mothership::admin::{AdminReply, router};
+    use laei_mothership::admin_serve::{ServeLimits, serve};
+    let (tx, mut rx) = tokio::sync::mpsc::channel(8);
+    tokio::spawn(async move {
+        while let Some((_, reply)) = rx.recv().await {
+            let reply: tokio::sync::oneshot::Sender<AdminReply> = reply;
+            let _ = reply.send(AdminReply::Ok(serde_json::json!({ "ok": true })));
+        }
+    });
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let addr = listener.local_addr().expect("addr").to_string();
+    let limits = ServeLimits {
+        max_connections: 4,
+        header_timeout: Duration::from_millis(300),
+        connection_timeout: Duration::from_secs(2),
+    };
+    tokio::spawn(serve(listener, router(tx, None), limits));
+    // Ten clients that start a request and never finish its head (no token needed to do it).
+    let mut slow = Vec::new();
+    for _ in 0..10 {
+        let mut s = tokio::net::TcpStream::connect(&addr)
+            .await
+            .expect("connect");
+        s.write_all(b"GET /status HTTP/1.1\r\nHost: x\r\nX-Slow: ")
+            .await
+            .expect("write");
+        slow.push(s);
+    }
+    // A real request is still answered: the slow ones lose their slots at the header deadline.
+    let started = std::time::Instant::now();
+    let (code, body) = tokio::time::timeout(
+        Duration::from_secs(5),
+        http(&addr, "GET", "/status", "", None),
+    )
+    .await
+    .expect("answered");
+    assert_eq!(code, 200, "{body}");
+    assert!(started.elapsed() < Duration::from_secs(5));
+    // And every slow client was cut off, not left holding a file handle.
+    for mut s in slow {
+        let mut buf = [0u8; 256];
+        let n = tokio::time::timeout(Duration::from_secs(3), s.read(&mut buf))
+            .await
+            .expect("closed by the server")
+            .unwrap_or(0);
+        let text = String::from_utf8_lossy(&buf[..n]);
+        assert!(n == 0 || text.starts_with("HTTP/1.1 408"), "{text}");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn guidance_that_cannot_be_journalled_is_not_sent_and_the_client_is_told() {
+    use laei_proto::dialect::MavMessage;
+    let dir = tempfile::tempdir().expect("tmp");
+    let (mut opts, addr) = options(dir.path(), None);
+    let sink = tokio::net::UdpSocket::bind("127.0.0.1:0")
+        .await
+        .expect("sink");
+    opts.endpoints = vec![sink.local_addr().expect("addr")];
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let task = tokio::spawn(run(opts, async {
+        let _ = stop_rx.await;
+    }));
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    // The journal's next write fails: its temporary file's name is taken by a directory.
+    let blocker = dir.path().join("journal.tmp");
+    std::fs::create_dir(&blocker).expect("block the journal");
+    let (code, e) = http(
+        &addr,
+        "POST",
+        "/assign",
+        r#"{"uav": 3, "x": 1.0, "y": 0.25}"#,
+        None,
+    )
+    .await;
+    assert_eq!(code, 503, "{e}");
+    assert!(
+        e["error"].as_str().expect("error").contains("journal"),
+        "{e}"
+    );
+    let mut codec = laei_proto::Codec::new(9, 9, None);
+    let new_goal = |m: &MavMessage| {
+        matches!(m, MavMessage::LAEI_GOAL_ASSIGNMENT(a)
+            if a.target_uav == 3 && (a.goal_y - 0.25).abs() < 1e-6)
+    };
+    let mut buf = vec![0u8; 2048];
+    let until = tokio::time::Instant::now() + Duration::from_millis(1500);
+    while let Ok(Ok(n)) = tokio::time::timeout_at(until, sink.recv(&mut buf)).await {
+        for f in codec.decode(&buf[..n], 0).into_iter().flatten() {
+            assert!(!new_goal(&f.msg), "an unjournalled assignment was sent");
+        }
+    }
+    // The journal heals: the assignment is journalled, then sent.
+    std::fs::remove_dir(&blocker).expect("unblock");
+    let until = tokio::time::Instant::now() + Duration::from_secs(10);
+    let mut sent = false;
+    while !sent {
+        let Ok(Ok(n)) = tokio::time::timeout_at(until, sink.recv(&mut buf)).await else {
+            break;
+        };
+        sent = codec
+            .decode(&buf[..n], 0)
+            .into_iter()
+            .flatten()
+            .any(|f| new_goal(&f.msg));
+    }
+    assert!(
+        sent,
+        "the assignment was never sent after the journal healed"
+    );
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("journal.json")).expect("journal"))
+            .expect("json");
+    assert_eq!(j["goals"]["3"]["pos"], serde_json::json!([1.0, 0.25]));
+    let _ = stop_tx.send(());
+    task.await.expect("join").expect("run");
+}

@@ -281,3 +281,100 @@ fn losing_every_uav_at_once_is_a_lost_link_not_a_swarm_of_failures() {
         .collect();
     assert_eq!(failed, vec![3]);
 }
+
+fn active_heartbeat(term: u32) -> MavMessage {
+    MavMessage::LAEI_SUPERVISOR_HEARTBEAT(LAEI_SUPERVISOR_HEARTBEAT_DATA {
+        term,
+        epoch: 0,
+        failed: [0; 32],
+        supervisor_id: 0,
+        role: LaeiSupervisorRole::LAEI_SUPERVISOR_ROLE_PRIMARY,
+        state: LaeiSupervisorState::LAEI_SUPERVISOR_STATE_ACTIVE,
+        recoveries: 0,
+        fleet_hash: 0,
+    })
+}
+
+#[test]
+fn a_term_at_u32_max_saturates_instead_of_wrapping_to_a_stale_zero() {
+    let f = fleet();
+    let mut b = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Backup));
+    let pid = f.mothership.primary_sysid;
+    // The leader (or a rogue on its id) reached term u32::MAX, then went silent.
+    b.on_message(ms(0), pid, &active_heartbeat(u32::MAX));
+    let mut took = None;
+    for t in (0..4000).step_by(20) {
+        for o in b.tick(ms(t)) {
+            if let Output::Event(SupervisorEvent::TookOver { term, .. }) = o {
+                took = Some(term);
+            }
+        }
+    }
+    // Before: u32::MAX + 1 wrapped to 0 and every bridge refused term 0 as stale.
+    assert_eq!(took, Some(u32::MAX));
+    assert_eq!(b.term(), u32::MAX);
+}
+
+#[test]
+fn only_the_fleets_supervisor_ids_are_followed() {
+    let f = fleet();
+    let mut b = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Backup));
+    // A rogue id with a huge term: not mirrored, not followed, counted.
+    b.on_message(ms(0), 66, &active_heartbeat(1000));
+    assert_eq!(b.term(), 0);
+    assert!(b.peer().is_none());
+    assert_eq!(b.stats().refused_not_supervisor, 1);
+}
+
+#[test]
+fn its_own_system_id_from_another_sender_raises_an_alarm() {
+    let f = fleet();
+    let mut p = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Primary));
+    let own = p.sysid();
+    let mut alarms = 0;
+    for t in (0..15_000).step_by(100) {
+        for o in p.on_message(ms(t), own, &active_heartbeat(2)) {
+            if let Output::Event(SupervisorEvent::OwnIdHeard { count, .. }) = o {
+                alarms += 1;
+                assert!(count >= 1);
+            }
+        }
+    }
+    // Raised at once, then at most every 10 s; every message counted; it keeps leading.
+    assert_eq!(alarms, 2);
+    assert_eq!(p.stats().own_id_heard, 150);
+    assert!(p.active());
+    assert_eq!(p.term(), 1);
+}
+
+#[test]
+fn the_standby_refuses_to_mirror_guidance_a_bridge_would_refuse() {
+    let f = fleet();
+    let mut b = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Backup));
+    let pid = f.mothership.primary_sysid;
+    b.on_message(ms(0), pid, &active_heartbeat(1));
+    let before = b.goals().clone();
+    let uav = f.uavs[0].id as u8;
+    for (x, y) in [(f32::NAN, 0.0), (0.0, f32::INFINITY), (50.0, 0.0)] {
+        let out = b.on_message(
+            ms(10),
+            pid,
+            &MavMessage::LAEI_GOAL_ASSIGNMENT(LAEI_GOAL_ASSIGNMENT_DATA {
+                term: 1,
+                epoch: u32::MAX,
+                goal_x: x,
+                goal_y: y,
+                target_uav: uav,
+                goal_id: 0,
+            }),
+        );
+        assert!(
+            out.iter()
+                .any(|o| matches!(o, Output::Event(SupervisorEvent::MirrorRefused { .. }))),
+            "({x}, {y})"
+        );
+        assert!(!out.iter().any(|o| matches!(o, Output::Journal(_))));
+    }
+    assert_eq!(b.goals(), &before);
+    assert_eq!(b.stats().mirror_refused, 3);
+}

@@ -5,8 +5,11 @@
 //! CRC_EXTRA, the message id and payload, and — when a key is configured — the signature and its
 //! timestamp. Signing follows <https://mavlink.io/en/guide/message_signing.html>: SHA-256 over
 //! key ‖ frame ‖ link id ‖ timestamp, the first 48 bits; timestamps in 10 µs units since
-//! 2015-01-01 UTC must grow per (link id, system, component) stream, and a stream first heard more
-//! than a minute behind the newest timestamp seen is refused. Every refusal is counted by reason.
+//! 2015-01-01 UTC must grow per (link id, system, component) stream. Both ends of the clock are
+//! bounded by one window (default [`CLOCK_WINDOW`], 10 s: what hosts kept in agreement by GPS time
+//! or chrony need, with room): a frame stamped further ahead of the local clock is refused and its
+//! timestamp never adopted, and a stream first heard further behind the newest timestamp is
+//! refused. Timestamps saturate at 2⁴⁸ − 1 instead of wrapping. Every refusal is counted by reason.
 
 use crate::dialect::MavMessage;
 use mavlink_core::{MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message};
@@ -21,8 +24,11 @@ const HEADER: usize = 10;
 const CHECKSUM: usize = 2;
 const SIGNATURE: usize = 13;
 const IFLAG_SIGNED: u8 = 0x01;
-/// A new stream may start at most this far (10 µs units: one minute) behind the newest timestamp.
-pub const NEW_STREAM_WINDOW: u64 = 60 * 100_000;
+/// The default clock window (10 µs units: 10 s): how far ahead of the local clock a timestamp may
+/// be, and how far behind the newest timestamp a new stream may start.
+pub const CLOCK_WINDOW: u64 = 10 * 100_000;
+/// The largest timestamp the 48-bit field holds.
+pub const MAX_TIMESTAMP: u64 = (1 << 48) - 1;
 /// 2015-01-01T00:00:00Z as a Unix time.
 const SIGNING_EPOCH_UNIX_S: u64 = 1_420_070_400;
 
@@ -77,6 +83,11 @@ pub enum Rejected {
     StaleStream {
         msgid: u32,
     },
+    /// A timestamp further ahead of the local clock than the clock window: adopting it would
+    /// push every node's clock forward (and, at 2⁴⁸, wrap it), so it is refused.
+    FutureTimestamp {
+        msgid: u32,
+    },
 }
 
 impl Rejected {
@@ -93,6 +104,7 @@ impl Rejected {
             Rejected::BadSignature { .. } => "bad_signature",
             Rejected::Replayed { .. } => "replayed",
             Rejected::StaleStream { .. } => "stale_stream",
+            Rejected::FutureTimestamp { .. } => "future_timestamp",
         }
     }
 
@@ -104,6 +116,7 @@ impl Rejected {
                 | Rejected::BadSignature { .. }
                 | Rejected::Replayed { .. }
                 | Rejected::StaleStream { .. }
+                | Rejected::FutureTimestamp { .. }
         )
     }
 }
@@ -121,7 +134,13 @@ impl std::fmt::Display for Rejected {
             Rejected::BadSignature { msgid } => write!(f, "bad signature on message {msgid}"),
             Rejected::Replayed { msgid } => write!(f, "replayed message {msgid} (old timestamp)"),
             Rejected::StaleStream { msgid } => {
-                write!(f, "message {msgid} opens a stream over a minute old")
+                write!(
+                    f,
+                    "message {msgid} opens a stream older than the clock window"
+                )
+            }
+            Rejected::FutureTimestamp { msgid } => {
+                write!(f, "message {msgid} is stamped ahead of the clock window")
             }
             other => f.write_str(other.reason()),
         }
@@ -152,10 +171,16 @@ impl CodecStats {
     }
     /// Refusals for signing reasons (unsigned, forged, replayed, stale).
     pub fn auth_rejected(&self) -> u64 {
-        ["unsigned", "bad_signature", "replayed", "stale_stream"]
-            .iter()
-            .map(|r| self.rejected.get(r).copied().unwrap_or(0))
-            .sum()
+        [
+            "unsigned",
+            "bad_signature",
+            "replayed",
+            "stale_stream",
+            "future_timestamp",
+        ]
+        .iter()
+        .map(|r| self.rejected.get(r).copied().unwrap_or(0))
+        .sum()
     }
 }
 
@@ -174,8 +199,10 @@ struct Signing {
     key: SigningKey,
     link_id: u8,
     last_sent: u64,
-    /// Newest timestamp seen or sent.
+    /// Newest timestamp seen or sent (never beyond a local clock plus the window).
     newest: u64,
+    /// [`CLOCK_WINDOW`] unless set.
+    window: u64,
     streams: HashMap<(u8, u8, u8), u64>,
 }
 
@@ -192,6 +219,7 @@ impl Codec {
                 link_id: 0,
                 last_sent: 0,
                 newest: 0,
+                window: CLOCK_WINDOW,
                 streams: HashMap::new(),
             }),
             stats: CodecStats::default(),
@@ -204,6 +232,43 @@ impl Codec {
             s.link_id = link_id;
         }
         self
+    }
+
+    /// The clock window (10 µs units; see [`CLOCK_WINDOW`]), at least 1.
+    pub fn with_clock_window(mut self, window: u64) -> Self {
+        if let Some(s) = &mut self.signing {
+            s.window = window.max(1);
+        }
+        self
+    }
+
+    /// Each signed stream's last timestamp, to keep across a restart ([`Codec::restore_streams`]).
+    pub fn streams(&self) -> Vec<((u8, u8, u8), u64)> {
+        let mut v: Vec<_> = self
+            .signing
+            .iter()
+            .flat_map(|s| s.streams.iter().map(|(k, t)| (*k, *t)))
+            .collect();
+        v.sort_unstable();
+        v
+    }
+
+    /// Takes back the streams' last timestamps a previous run saved, so frames captured before
+    /// a restart are replays to the restarted process too. A saved timestamp is kept only when it
+    /// is not ahead of `now_ts` plus the window (a damaged or forged file cannot shut streams
+    /// out); the newest becomes the encoder's floor as well.
+    pub fn restore_streams(&mut self, saved: &[((u8, u8, u8), u64)], now_ts: u64) {
+        if let Some(s) = &mut self.signing {
+            let limit = now_ts.saturating_add(s.window).min(MAX_TIMESTAMP);
+            for (k, t) in saved {
+                if *t <= limit {
+                    let e = s.streams.entry(*k).or_insert(*t);
+                    *e = (*e).max(*t);
+                    s.newest = s.newest.max(*t);
+                    s.last_sent = s.last_sent.max(*t);
+                }
+            }
+        }
     }
 
     pub fn signing(&self) -> bool {
@@ -235,7 +300,12 @@ impl Codec {
             }
             Some(s) => {
                 raw.serialize_message_for_signing(header, msg);
-                let ts = now_ts.max(s.last_sent + 1).max(s.newest);
+                // Saturates: a link that reached 2⁴⁸ − 1 repeats it (refused as replays) rather
+                // than wrapping to 0, which would make every later frame a replay for good.
+                let ts = now_ts
+                    .max(s.last_sent.saturating_add(1))
+                    .max(s.newest)
+                    .min(MAX_TIMESTAMP);
                 s.last_sent = ts;
                 s.newest = s.newest.max(ts);
                 let len = usize::from(raw.payload_length());
@@ -322,11 +392,14 @@ impl Codec {
             }
             let ts = raw.signature_timestamp();
             let stream = (raw.signature_link_id(), bytes[5], bytes[6]);
-            s.newest = s.newest.max(now_ts);
+            s.newest = s.newest.max(now_ts.min(MAX_TIMESTAMP));
+            if ts > now_ts.saturating_add(s.window) {
+                return (total, Err(Rejected::FutureTimestamp { msgid }));
+            }
             match s.streams.get(&stream) {
                 Some(last) if ts <= *last => return (total, Err(Rejected::Replayed { msgid })),
                 Some(_) => {}
-                None if ts + NEW_STREAM_WINDOW < s.newest => {
+                None if ts.saturating_add(s.window) < s.newest => {
                     return (total, Err(Rejected::StaleStream { msgid }));
                 }
                 None => {}

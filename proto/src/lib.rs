@@ -6,6 +6,7 @@
 //!   `LAEI_SUPERVISOR_HEARTBEAT`, `LAEI_ACK`, `LAEI_MISSION_COMMAND`, and all of common).
 //! * [`codec`]: frames in and out of datagrams, signing and verification, refusal counts.
 //! * [`key`]: the shared key file.
+//! * [`refusals`]: refusal log lines bounded per reason and interval.
 
 #[allow(
     unexpected_cfgs,
@@ -20,11 +21,13 @@ mod generated {
 pub mod codec;
 pub mod eta;
 pub mod key;
+pub mod refusals;
 
 pub use codec::{Codec, CodecStats, Frame, Rejected, signing_timestamp, signing_timestamp_now};
 pub use generated::laei as dialect;
 pub use key::SigningKey;
 pub use mavlink_core::MavHeader;
+pub use refusals::RefusalLog;
 
 /// Component id the bridges send with (MAV_COMP_ID_ONBOARD_COMPUTER).
 pub const BRIDGE_COMPONENT: u8 = 191;

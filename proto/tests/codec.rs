@@ -148,7 +148,7 @@ fn signed_round_trip_and_every_refusal() {
     assert!(rx.decode(&tampered, TS)[0].is_err());
     // A new stream over a minute behind.
     let mut late = Codec::new(251, 190, Some(key()));
-    let old = late.encode(&assignment(), TS - 2 * laei_proto::codec::NEW_STREAM_WINDOW);
+    let old = late.encode(&assignment(), TS - 2 * laei_proto::codec::CLOCK_WINDOW);
     assert!(matches!(
         rx.decode(&old, TS)[0],
         Err(Rejected::StaleStream { .. })
@@ -313,4 +313,80 @@ fn an_unchecked_signature_is_not_reported_as_valid() {
         matches!(&got[..], [Err(Rejected::BadSignature { .. })]),
         "{got:?}"
     );
+}
+
+/// The 48-bit signing timestamp of a signed frame.
+fn stamp(frame: &[u8]) -> u64 {
+    let at = frame.len() - 12;
+    let mut b = [0u8; 8];
+    b[..6].copy_from_slice(&frame[at..at + 6]);
+    u64::from_le_bytes(b)
+}
+
+#[test]
+fn a_frame_stamped_at_the_end_of_time_is_refused_and_never_adopted() {
+    use laei_proto::codec::{CLOCK_WINDOW, MAX_TIMESTAMP};
+    let mut rx = Codec::new(1, 191, Some(key()));
+    // An insider's frame stamped 2^48 - 1, and one a year ahead: before, both were accepted and
+    // every encoder adopted them (the first wrapped the whole link to 0).
+    for ahead in [MAX_TIMESTAMP, TS + 365 * 86_400 * 100_000] {
+        let mut insider = Codec::new(250, 190, Some(key()));
+        let f = insider.encode(&assignment(), ahead);
+        assert_eq!(stamp(&f), ahead);
+        assert!(matches!(
+            rx.decode(&f, TS)[0],
+            Err(Rejected::FutureTimestamp { msgid: 52001 })
+        ));
+    }
+    // rx's own clock was not pushed: it still stamps from its local clock.
+    assert_eq!(stamp(&rx.encode(&gcs_heartbeat(), TS)), TS);
+    // Within the window ahead (hosts a few seconds apart) is accepted, and adopted.
+    let mut peer = Codec::new(251, 190, Some(key()));
+    let near = peer.encode(&assignment(), TS + CLOCK_WINDOW / 2);
+    assert!(rx.decode(&near, TS)[0].is_ok());
+    assert!(stamp(&rx.encode(&gcs_heartbeat(), TS)) >= TS + CLOCK_WINDOW / 2);
+    assert_eq!(rx.stats().rejected.get("future_timestamp"), Some(&2));
+    assert_eq!(rx.stats().auth_rejected(), 2);
+}
+
+#[test]
+fn a_timestamp_saturates_instead_of_wrapping() {
+    use laei_proto::codec::MAX_TIMESTAMP;
+    let mut tx = Codec::new(250, 190, Some(key()));
+    let a = tx.encode(&assignment(), MAX_TIMESTAMP);
+    let b = tx.encode(&assignment(), MAX_TIMESTAMP);
+    assert_eq!(stamp(&a), MAX_TIMESTAMP);
+    assert_eq!(stamp(&b), MAX_TIMESTAMP, "wrapped to {}", stamp(&b));
+}
+
+#[test]
+fn a_restarted_codec_given_its_saved_streams_refuses_what_was_captured_before() {
+    let mut tx = Codec::new(250, 190, Some(key()));
+    let captured = tx.encode(&assignment(), TS);
+    let mut before = Codec::new(1, 191, Some(key()));
+    assert!(before.decode(&captured, TS)[0].is_ok());
+    let saved = before.streams();
+    assert_eq!(saved, vec![((0, 250, 190), TS)]);
+    // Restarted 2 s later, within the new-stream window: without the saved streams the capture
+    // opens a stream again.
+    let later = TS + 200_000;
+    let mut fresh = Codec::new(1, 191, Some(key()));
+    assert!(fresh.decode(&captured, later)[0].is_ok());
+    let mut restored = Codec::new(1, 191, Some(key()));
+    restored.restore_streams(&saved, later);
+    assert!(matches!(
+        restored.decode(&captured, later)[0],
+        Err(Rejected::Replayed { .. })
+    ));
+    // The live stream goes on.
+    assert!(
+        restored
+            .decode(&tx.encode(&assignment(), later), later)
+            .first()
+            .is_some_and(|r| r.is_ok())
+    );
+    // A saved stamp beyond the window (a damaged or forged file) is not taken.
+    let mut guarded = Codec::new(1, 191, Some(key()));
+    guarded.restore_streams(&[((0, 250, 190), u64::MAX >> 16)], later);
+    assert!(guarded.streams().is_empty());
 }

@@ -56,7 +56,7 @@ impl Supervisor {
                 pos: [x, y],
             },
         );
-        self.epoch += 1;
+        self.epoch = self.epoch.saturating_add(1);
         let mut out = vec![Output::Journal(self.snapshot())];
         self.send_guidance(now, id, &mut out);
         Ok(out)
@@ -95,7 +95,7 @@ impl Supervisor {
                 },
             );
         }
-        self.epoch += 1;
+        self.epoch = self.epoch.saturating_add(1);
         let mut out = vec![Output::Journal(self.snapshot())];
         for (u, _) in ops {
             self.send_guidance(now, u, &mut out);
@@ -174,7 +174,7 @@ impl Supervisor {
         flags: LaeiCommandFlags,
         out: &mut Vec<Output>,
     ) {
-        self.command_seq += 1;
+        self.command_seq = self.command_seq.saturating_add(1);
         let msg = MavMessage::LAEI_MISSION_COMMAND(LAEI_MISSION_COMMAND_DATA {
             term: self.term,
             seq: self.command_seq,

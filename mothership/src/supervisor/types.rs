@@ -87,6 +87,19 @@ pub enum SupervisorEvent {
         term: u32,
         from: u8,
     },
+    /// A supervisor message carrying this supervisor's own system id, which it did not send:
+    /// someone is impersonating it (or two supervisors share an id). Raised once, then at most
+    /// every 10 s while it goes on, with the running count.
+    OwnIdHeard {
+        msgid: u32,
+        count: u64,
+    },
+    /// Guidance from the leader that the standby refused to mirror (not finite, outside the
+    /// geofence, a goal id or UAV the fleet does not have).
+    MirrorRefused {
+        from: u8,
+        reason: String,
+    },
 }
 
 /// A message to broadcast, a snapshot to persist, or an event.
@@ -114,6 +127,7 @@ pub struct UavRecord {
 
 /// Counters.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct SupervisorStats {
     pub detections: u64,
     pub recoveries: u64,
@@ -124,6 +138,13 @@ pub struct SupervisorStats {
     pub eta_sent: u64,
     pub acks: u64,
     pub refused_by_uav: u64,
+    /// Supervisor messages from a system id not in the fleet file's `[mothership]`.
+    pub refused_not_supervisor: u64,
+    /// Supervisor messages with this supervisor's own system id (see
+    /// [`SupervisorEvent::OwnIdHeard`]).
+    pub own_id_heard: u64,
+    /// Leader's guidance the standby refused to mirror.
+    pub mirror_refused: u64,
 }
 
 /// Validation of an operator request.
@@ -157,6 +178,8 @@ pub struct SupervisorConfig {
     pub seed: u64,
     /// [`Fleet::mission_hash`], sent in every heartbeat: a bridge of another fleet file is no-go.
     pub fleet_hash: u32,
+    /// `[swarm] clock_window_s` in signing-timestamp units.
+    pub clock_window: u64,
 }
 
 impl SupervisorConfig {
@@ -179,6 +202,7 @@ impl SupervisorConfig {
                 .collect(),
             seed: 2024,
             fleet_hash: fleet.mission_hash(),
+            clock_window: fleet.swarm.clock_window_units(),
         }
     }
 }
