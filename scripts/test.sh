@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Runs every test of laei on a fresh machine: installs what the tests need (a Python venv with
-# pymavlink for the independent PX4 stand-in), then rustfmt, clippy -D warnings, and the whole
-# cargo test suite (unit, property, golden-byte, and end-to-end missions over UDP).
+# pymavlink for the independent PX4 stand-in, MAVSDK-Python for the MAVSDK offboard flight), then
+# rustfmt, clippy -D warnings, and the whole cargo test suite (unit, property, golden-byte, and
+# end-to-end missions over UDP).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -24,8 +25,10 @@ if ! rustup target list --installed | grep -qx "$aarch64"; then
 fi
 
 venv=.venv
-if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c 'import pymavlink, onnxruntime' 2>/dev/null; then
-  echo "== setting up $venv (pymavlink, onnxruntime) =="
+# Every module tests/requirements.txt brings, so a venv made before one was added is upgraded;
+# mavsdk.offboard is the gRPC MAVSDK-Python (mavsdk<4) that tests/mavsdk_offboard.py is written for.
+if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -W ignore -c 'import pymavlink, onnxruntime, mavsdk.offboard' 2>/dev/null; then
+  echo "== setting up $venv (pymavlink, onnxruntime, mavsdk) =="
   python3 -m venv "$venv"
   "$venv/bin/pip" install --quiet --disable-pip-version-check -r tests/requirements.txt
 fi
