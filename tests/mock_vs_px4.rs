@@ -5,8 +5,12 @@
 //! the mode sequence must match and each duration (ARM → first rise, ARM → 1/2/3/4 m up,
 //! ARM → goal reached, NAV_LAND → on the ground, NAV_LAND → disarmed) be within 15 % of PX4's.
 //!
+//! The stall recording is flown the same way with the bridge stopped for 5 s as it was; there the
+//! timelines are compared up to PX4's offboard-loss failsafe, where today's bridge (which yields
+//! for good after its own stall) and the recorded one part.
+//!
 //! No Python: the tlogs are read with `laei_link::tlog`. The figures are printed as a table
-//! (`cargo test --test mock_vs_px4 -- --nocapture`); docs/px4-sitl-observed.md § 9 quotes them.
+//! (`cargo test --workspace --test mock_vs_px4 -- --nocapture`); docs/px4-sitl-observed.md § 9 quotes them.
 
 use laei_link::MavMessage;
 use mavlink::dialects::common::{MavCmd, MavLandedState, MavModeFlag, MavResult};
@@ -25,6 +29,9 @@ const GOAL_RADIUS_M: f32 = 0.5;
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
+
+/// PX4's `custom_mode` for AUTO.RTL (main mode 4, sub mode 5).
+const AUTO_RTL: u32 = 0x0504_0000;
 
 /// PX4's mode as its heartbeat shows it: `custom_mode` and the armed flag.
 type Mode = (u32, bool);
@@ -57,6 +64,9 @@ struct Timeline {
     goal: f64,
     on_ground: f64,
     disarmed: f64,
+    /// The client's last setpoint before a gap of more than 0.5 s → the first AUTO.RTL heartbeat
+    /// (NaN without one).
+    stall_to_rtl: f64,
 }
 
 impl Timeline {
@@ -70,6 +80,7 @@ impl Timeline {
             ("ARM -> goal reached", self.goal),
             ("NAV_LAND -> ON_GROUND", self.on_ground),
             ("NAV_LAND -> disarmed", self.disarmed),
+            ("setpoints stop -> RTL", self.stall_to_rtl),
         ]
     }
 }
@@ -104,7 +115,42 @@ fn timeline(path: &Path) -> Timeline {
             .unwrap_or_else(|| panic!("{}: no accepted {cmd:?}", path.display()))
     };
     let arm = ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM);
-    let land = ack(MavCmd::MAV_CMD_NAV_LAND);
+    // Without a NAV_LAND (a bridge that yielded for good), the land figures are NaN.
+    let land = px4
+        .iter()
+        .find_map(|(t, m)| match m {
+            MavMessage::COMMAND_ACK(a)
+                if a.command == MavCmd::MAV_CMD_NAV_LAND
+                    && a.result == MavResult::MAV_RESULT_ACCEPTED =>
+            {
+                Some(*t)
+            }
+            _ => None,
+        })
+        .unwrap_or(f64::NAN);
+    let setpoints: Vec<f64> = frames
+        .iter()
+        .filter(|(_, f)| {
+            f.header.component_id != 1
+                && matches!(f.msg, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_))
+        })
+        .map(|(t, _)| (t - t0) as f64 / 1e6)
+        .collect();
+    // The setpoints stop: the last one before a gap of more than 0.5 s, or the last one of all
+    // (a bridge that never resumes), if an AUTO.RTL heartbeat follows within 5 s.
+    let rtl_heartbeats: Vec<f64> = px4
+        .iter()
+        .filter_map(|(t, m)| match m {
+            MavMessage::HEARTBEAT(h) if h.custom_mode == AUTO_RTL => Some(*t),
+            _ => None,
+        })
+        .collect();
+    let stall = setpoints
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (*t, setpoints.get(i + 1).copied().unwrap_or(f64::INFINITY)))
+        .find(|(t, next)| next - t > 0.5 && rtl_heartbeats.iter().any(|r| *r > *t && *r < t + 5.0))
+        .map_or(f64::NAN, |(t, _)| t);
     let positions: Vec<(f64, [f32; 4])> = px4
         .iter()
         .filter_map(|(t, m)| match m {
@@ -121,7 +167,11 @@ fn timeline(path: &Path) -> Timeline {
             .expect("a position before")
     };
     let ground_z = before(arm)[2];
-    let hover = before(land);
+    let hover = if land.is_nan() {
+        [f32::NAN; 4]
+    } else {
+        before(land)
+    };
     let first_after = |from: f64, what: &str, cond: &dyn Fn(&[f32; 4]) -> bool| {
         positions
             .iter()
@@ -132,9 +182,14 @@ fn timeline(path: &Path) -> Timeline {
     let rise = first_after(arm, "rose", &|p| p[3] < -0.1 || ground_z - p[2] > 0.3);
     let up =
         [1.0f32, 2.0, 3.0, 4.0].map(|h| first_after(arm, "climbed", &|p| ground_z - p[2] >= h));
-    let goal = first_after(arm, "reached the goal", &|p| {
-        (p[0] - hover[0]).hypot(p[1] - hover[1]) <= GOAL_RADIUS_M
-    });
+    let goal = if land.is_nan() {
+        f64::NAN
+    } else {
+        first_after(arm, "reached the goal", &|p| {
+            (p[0] - hover[0]).hypot(p[1] - hover[1]) <= GOAL_RADIUS_M
+        })
+    };
+    let mut stall_to_rtl = f64::NAN;
     let mut modes: Vec<Mode> = Vec::new();
     let mut disarmed = f64::NAN;
     let mut on_ground = f64::NAN;
@@ -150,6 +205,9 @@ fn timeline(path: &Path) -> Timeline {
                 if *t > land && !armed && disarmed.is_nan() {
                     disarmed = t - land;
                 }
+                if *t > stall && h.custom_mode == AUTO_RTL && stall_to_rtl.is_nan() {
+                    stall_to_rtl = t - stall;
+                }
             }
             MavMessage::EXTENDED_SYS_STATE(s)
                 if *t > land
@@ -161,12 +219,14 @@ fn timeline(path: &Path) -> Timeline {
             _ => {}
         }
     }
-    assert!(
-        on_ground.is_finite(),
-        "{}: never on the ground",
-        path.display()
-    );
-    assert!(disarmed.is_finite(), "{}: never disarmed", path.display());
+    if land.is_finite() {
+        assert!(
+            on_ground.is_finite(),
+            "{}: never on the ground",
+            path.display()
+        );
+        assert!(disarmed.is_finite(), "{}: never disarmed", path.display());
+    }
     Timeline {
         modes,
         rise,
@@ -174,6 +234,7 @@ fn timeline(path: &Path) -> Timeline {
         goal,
         on_ground,
         disarmed,
+        stall_to_rtl,
     }
 }
 
@@ -229,8 +290,36 @@ fn read_ready(mock: &mut Child) -> (SocketAddr, SocketAddr) {
     )
 }
 
+/// The mock's control socket: one JSON request, one JSON line back.
+fn control(addr: SocketAddr, req: &str) -> serde_json::Value {
+    let mut ctl = TcpStream::connect(addr).expect("control socket");
+    ctl.set_read_timeout(Some(Duration::from_secs(10)))
+        .expect("timeout");
+    ctl.write_all(format!("{req}\n").as_bytes())
+        .expect("control request");
+    let mut reply = String::new();
+    let _ = BufReader::new(&ctl).read_line(&mut reply);
+    serde_json::from_str(&reply).unwrap_or(serde_json::Value::Null)
+}
+
+/// Stops the bridge process (SIGSTOP) this long after the mock armed, for this long, as the stall
+/// recording's bridge was stopped.
+#[derive(Clone, Copy)]
+struct Stall {
+    after_arm_s: f64,
+    for_s: f64,
+}
+
+fn signal(pid: u32, sig: &str) {
+    let ok = Command::new("kill")
+        .args([sig, &pid.to_string()])
+        .status()
+        .expect("run kill");
+    assert!(ok.success(), "kill {sig} {pid}");
+}
+
 /// Flies the recording's bridge command line against the mock; returns the mock's tlog.
-fn fly_mock(dir: &Path) -> std::path::PathBuf {
+fn fly_mock(dir: &Path, stall: Option<Stall>) -> std::path::PathBuf {
     let exe = env!("CARGO_BIN_EXE_laei");
     let tlogs = dir.join("tlogs");
     let mut mock = Guard(
@@ -251,7 +340,7 @@ fn fly_mock(dir: &Path) -> std::path::PathBuf {
             .spawn()
             .expect("start laei mock-px4"),
     );
-    let (px4, control) = read_ready(&mut mock.0);
+    let (px4, control_addr) = read_ready(&mut mock.0);
     // The bridge's swarm state goes to a socket nobody reads (the fleet's endpoints may belong to
     // other tests' processes).
     let sink = UdpSocket::bind("127.0.0.1:0").expect("swarm sink");
@@ -270,44 +359,88 @@ fn fly_mock(dir: &Path) -> std::path::PathBuf {
             .spawn()
             .expect("start laei bridge"),
     );
+    if let Some(st) = stall {
+        let start = Instant::now();
+        while control(control_addr, r#"{"cmd":"status"}"#)["vehicles"][0]["armed"] != true {
+            assert!(
+                start.elapsed() < Duration::from_secs(120),
+                "the mock never armed"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        std::thread::sleep(Duration::from_secs_f64(st.after_arm_s));
+        let pid = bridge.0.id();
+        signal(pid, "-STOP");
+        std::thread::sleep(Duration::from_secs_f64(st.for_s));
+        signal(pid, "-CONT");
+    }
     // The mission takes ~55 s on PX4's clock; the loaded test machine gets a generous margin.
     let status = wait_exit(&mut bridge.0, Duration::from_secs(240), "the bridge");
-    assert!(
-        status.success(),
-        "the bridge failed ({status}):\n{}",
+    // A stalled bridge yields for good (exit 3, `BridgeYielded`) and exits once PX4's RTL landed.
+    let expected = if stall.is_some() { 3 } else { 0 };
+    assert_eq!(
+        status.code(),
+        Some(expected),
+        "the bridge's exit ({status}):\n{}",
         std::fs::read_to_string(&bridge_log).unwrap_or_default()
     );
     // Let the mock's disarmed heartbeat out (the bridge exits once it sees the disarm), then stop
     // it so it flushes the tlog.
-    let mut ctl = TcpStream::connect(control).expect("control socket");
-    ctl.set_read_timeout(Some(Duration::from_secs(10)))
-        .expect("timeout");
-    ctl.write_all(b"{\"cmd\":\"shutdown\"}\n")
-        .expect("shutdown");
-    let mut reply = String::new();
-    let _ = BufReader::new(&ctl).read_line(&mut reply);
+    control(control_addr, r#"{"cmd":"shutdown"}"#);
     let status = wait_exit(&mut mock.0, Duration::from_secs(30), "the mock");
     assert!(status.success(), "the mock failed: {status}");
-    tlogs.join("vehicle-1.tlog")
+    let tlog = tlogs.join("vehicle-1.tlog");
+    // LAEI_KEEP_MOCK_TLOGS=DIR keeps the mock's tlog (DIR/<stall|mission>.tlog) for a closer look.
+    if let Some(keep) = std::env::var_os("LAEI_KEEP_MOCK_TLOGS") {
+        let name = if stall.is_some() { "stall" } else { "mission" };
+        let _ = std::fs::create_dir_all(&keep);
+        let _ = std::fs::copy(&tlog, Path::new(&keep).join(format!("{name}.tlog")));
+    }
+    tlog
 }
 
-fn compare(real: &Timeline, mock: &Timeline) -> Vec<String> {
+/// Prints the two timelines and returns where they differ: the mode sequences (up to and
+/// including the first AUTO.RTL if `upto_rtl`), and each duration PX4's recording has, within
+/// [`TOLERANCE`] (setpoints stop → AUTO.RTL apart: see [`rtl_window_ok`]).
+fn compare(real: &Timeline, mock: &Timeline, upto_rtl: bool) -> Vec<String> {
     let names = |ms: &[Mode]| ms.iter().map(|m| mode_name(*m)).collect::<Vec<_>>();
     println!("modes, real PX4: {}", names(&real.modes).join(" -> "));
     println!("modes, mock:     {}", names(&mock.modes).join(" -> "));
+    let prefix = |ms: &[Mode]| -> Vec<Mode> {
+        match ms.iter().position(|m| m.0 == AUTO_RTL) {
+            Some(i) if upto_rtl => ms[..=i].to_vec(),
+            _ => ms.to_vec(),
+        }
+    };
     let mut bad = Vec::new();
-    if real.modes != mock.modes {
+    if prefix(&real.modes) != prefix(&mock.modes) {
         bad.push(format!(
             "mode sequence: real {:?}, mock {:?}",
-            names(&real.modes),
-            names(&mock.modes)
+            names(&prefix(&real.modes)),
+            names(&prefix(&mock.modes))
         ));
     }
     println!("{:<24} {:>9} {:>9} {:>8}", "", "real PX4", "mock", "diff");
     for ((name, r), (_, m)) in real.rows().into_iter().zip(mock.rows()) {
+        if r.is_nan()
+            || (upto_rtl && name.starts_with("NAV_LAND"))
+            || (upto_rtl && name.ends_with("goal reached"))
+        {
+            continue;
+        }
         let diff = (m - r) / r;
-        println!("{name:<24} {r:>8.2}s {m:>8.2}s {:>+7.1}%", diff * 100.0);
-        if diff.abs() > TOLERANCE {
+        if name.ends_with("RTL") {
+            println!("{name:<24} {r:>8.2}s {m:>8.2}s  (both within 1.0-2.1 s)");
+        } else {
+            println!("{name:<24} {r:>8.2}s {m:>8.2}s {:>+7.1}%", diff * 100.0);
+        }
+        if name.ends_with("RTL") {
+            for (who, x) in [("real", r), ("mock", m)] {
+                if !rtl_window_ok(x) {
+                    bad.push(format!("{name}: {who} {x:.2} s, not within 1.0..2.1 s"));
+                }
+            }
+        } else if diff.is_nan() || diff.abs() > TOLERANCE {
             bad.push(format!(
                 "{name}: real {r:.2} s, mock {m:.2} s ({:+.1} %)",
                 diff * 100.0
@@ -317,12 +450,57 @@ fn compare(real: &Timeline, mock: &Timeline) -> Vec<String> {
     bad
 }
 
+/// PX4 fails safe COM_OF_LOSS_T (1 s) after the last setpoint and shows it in its next 1 Hz
+/// heartbeat, so the RTL is seen 1.0–2.0 s after the setpoints stop (real 2.0 s, the mock about
+/// 1.05 s: the heartbeats' phase, not the failsafe, makes the difference); 0.1 s for the link.
+fn rtl_window_ok(x: f64) -> bool {
+    (1.0..=2.1).contains(&x)
+}
+
 #[test]
 fn mission_on_the_mock_keeps_real_px4s_timeline_within_15_percent() {
     let real = timeline(&root().join("tests/fixtures/px4-sitl/bridge-mission-real-px4.tlog"));
     let dir = tempfile::tempdir().expect("tempdir");
-    let mock = timeline(&fly_mock(dir.path()));
-    let bad = compare(&real, &mock);
+    let mock = timeline(&fly_mock(dir.path(), None));
+    let bad = compare(&real, &mock, false);
+    assert!(
+        bad.is_empty(),
+        "the mock strays from PX4:\n{}",
+        bad.join("\n")
+    );
+}
+
+/// The stall recording: the bridge stopped (SIGSTOP) for 5 s from 12.73 s after the ARM (its
+/// last setpoint before the gap); PX4 failed safe to AUTO.RTL. Up to there the timelines must
+/// agree. After it they part by design: the recorded bridge (of that day) resumed its setpoints
+/// and PX4 went back to OFFBOARD, while today's bridge sees its own stall, yields for good (exit
+/// 3) and leaves the vehicle to PX4's RTL, which lands and disarms it.
+#[test]
+fn stalled_mission_on_the_mock_fails_safe_as_real_px4_did() {
+    let real = timeline(&root().join("tests/fixtures/px4-sitl/bridge-stall-real-px4.tlog"));
+    let dir = tempfile::tempdir().expect("tempdir");
+    let stall = Stall {
+        after_arm_s: 12.73,
+        for_s: 5.0,
+    };
+    let mock = timeline(&fly_mock(dir.path(), Some(stall)));
+    let mut bad = compare(&real, &mock, true);
+    let rtl = mock.modes.iter().position(|m| m.0 == AUTO_RTL);
+    let after: Vec<String> = rtl
+        .map(|i| mock.modes[i..].iter().map(|m| mode_name(*m)).collect())
+        .unwrap_or_default();
+    println!("mock after the failsafe: {}", after.join(" -> "));
+    if mock.modes[rtl.unwrap_or(0)..]
+        .iter()
+        .any(|m| m.1 && m.0 != AUTO_RTL)
+    {
+        bad.push(format!(
+            "the yielded bridge took the vehicle back: {after:?}"
+        ));
+    }
+    if mock.modes.last().is_none_or(|m| m.1) {
+        bad.push(format!("PX4's RTL did not end disarmed: {after:?}"));
+    }
     assert!(
         bad.is_empty(),
         "the mock strays from PX4:\n{}",
