@@ -21,6 +21,13 @@ pub struct DemoArgs {
     /// The fleet file to fly.
     #[arg(long, default_value = "fleet.toml")]
     pub fleet: PathBuf,
+    /// The vehicles' GCS links listen on UDP GCS_BASE + i (PX4 SITL: 18570; 0: free ports).
+    #[arg(long, default_value_t = 18570)]
+    pub gcs_base: u16,
+    /// ...and stream to this ground station (QGroundControl's UDP 14550); `none`: only to
+    /// ground stations that talk to them.
+    #[arg(long, default_value = "127.0.0.1:14550")]
+    pub gcs_remote: String,
     /// Where the picture, the tlogs, the logs and summary.json go.
     #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
@@ -232,8 +239,11 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     let exe = std::env::current_exe().context("own executable")?;
     let started = Instant::now();
 
-    // The mock world, on free ports so the demo never collides with a running PX4 SITL.
-    let mut mock_cmd = crate::launch::mock_command(&exe, &fleet_path);
+    // The mock world, on free ports so the demo never collides with a running PX4 SITL; the
+    // vehicles' GCS links as PX4 SITL has them (18570 + i → 14550) so QGroundControl sees the
+    // swarm (a taken port falls back to a free one).
+    let mut mock_cmd =
+        crate::launch::mock_command_gcs(&exe, &fleet_path, a.gcs_base, &a.gcs_remote);
     mock_cmd
         .arg("--tlog-dir")
         .arg(&a.out)
@@ -256,6 +266,19 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         Duration::from_secs(20),
     )
     .await?;
+    let gcs_ports: Vec<String> = ready
+        .vehicles
+        .iter()
+        .map(|v| format!("{}:{}", v.sysid, v.gcs.port()))
+        .collect();
+    match ready.vehicles.first().and_then(|v| v.gcs_remote) {
+        Some(to) => eprintln!(
+            "GCS links (sysid:port) {}, streaming to {to}: QGroundControl on UDP {} sees the swarm",
+            gcs_ports.join(" "),
+            to.port()
+        ),
+        None => eprintln!("GCS links (sysid:port) {}", gcs_ports.join(" ")),
+    }
 
     let relay_sock = UdpSocket::bind("127.0.0.1:0")
         .await

@@ -98,13 +98,24 @@ pub async fn read_ready<T: serde::de::DeserializeOwned>(
     }
 }
 
-/// `laei mock-px4` for the fleet file on free ports (vehicles, remote side and control socket),
-/// its READY line on stdout. Callers add fault flags and outputs.
+/// `laei mock-px4` for the fleet file on free ports (vehicles, remote side, GCS links and
+/// control socket; the GCS links stream to no fixed port), its READY line on stdout. Callers add
+/// fault flags and outputs.
 pub fn mock_command(exe: &Path, fleet: &Path) -> Command {
+    mock_command_gcs(exe, fleet, 0, "none")
+}
+
+/// [`mock_command`] with the vehicles' GCS links on `gcs_base + i` (0: free ports), streaming to
+/// `gcs_remote` (`HOST:PORT`, `none`: only to ground stations that talk to them).
+pub fn mock_command_gcs(exe: &Path, fleet: &Path, gcs_base: u16, gcs_remote: &str) -> Command {
     let mut cmd = Command::new(exe);
     cmd.args(["mock-px4", "--fleet"])
         .arg(fleet)
         .args(["--listen-base", "0", "--remote-base", "0"])
+        .arg("--gcs-base")
+        .arg(gcs_base.to_string())
+        .arg("--gcs-remote")
+        .arg(gcs_remote)
         .args(["--control", "127.0.0.1:0"])
         .stdout(Stdio::piped());
     cmd

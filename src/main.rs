@@ -201,6 +201,15 @@ mod mock {
         pub remote_base: u16,
         #[arg(long, default_value = "127.0.0.1")]
         pub remote_host: String,
+        /// Vehicle i's GCS link listens on UDP GCS_BASE+i (PX4 SITL: 18570); 0 picks free
+        /// ports; a taken port falls back to a free one.
+        #[arg(long, default_value_t = 18570)]
+        pub gcs_base: u16,
+        /// Every vehicle's GCS link streams to HOST:PORT from boot (PX4 SITL: 127.0.0.1:14550,
+        /// where QGroundControl listens); `none` (or port 0) streams only to ground stations that
+        /// talk to it.
+        #[arg(long, default_value = "127.0.0.1:14550")]
+        pub gcs_remote: String,
         /// Fault-injection and status socket (TCP, JSON lines).
         #[arg(long, default_value = "127.0.0.1:0")]
         pub control: String,
@@ -291,6 +300,8 @@ mod mock {
             listen_base: a.listen_base,
             remote_host: a.remote_host.clone(),
             remote_base: a.remote_base,
+            gcs_listen_base: a.gcs_base,
+            gcs_remote: a.gcs_remote.clone(),
             control: a.control.clone(),
             tlog_dir: a.tlog_dir.clone(),
             physics_hz: a.physics_hz,

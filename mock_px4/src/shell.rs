@@ -1,11 +1,13 @@
-//! The tokio shell: one UDP socket per vehicle (like PX4 SITL instance i), one timer loop that
+//! The tokio shell: two UDP sockets per vehicle (like PX4 SITL instance i: the onboard link and
+//! the GCS link, [`gcs_link`]), one timer loop that
 //! steps the [`World`] on the real monotonic clock and emits the streams, fault injection, `.tlog`
 //! recording, and a newline-delimited JSON control socket.
 
 use crate::MockError;
 use crate::control::{self, Effect};
-use crate::vehicle::VehicleParams;
+use crate::vehicle::{Link, VehicleParams};
 use crate::world::{World, WorldReport};
+use gcs_link::GcsLink;
 use laei_link::frame::{Encoder, Framer};
 use laei_link::tlog::TlogWriter;
 use mavlink::dialects::common::MavMessage;
@@ -38,6 +40,10 @@ pub struct ReadyVehicle {
     pub listen: SocketAddr,
     /// Where it streams from boot (port 0: nowhere until a client talks).
     pub remote: SocketAddr,
+    /// Its GCS link's UDP port (PX4 SITL: 18570 + i).
+    pub gcs: SocketAddr,
+    /// Where the GCS link streams from boot (PX4 SITL: 127.0.0.1:14550; `None`: only to peers).
+    pub gcs_remote: Option<SocketAddr>,
 }
 
 /// One vehicle's side of the wire.
@@ -63,6 +69,7 @@ impl VLink {
 struct Datagram {
     at: Duration,
     index: usize,
+    link: Link,
     bytes: Vec<u8>,
     from: SocketAddr,
 }
@@ -99,6 +106,7 @@ impl Drop for Tasks {
 pub(crate) struct Shell {
     pub world: World,
     pub links: Vec<VLink>,
+    pub(crate) gcs: Vec<GcsLink>,
     pub cuts: Vec<(usize, Duration, Duration)>,
     pub loss_pct: f64,
     pub latency: Duration,
@@ -142,6 +150,11 @@ pub async fn run(
     }
     let world = World::from_fleet(&opts.fleet, &params)?;
     let remote_ip = resolve(&opts.remote_host).await?;
+    let gcs_remote = match gcs_link::parse_remote(&opts.gcs_remote)? {
+        Some((host, port)) => Some(SocketAddr::new(resolve(&host).await?, port)),
+        None => None,
+    };
+    let mut gcs = Vec::new();
     let (in_tx, mut in_rx) = mpsc::channel::<Datagram>(4096);
     let mut tasks = Tasks(Vec::new());
     let mut links = Vec::new();
@@ -179,10 +192,21 @@ pub async fn run(
         };
         tasks.0.push(tokio::spawn(reader(
             i,
+            Link::Onboard,
             Arc::clone(&sock),
             in_tx.clone(),
             start,
         )));
+        let gsock = Arc::new(gcs_link::bind(port(opts.gcs_listen_base)?).await?);
+        let gcs_local = gsock.local_addr().map_err(io_err("GCS local address"))?;
+        tasks.0.push(tokio::spawn(reader(
+            i,
+            Link::Gcs,
+            Arc::clone(&gsock),
+            in_tx.clone(),
+            start,
+        )));
+        gcs.push(GcsLink::new(gsock, gcs_remote, uav.sysid()));
         links.push(VLink {
             sock,
             remote: (remote_port != 0).then_some(remote),
@@ -198,6 +222,8 @@ pub async fn run(
             sysid: uav.sysid(),
             listen: local,
             remote,
+            gcs: gcs_local,
+            gcs_remote,
         });
     }
     let listener = TcpListener::bind(&opts.control)
@@ -215,6 +241,7 @@ pub async fn run(
     let mut shell = Shell {
         world,
         links,
+        gcs,
         cuts: f
             .cut
             .iter()
@@ -282,7 +309,13 @@ pub async fn run(
     Ok(shell.world.report())
 }
 
-async fn reader(index: usize, sock: Arc<UdpSocket>, tx: mpsc::Sender<Datagram>, start: Instant) {
+async fn reader(
+    index: usize,
+    link: Link,
+    sock: Arc<UdpSocket>,
+    tx: mpsc::Sender<Datagram>,
+    start: Instant,
+) {
     let mut buf = vec![0u8; 65_536];
     loop {
         match sock.recv_from(&mut buf).await {
@@ -290,6 +323,7 @@ async fn reader(index: usize, sock: Arc<UdpSocket>, tx: mpsc::Sender<Datagram>, 
                 let d = Datagram {
                     at: start.elapsed(),
                     index,
+                    link,
                     bytes: buf[..n].to_vec(),
                     from,
                 };
@@ -361,8 +395,14 @@ impl Shell {
         self.start.elapsed()
     }
 
-    /// A datagram came off a socket: loss, then (after the latency) delivery.
+    /// A datagram came off a socket: loss, then (after the latency) delivery. The faults model
+    /// the companion's link: the GCS link only goes silent with a killed vehicle.
     fn arrive(&mut self, mut d: Datagram) {
+        if d.link == Link::Gcs {
+            let now = self.now();
+            self.deliver_gcs(now, d);
+            return;
+        }
         if self.world.is_killed(d.index) || self.is_cut(d.index, d.at) || self.lose() {
             if let Some(l) = self.links.get_mut(d.index) {
                 l.lost += 1;
@@ -401,6 +441,39 @@ impl Shell {
         for m in replies {
             self.transmit(now, d.index, &m);
         }
+    }
+
+    fn deliver_gcs(&mut self, now: Duration, d: Datagram) {
+        if self.world.is_killed(d.index) {
+            return;
+        }
+        let Some(link) = self.gcs.get_mut(d.index) else {
+            return;
+        };
+        let frames = link.framer.push_datagram(&d.bytes);
+        let mut replies = Vec::new();
+        for f in frames {
+            link.heard(d.from, now);
+            if let Some(v) = self.world.vehicle_mut(d.index) {
+                replies.extend(v.handle_on(now, Link::Gcs, f.header, &f.msg));
+            }
+        }
+        for m in replies {
+            self.transmit_gcs(now, d.index, &m);
+        }
+    }
+
+    /// Encodes `msg` from vehicle `index` and sends it on its GCS link.
+    fn transmit_gcs(&mut self, now: Duration, index: usize, msg: &MavMessage) {
+        let Some(link) = self.gcs.get_mut(index) else {
+            return;
+        };
+        let to = link.destinations(now);
+        if to.is_empty() {
+            return;
+        }
+        let bytes = link.enc.encode(msg);
+        link.send(&bytes, &to);
     }
 
     /// Encodes `msg` from vehicle `index` and sends it (or queues it behind the latency).
@@ -482,6 +555,14 @@ impl Shell {
             for m in &msgs {
                 self.transmit(now, i, m);
             }
+            let msgs = self
+                .world
+                .vehicle_mut(i)
+                .map(|v| v.streams_on(now, Link::Gcs))
+                .unwrap_or_default();
+            for m in &msgs {
+                self.transmit_gcs(now, i, m);
+            }
         }
         while self.outbound.front().is_some_and(|o| o.at <= now) {
             if let Some(o) = self.outbound.pop_front()
@@ -494,6 +575,7 @@ impl Shell {
     }
 }
 
+mod gcs_link;
 mod options;
 #[cfg(test)]
 mod tests;

@@ -34,6 +34,12 @@ pub struct MockOptions {
     /// `remote_base` 0 streams only to whoever has talked to the vehicle.
     pub remote_host: String,
     pub remote_base: u16,
+    /// Vehicle i's GCS link listens on `127.0.0.1:(gcs_listen_base + i)` (PX4 SITL: 18570);
+    /// 0 binds ephemeral ports. A fixed port that is taken falls back to a free one.
+    pub gcs_listen_base: u16,
+    /// Every vehicle's GCS link streams to this `HOST:PORT` from boot (PX4 SITL:
+    /// `127.0.0.1:14550`); `none` or port 0: only to peers that have talked to it.
+    pub gcs_remote: String,
     /// TCP address of the control socket.
     pub control: String,
     /// Writes `vehicle-<id>.tlog` per vehicle when set.
@@ -48,13 +54,16 @@ pub struct MockOptions {
 }
 
 impl MockOptions {
-    /// PX4 SITL's ports (listen 14580 + i, stream to 14540 + i) for `fleet`.
+    /// PX4 SITL's ports (listen 14580 + i, stream to 14540 + i; GCS link 18570 + i → 14550) for
+    /// `fleet`.
     pub fn new(fleet: Fleet) -> Self {
         Self {
             fleet,
             listen_base: 14580,
             remote_host: "127.0.0.1".into(),
             remote_base: 14540,
+            gcs_listen_base: 18570,
+            gcs_remote: "127.0.0.1:14550".into(),
             control: "127.0.0.1:0".into(),
             tlog_dir: None,
             physics_hz: 100.0,
@@ -137,6 +146,7 @@ pub(crate) fn check_options(o: &MockOptions) -> Result<(), MockError> {
     if !(o.faults.latency_ms.is_finite() && o.faults.latency_ms >= 0.0) {
         return bad(format!("latency_ms = {}: must be ≥ 0", o.faults.latency_ms));
     }
+    super::gcs_link::parse_remote(&o.gcs_remote)?;
     let n = o.fleet.uavs.len();
     for &(i, at) in &o.faults.kill {
         if i >= n || !at.is_finite() || at < 0.0 {

@@ -16,6 +16,8 @@ fn ephemeral(fleet: Fleet) -> MockOptions {
     MockOptions {
         listen_base: 0,
         remote_base: 0,
+        gcs_listen_base: 0,
+        gcs_remote: "none".into(),
         ..MockOptions::new(fleet)
     }
 }
@@ -331,6 +333,8 @@ async fn streams_to_the_remote_port_from_boot_records_tlog_and_stops_after_durat
     let opts = MockOptions {
         listen_base: 0,
         remote_base: c.port(),
+        gcs_listen_base: 0,
+        gcs_remote: "none".into(),
         tlog_dir: Some(dir.clone()),
         duration: Some(Duration::from_millis(1500)),
         ..MockOptions::for_vehicles(1)

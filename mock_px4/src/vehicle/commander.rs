@@ -1,7 +1,7 @@
 //! What PX4's commander and mavlink receiver do with incoming messages: commands and their ACKs,
 //! offboard setpoints, TIMESYNC requests.
 
-use super::{Setpoint, Vehicle, failsafe};
+use super::{Link, Setpoint, Vehicle, failsafe};
 use laei_link::px4::{Px4Mode, auto_sub, main_mode};
 use mavlink::MavHeader;
 use mavlink::dialects::common::*;
@@ -13,20 +13,48 @@ const FORCE_DISARM: f32 = 21196.0;
 type Out = Vec<MavMessage>;
 
 impl Vehicle {
-    /// Handles one message from `header`; returns the replies (COMMAND_ACK, STATUSTEXT, a
-    /// requested message, a TIMESYNC answer), in order.
+    /// Handles one message from `header` on the onboard link; returns the replies (COMMAND_ACK,
+    /// STATUSTEXT, a requested message, a TIMESYNC answer), in order.
     pub fn handle(
         &mut self,
         now: Duration,
         header: MavHeader,
         msg: &MavMessage,
     ) -> Vec<MavMessage> {
-        self.observe(now, msg);
+        self.handle_on(now, Link::Onboard, header, msg)
+    }
+
+    /// Handles one message that came in on `link`; the replies go back on that link. Both
+    /// links command the same vehicle. A STATUSTEXT a request causes is PX4's mavlink log, sent
+    /// on every link with a GCS: the other links get it with their next streams.
+    pub fn handle_on(
+        &mut self,
+        now: Duration,
+        link: Link,
+        header: MavHeader,
+        msg: &MavMessage,
+    ) -> Vec<MavMessage> {
+        self.observe(now, link, msg);
+        self.asking = link;
         let mut out = self.reply(now, header, msg);
-        self.gate_statustext(now, &mut out);
+        self.asking = Link::Onboard;
+        let texts: Vec<MavMessage> = out
+            .iter()
+            .filter(|m| matches!(m, MavMessage::STATUSTEXT(_)))
+            .cloned()
+            .collect();
+        if !texts.is_empty() {
+            for other in Link::ALL.into_iter().filter(|&l| l != link) {
+                self.links[other.index()]
+                    .outbox
+                    .extend(texts.iter().cloned());
+            }
+        }
+        self.gate_statustext(now, link, &mut out);
         out
     }
 
+    #[allow(deprecated)] // MISSION_REQUEST and MISSION_ITEM: older GCSs still send them.
     fn reply(&mut self, now: Duration, header: MavHeader, msg: &MavMessage) -> Out {
         match msg {
             MavMessage::COMMAND_LONG(c) => {
@@ -59,11 +87,23 @@ impl Vehicle {
                 target_system: header.system_id as u8,
                 target_component: header.component_id,
             })],
+            MavMessage::PARAM_REQUEST_LIST(_)
+            | MavMessage::PARAM_REQUEST_READ(_)
+            | MavMessage::PARAM_SET(_) => self.param_message(header, msg),
+            MavMessage::MISSION_REQUEST_LIST(_)
+            | MavMessage::MISSION_CLEAR_ALL(_)
+            | MavMessage::MISSION_COUNT(_)
+            | MavMessage::MISSION_REQUEST_INT(_)
+            | MavMessage::MISSION_REQUEST(_)
+            | MavMessage::MISSION_ITEM_INT(_)
+            | MavMessage::MISSION_ITEM(_)
+            | MavMessage::MISSION_REQUEST_PARTIAL_LIST(_)
+            | MavMessage::MISSION_WRITE_PARTIAL_LIST(_) => self.mission_message(header, msg),
             _ => Vec::new(),
         }
     }
 
-    fn is_for_me(&self, system: u8, component: u8) -> bool {
+    pub(crate) fn is_for_me(&self, system: u8, component: u8) -> bool {
         (system == self.sysid || system == 0) && (component == self.compid || component == 0)
     }
 
@@ -130,7 +170,9 @@ impl Vehicle {
             }
             MAV_CMD_NAV_RETURN_TO_LAUNCH => {
                 self.user_mode(Px4Mode::RTL);
-                extra.append(&mut self.outbox);
+                // The RTL text right behind the ACK on the asking link (the others get it with
+                // their streams).
+                extra.append(&mut self.links[self.asking.index()].outbox);
                 MAV_RESULT_ACCEPTED
             }
             MAV_CMD_SET_MESSAGE_INTERVAL => {

@@ -9,7 +9,7 @@
 //! stays.
 
 use super::dynamics::Reference;
-use super::{Task, Vehicle};
+use super::{Link, Task, Vehicle};
 use laei_link::px4::{Px4Mode, main_mode};
 use laei_transforms::NedPos;
 use mavlink::dialects::common::{MavMessage, MavSeverity, MavType};
@@ -59,17 +59,24 @@ impl Vehicle {
             .is_some_and(|(at, _)| since(now, at) <= RC_LOSS_T_S)
     }
 
-    /// Whether a GCS heartbeat was heard on the link lately (PX4's `is_gcs_connected()`).
+    /// Whether a GCS heartbeat was heard on the onboard link lately (PX4's `is_gcs_connected()`).
     pub fn gcs_connected(&self, now: Duration) -> bool {
-        self.gcs_heard_at
+        self.gcs_connected_on(now, Link::Onboard)
+    }
+
+    /// Whether a GCS heartbeat was heard on `link` lately.
+    pub fn gcs_connected_on(&self, now: Duration, link: Link) -> bool {
+        self.links[link.index()]
+            .gcs_heard_at
             .is_some_and(|at| since(now, at) <= GCS_TIMEOUT_S)
     }
 
-    /// Notes what the link tells about its peers: GCS heartbeats, manual control.
-    pub(crate) fn observe(&mut self, now: Duration, msg: &MavMessage) {
+    /// Notes what `link` tells about its peers: GCS heartbeats (per link), manual control (for
+    /// the vehicle, whichever link it comes on).
+    pub(crate) fn observe(&mut self, now: Duration, link: Link, msg: &MavMessage) {
         match msg {
             MavMessage::HEARTBEAT(h) if h.mavtype == MavType::MAV_TYPE_GCS => {
-                self.gcs_heard_at = Some(now);
+                self.links[link.index()].gcs_heard_at = Some(now);
             }
             MavMessage::MANUAL_CONTROL(m) if m.target == self.sysid || m.target == 0 => {
                 self.manual = Some((now, [m.x, m.y, m.z, m.r]));
@@ -80,8 +87,8 @@ impl Vehicle {
 
     /// PX4 sends STATUSTEXT on a link only while a GCS is connected there: the bridge's own
     /// heartbeat (MAV_TYPE_ONBOARD_CONTROLLER) gets none.
-    pub(crate) fn gate_statustext(&self, now: Duration, out: &mut Vec<MavMessage>) {
-        if !self.gcs_connected(now) {
+    pub(crate) fn gate_statustext(&self, now: Duration, link: Link, out: &mut Vec<MavMessage>) {
+        if !self.gcs_connected_on(now, link) {
             out.retain(|m| !matches!(m, MavMessage::STATUSTEXT(_)));
         }
     }

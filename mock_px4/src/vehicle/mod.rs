@@ -13,6 +13,9 @@ mod dynamics;
 mod failsafe;
 mod flight;
 mod health;
+mod links;
+mod mission;
+mod params;
 mod streams;
 #[cfg(test)]
 mod tests;
@@ -20,13 +23,15 @@ mod tests;
 use dynamics::Kinematics;
 use laei_link::px4::Px4Mode;
 use laei_transforms::{NedPos, NedVel};
-use mavlink::dialects::common::{MavLandedState, MavMessage, MavModeFlag, MavSeverity, MavState};
+use mavlink::dialects::common::{MavLandedState, MavModeFlag, MavSeverity, MavState};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::VecDeque;
 use std::time::Duration;
 
-pub use streams::{DEFAULT_STREAMS, stream_ids};
+pub use links::Link;
+pub use params::{ParamKind, ParamTable, ParamValue};
+pub use streams::{DEFAULT_STREAMS, GCS_STREAMS, stream_ids};
 
 /// PX4 parameters and the model's constants. Defaults are PX4's defaults (parameter names given)
 /// or fitted to the SITL recordings (`docs/px4-sitl-observed.md` § 7 gives each fit).
@@ -218,8 +223,6 @@ pub struct Vehicle {
     landed: MavLandedState,
     /// While a failsafe holds: the user's mode it gives back when its condition clears.
     failsafe: Option<Px4Mode>,
-    /// When a GCS heartbeat (MAV_TYPE_GCS) was last heard on the link.
-    gcs_heard_at: Option<Duration>,
     /// The last MANUAL_CONTROL (x, y, z, r) and when it came.
     manual: Option<(Duration, [i16; 4])>,
     home: NedPos,
@@ -237,8 +240,12 @@ pub struct Vehicle {
     sp_accepted: u64,
     sp_rejected: u64,
     battery: f64,
-    sched: streams::Scheduler,
-    outbox: Vec<MavMessage>,
+    /// Per link: streams, queued STATUSTEXTs, whether a GCS is there.
+    links: [links::LinkState; 2],
+    /// The link the message being handled came in on.
+    asking: Link,
+    /// PX4's parameters (some of them drive `p`).
+    params: ParamTable,
     text_id: u16,
     rng: ChaCha8Rng,
     /// The EKF's ground offset (m, reported z minus true z), its rate and where it is heading.
@@ -258,7 +265,12 @@ impl Vehicle {
         Self {
             sysid,
             compid: 1,
-            sched: streams::Scheduler::new(params.attitude_hz),
+            links: [
+                links::LinkState::onboard(params.attitude_hz),
+                links::LinkState::gcs(),
+            ],
+            asking: Link::Onboard,
+            params: ParamTable::px4_defaults(sysid, &params),
             rng: ChaCha8Rng::seed_from_u64(params.seed ^ u64::from(sysid)),
             takeoff_alt: params.takeoff_alt_m,
             p: params,
@@ -271,7 +283,6 @@ impl Vehicle {
             took_off: false,
             landed: MavLandedState::MAV_LANDED_STATE_ON_GROUND,
             failsafe: None,
-            gcs_heard_at: None,
             manual: None,
             home: NedPos::default(),
             touchdown_at: None,
@@ -284,7 +295,6 @@ impl Vehicle {
             sp_accepted: 0,
             sp_rejected: 0,
             battery: 1.0,
-            outbox: Vec::new(),
             text_id: 0,
             z_drift,
             z_drift_rate: 0.0,
@@ -301,6 +311,10 @@ impl Vehicle {
     }
     pub fn params(&self) -> &VehicleParams {
         &self.p
+    }
+    /// PX4's parameter table as a GCS reads it.
+    pub fn param_table(&self) -> &ParamTable {
+        &self.params
     }
     /// True local NED position (no noise).
     pub fn position(&self) -> NedPos {
@@ -403,10 +417,12 @@ impl Vehicle {
         -self.k.pos.down
     }
 
-    /// Queues a STATUSTEXT for the next [`Vehicle::streams`].
+    /// Queues a STATUSTEXT for every link's next [`Vehicle::streams_on`].
     fn announce(&mut self, severity: MavSeverity, text: &str) {
         let msgs = self.statustext(severity, text);
-        self.outbox.extend(msgs);
+        for l in &mut self.links {
+            l.outbox.extend(msgs.iter().cloned());
+        }
     }
 
     pub(crate) fn arm(&mut self, now: Duration) {

@@ -1,7 +1,7 @@
 //! What PX4 sends on its onboard link unasked, at its rates, and how each message is filled in
 //! (values as the SITL recording showed them).
 
-use super::{Vehicle, dynamics};
+use super::{Link, Vehicle, dynamics};
 use mavlink::dialects::common::*;
 use rand::Rng;
 use std::time::Duration;
@@ -40,6 +40,24 @@ pub const DEFAULT_STREAMS: [(u32, f64); 10] = {
     ]
 };
 
+/// The GCS link's streams: PX4's "normal" mavlink mode (`mavlink_main.cpp`,
+/// `MAVLINK_MODE_NORMAL`, what SITL's GCS instance on 18570 + i runs), for the messages the mock
+/// makes.
+pub const GCS_STREAMS: [(u32, f64); 9] = {
+    use stream_ids::*;
+    [
+        (HEARTBEAT, 1.0),
+        (ATTITUDE, 15.0),
+        (LOCAL_POSITION_NED, 1.0),
+        (GLOBAL_POSITION_INT, 5.0),
+        (EXTENDED_SYS_STATE, 1.0),
+        (SYS_STATUS, 1.0),
+        (BATTERY_STATUS, 0.5),
+        (HOME_POSITION, 0.5),
+        (ALTITUDE, 1.0),
+    ]
+};
+
 const EARTH_RADIUS_M: f64 = 6_378_137.0;
 /// AUTOPILOT_VERSION `capabilities` as PX4's `send_autopilot_capabilities()` sets them:
 /// MISSION_FLOAT, PARAM_FLOAT, MISSION_INT, COMMAND_INT, PARAM_ENCODE_BYTEWISE, FTP,
@@ -68,21 +86,30 @@ fn period(hz: f64) -> Option<Duration> {
 }
 
 impl Scheduler {
+    /// The onboard link's streams ([`DEFAULT_STREAMS`]) with ATTITUDE at `attitude_hz`.
     pub fn new(attitude_hz: f64) -> Self {
-        let streams = DEFAULT_STREAMS
+        let rates: Vec<(u32, f64)> = DEFAULT_STREAMS
             .iter()
             .map(|&(id, hz)| {
-                let hz = if id == stream_ids::ATTITUDE {
-                    attitude_hz
+                if id == stream_ids::ATTITUDE {
+                    (id, attitude_hz)
                 } else {
-                    hz
-                };
-                Stream {
-                    id,
-                    default: period(hz),
-                    interval: period(hz),
-                    next: Duration::ZERO,
+                    (id, hz)
                 }
+            })
+            .collect();
+        Self::from_rates(&rates)
+    }
+
+    /// (message id, Hz) per stream.
+    pub fn from_rates(rates: &[(u32, f64)]) -> Self {
+        let streams = rates
+            .iter()
+            .map(|&(id, hz)| Stream {
+                id,
+                default: period(hz),
+                interval: period(hz),
+                next: Duration::ZERO,
             })
             .collect();
         Self { streams }
@@ -132,9 +159,16 @@ impl Scheduler {
 impl Vehicle {
     /// Everything due on the onboard link at `now`: queued STATUSTEXTs first, then the streams.
     pub fn streams(&mut self, now: Duration) -> Vec<MavMessage> {
-        let mut out = std::mem::take(&mut self.outbox);
-        self.gate_statustext(now, &mut out);
-        for id in self.sched.due(now) {
+        self.streams_on(now, Link::Onboard)
+    }
+
+    /// Everything due on `link` at `now`: its queued STATUSTEXTs first, then its streams.
+    pub fn streams_on(&mut self, now: Duration, link: Link) -> Vec<MavMessage> {
+        let l = &mut self.links[link.index()];
+        let mut out = std::mem::take(&mut l.outbox);
+        let due = l.sched.due(now);
+        self.gate_statustext(now, link, &mut out);
+        for id in due {
             if let Some(m) = self.message(id, now) {
                 out.push(m);
             }
@@ -142,13 +176,21 @@ impl Vehicle {
         out
     }
 
-    /// The current interval of a stream (`None`: disabled or not a stream).
+    /// The current interval of an onboard-link stream (`None`: disabled or not a stream).
     pub fn stream_interval(&self, id: u32) -> Option<Duration> {
-        self.sched.interval(id)
+        self.stream_interval_on(Link::Onboard, id)
     }
 
+    /// The current interval of a stream on `link`.
+    pub fn stream_interval_on(&self, link: Link, id: u32) -> Option<Duration> {
+        self.links[link.index()].sched.interval(id)
+    }
+
+    /// SET_MESSAGE_INTERVAL on the link the request came in on.
     pub(crate) fn set_stream_interval(&mut self, id: u32, us: f64, now: Duration) -> bool {
-        self.sched.set_interval(id, us, now)
+        self.links[self.asking.index()]
+            .sched
+            .set_interval(id, us, now)
     }
 
     fn noise(&mut self) -> f64 {

@@ -560,5 +560,6 @@ mod dynamics;
 mod failsafe;
 mod gcs;
 mod mavsdk;
+mod params;
 mod prearm;
 mod streams;
