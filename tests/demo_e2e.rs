@@ -10,6 +10,8 @@ fn demo(args: &[&str]) -> (std::process::Output, serde_json::Value, tempfile::Te
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .args(["demo", "--out"])
         .arg(dir.path())
+        // Demos run in parallel here: no fixed GCS ports, nothing sent to a real GCS on 14550.
+        .args(["--gcs-base", "0", "--gcs-remote", "none"])
         .args(args)
         .output()
         .expect("run laei demo");
@@ -417,6 +419,8 @@ fn a_sigkilled_demo_leaves_no_mock_bridge_or_mothership_flying() {
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .args(["demo", "--out"])
         .arg(dir.path())
+        // Demos run in parallel here: no fixed GCS ports, nothing sent to a real GCS on 14550.
+        .args(["--gcs-base", "0", "--gcs-remote", "none"])
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
         .spawn()

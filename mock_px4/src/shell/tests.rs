@@ -486,3 +486,61 @@ fn bad_options_are_refused() {
     o.prearm_s = Some(0.0);
     assert!(check_options(&o).is_ok());
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn gcs_link_on_a_taken_port_falls_back_to_a_free_one_and_answers_two_peers() {
+    // Someone (PX4 SITL, another mock) holds the fixed GCS port.
+    let taken = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let port = taken.local_addr().expect("addr").port();
+    let opts = MockOptions {
+        listen_base: 0,
+        remote_base: 0,
+        gcs_listen_base: port,
+        gcs_remote: "none".into(),
+        duration: Some(Duration::from_secs(10)),
+        ..MockOptions::for_vehicles(1)
+    };
+    let (ready, task) = start(opts).await;
+    let gcs = ready.vehicles[0].gcs;
+    assert_ne!(gcs.port(), port);
+    assert_ne!(gcs, ready.vehicles[0].listen);
+    assert_eq!(ready.vehicles[0].gcs_remote, None);
+    // Two ground stations on the one GCS port: both get the streams.
+    let mut a = Client::bind().await;
+    let mut b = Client::bind().await;
+    a.to = gcs;
+    b.to = gcs;
+    a.send(&gcs_heartbeat()).await;
+    b.send(&gcs_heartbeat()).await;
+    for c in [&mut a, &mut b] {
+        let hb = c
+            .recv_until(WAIT, |h, m| {
+                matches!(m, MavMessage::HEARTBEAT(_) if h.system_id == 1).then_some(())
+            })
+            .await;
+        assert!(hb.is_some());
+    }
+    task.abort();
+}
+
+#[test]
+fn gcs_remote_option_parses_host_port_none_and_port_zero() {
+    use super::gcs_link::parse_remote;
+    assert_eq!(
+        parse_remote("127.0.0.1:14550").expect("ok"),
+        Some(("127.0.0.1".into(), 14550))
+    );
+    assert_eq!(parse_remote("none").expect("ok"), None);
+    assert_eq!(parse_remote("127.0.0.1:0").expect("ok"), None);
+    assert_eq!(
+        parse_remote("[::1]:14550").expect("ok"),
+        Some(("::1".into(), 14550))
+    );
+    assert!(parse_remote("localhost").is_err());
+    assert!(parse_remote("host:99999").is_err());
+    let bad = MockOptions {
+        gcs_remote: "nope".into(),
+        ..MockOptions::for_vehicles(1)
+    };
+    assert!(super::options::check_options(&bad).is_err());
+}
