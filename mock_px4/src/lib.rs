@@ -6,7 +6,9 @@
 //!   detector, streams, point-mass dynamics.
 //! * [`world`]: every vehicle in one world NED frame with the fleet's obstacles, and the ground
 //!   truth (collisions once per onset, minimum separation and clearance, trajectories).
-//! * [`shell`]: tokio: UDP per vehicle like SITL instance i, the physics timer on the real clock,
+//! * [`shell`]: tokio: two UDP sockets per vehicle like SITL instance i (the onboard link,
+//!   14580 + i → 14540 + i, and the GCS link, 18570 + i → 14550 and every peer that talks to
+//!   it), the physics timer on the real clock,
 //!   fault injection (kill, cut, loss, latency), `.tlog` recording, a JSON control socket
 //!   (requests in the `control` module docs).
 //!
@@ -42,6 +44,17 @@
 //! * Manual control: MANUAL_CONTROL (a GCS's virtual joystick), lost after COM_RC_LOSS_T 0.5 s;
 //!   Position mode flies the sticks and holds when centred (the other manual modes are flown as
 //!   Position); manual control lost there → RTL, back when it returns.
+//! * The GCS link (`docs/px4-sitl-observed.md` § 10): PX4 SITL's rates there (HEARTBEAT 1,
+//!   ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT 50, SYS_STATUS, EXTENDED_SYS_STATE,
+//!   ALTITUDE 1, BATTERY_STATUS, HOME_POSITION 0.5 Hz), the same commands as the onboard link;
+//!   per link: the streams, SET_MESSAGE_INTERVAL, whether a GCS is connected (STATUSTEXT).
+//! * Parameters (both links): PARAM_REQUEST_LIST (`_HASH_CHECK` first, then every parameter in
+//!   name order), PARAM_REQUEST_READ by name and index, PARAM_SET (PX4's "[pm]" texts for an
+//!   unknown name or a wrong type), INT32 bytewise; PX4's defaults for the commander,
+//!   multicopter position control, land detector and MAVLink parameters, the ones that drive the
+//!   model live (`vehicle::ParamTable::px4_defaults`).
+//! * Missions: none; MISSION_REQUEST_LIST → MISSION_COUNT 0, MISSION_CLEAR_ALL → ACCEPTED, other
+//!   transfers an error MISSION_ACK at once (no ground-station timeouts).
 //! * Flight fitted to PX4 SITL (SIH): velocity loop τ 0.6 s horizontal / 0.3 s vertical after a
 //!   0.1 s delay, settling at 0.875 / 0.8 of an offboard velocity setpoint, 4 m/s²; spool-up
 //!   (1 s) and PX4's take-off ramp (3 s, from below hover to MPC_TKO_SPEED 1.5 m/s); RTL (climb to
@@ -52,12 +65,13 @@
 //!
 //! # Not reproduced
 //! * The many other PX4 messages (HIGHRES_IMU, ODOMETRY, VFR_HUD, GPS_RAW_INT, EVENT,
-//!   CURRENT_MODE, …), PX4's self-addressed gimbal commands, parameters, missions, MAVLink
+//!   CURRENT_MODE, VFR_HUD, …), PX4's self-addressed gimbal commands, mission uploads, FTP,
+//!   PARAM_EXT, most of PX4's ~1000 parameters, MAVLink
 //!   signing, RC, Altitude/Manual/Stabilized/Acro as modes of their own, battery failsafes,
 //!   geofence, yaw (heading stays 0; BODY_NED is therefore LOCAL_NED), the EKF's constant offset
 //!   (PX4 SITL read −0.56 m on the ground; the mock's ground truth is `down = 0`), sensor noise
-//!   (optional, off by default), wind, lockstep timing;
-//!   one link per vehicle (STATUSTEXT follows whoever last sent a GCS heartbeat on it).
+//!   (optional, off by default), wind, lockstep timing; the faults (cut, loss, latency) and the
+//!   tlogs cover the onboard link only (the GCS link goes silent only with a killed vehicle).
 
 mod control;
 pub mod shell;

@@ -40,16 +40,17 @@ pub const DEFAULT_STREAMS: [(u32, f64); 10] = {
     ]
 };
 
-/// The GCS link's streams: PX4's "normal" mavlink mode (`mavlink_main.cpp`,
-/// `MAVLINK_MODE_NORMAL`, what SITL's GCS instance on 18570 + i runs), for the messages the mock
-/// makes.
+/// The GCS link's streams as PX4 SITL sets them up (`px4-rc.mavlink`: `mavlink start -x -u
+/// 18570+i -r 4000000 -f`, PX4's "normal" mode, then `mavlink stream -r 50` for
+/// LOCAL_POSITION_NED, GLOBAL_POSITION_INT and ATTITUDE among others), for the messages the
+/// mock makes; the rest at the normal mode's rates (`mavlink_main.cpp`, `MAVLINK_MODE_NORMAL`).
 pub const GCS_STREAMS: [(u32, f64); 9] = {
     use stream_ids::*;
     [
         (HEARTBEAT, 1.0),
-        (ATTITUDE, 15.0),
-        (LOCAL_POSITION_NED, 1.0),
-        (GLOBAL_POSITION_INT, 5.0),
+        (ATTITUDE, 50.0),
+        (LOCAL_POSITION_NED, 50.0),
+        (GLOBAL_POSITION_INT, 50.0),
         (EXTENDED_SYS_STATE, 1.0),
         (SYS_STATUS, 1.0),
         (BATTERY_STATUS, 0.5),

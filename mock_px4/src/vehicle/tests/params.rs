@@ -356,9 +356,9 @@ fn gcs_link_streams_at_gcs_rates_and_commands_the_same_vehicle() {
     use crate::vehicle::stream_ids::*;
     let n = |id| count.get(&id).copied().unwrap_or(0);
     assert_eq!(n(HEARTBEAT), 10);
-    assert_eq!(n(ATTITUDE), 150);
-    assert_eq!(n(GLOBAL_POSITION_INT), 50);
-    assert_eq!(n(LOCAL_POSITION_NED), 10);
+    assert_eq!(n(ATTITUDE), 500);
+    assert_eq!(n(GLOBAL_POSITION_INT), 500);
+    assert_eq!(n(LOCAL_POSITION_NED), 500);
     assert_eq!(n(SYS_STATUS), 10);
     assert_eq!(n(EXTENDED_SYS_STATE), 10);
     assert_eq!(n(BATTERY_STATUS), 5);
