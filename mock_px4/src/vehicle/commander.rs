@@ -45,9 +45,7 @@ impl Vehicle {
             .collect();
         if !texts.is_empty() {
             for other in Link::ALL.into_iter().filter(|&l| l != link) {
-                self.links[other.index()]
-                    .outbox
-                    .extend(texts.iter().cloned());
+                self.links[other.index()].queue(&texts);
             }
         }
         self.gate_statustext(now, link, &mut out);

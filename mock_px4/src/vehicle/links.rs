@@ -37,7 +37,30 @@ pub(crate) struct LinkState {
     pub gcs_heard_at: Option<Duration>,
 }
 
+/// At most this many queued STATUSTEXT frames per link (PX4's log queue is finite too); a link
+/// nobody drains (a sans-IO user that reads only the onboard link) drops the oldest.
+const OUTBOX_MAX: usize = 64;
+
 impl LinkState {
+    /// Queues `texts`, skipping frames already queued (same text id and chunk).
+    pub fn queue(&mut self, texts: &[MavMessage]) {
+        for m in texts {
+            let MavMessage::STATUSTEXT(t) = m else {
+                continue;
+            };
+            let queued = self.outbox.iter().any(|q| {
+                matches!(q, MavMessage::STATUSTEXT(o) if o.id == t.id && o.chunk_seq == t.chunk_seq)
+            });
+            if !queued {
+                self.outbox.push(m.clone());
+            }
+        }
+        if self.outbox.len() > OUTBOX_MAX {
+            let drop = self.outbox.len() - OUTBOX_MAX;
+            self.outbox.drain(..drop);
+        }
+    }
+
     pub fn onboard(attitude_hz: f64) -> Self {
         Self::with(Scheduler::new(attitude_hz))
     }

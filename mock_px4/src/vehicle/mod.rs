@@ -421,7 +421,7 @@ impl Vehicle {
     fn announce(&mut self, severity: MavSeverity, text: &str) {
         let msgs = self.statustext(severity, text);
         for l in &mut self.links {
-            l.outbox.extend(msgs.iter().cloned());
+            l.queue(&msgs);
         }
     }
 

@@ -418,4 +418,43 @@ fn statustext_is_gated_per_link() {
         texts(&gcs_out)
     );
     assert!(texts(&v.streams_on(t, Link::Onboard)).is_empty());
+
+    // An RTL asked for on the GCS link (armed, on the ground: it lands): the ACK, and no text
+    // twice on the GCS link; the onboard link (no GCS) none.
+    let out = v.handle_on(
+        t,
+        Link::Gcs,
+        hdr,
+        &long(MavCmd::MAV_CMD_NAV_LAND, [0.0; 7], 1),
+    );
+    assert_eq!(acks(&out).len(), 1);
+    let later = v.streams_on(t, Link::Gcs);
+    let land = |x: &[MavMessage]| {
+        texts(x)
+            .iter()
+            .filter(|t| t.starts_with("Landing at"))
+            .count()
+    };
+    assert_eq!(land(&out) + land(&later), 1, "{out:?} {later:?}");
+    assert!(texts(&v.streams_on(t, Link::Onboard)).is_empty());
+}
+
+#[test]
+fn an_undrained_link_queues_a_bounded_number_of_texts() {
+    // sim/ and bench read only the onboard link: the GCS link's queue must not grow forever.
+    let mut v = Vehicle::new(1, VehicleParams::default());
+    let t = Duration::from_secs(3);
+    v.step(t, DT);
+    v.handle_on(t, Link::Gcs, gcs(), &heartbeat(MavType::MAV_TYPE_GCS));
+    for _ in 0..500 {
+        v.handle_on(
+            t,
+            Link::Onboard,
+            gcs(),
+            &long(MavCmd::MAV_CMD_NAV_LAND, [0.0; 7], 1),
+        );
+    }
+    let queued = v.streams_on(t, Link::Gcs);
+    let n = texts(&queued).len();
+    assert!((1..=64).contains(&n), "{n}");
 }
