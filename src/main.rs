@@ -119,6 +119,11 @@ struct BridgeArgs {
     /// the leading mothership sends a launch (`laei fleet launch`).
     #[arg(long)]
     auto_launch: bool,
+    /// On a signed swarm link, keep each peer stream's last signing timestamp in this file (read
+    /// at start, written every second), so frames captured before a restart are refused after it
+    /// as replays (e.g. `/var/lib/laei/swarm-streams`).
+    #[arg(long)]
+    swarm_state: Option<PathBuf>,
     /// Write the run summary as JSON here on exit.
     #[arg(long)]
     summary: Option<PathBuf>,
@@ -361,16 +366,21 @@ pub fn relative_to(fleet_path: &Path, file: &str) -> PathBuf {
     }
 }
 
-fn init_logging(filter: &str) {
+/// Logs go through a non-blocking writer: a writer thread owns stderr, the loops only queue lines
+/// (dropping them, counted by tracing-appender, if 128 000 are queued), so a slow disk or a
+/// stalled pipe never holds up the setpoint loop. The guard flushes what is queued at exit.
+fn init_logging(filter: &str) -> tracing_appender::non_blocking::WorkerGuard {
     let filter = tracing_subscriber::EnvFilter::try_new(filter)
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     use std::io::IsTerminal;
+    let (writer, guard) = tracing_appender::non_blocking(std::io::stderr());
     tracing_subscriber::fmt()
         .with_env_filter(filter)
-        .with_writer(std::io::stderr)
+        .with_writer(writer)
         .with_ansi(std::io::stderr().is_terminal())
         .with_target(false)
         .init();
+    guard
 }
 
 async fn run_bridge(a: BridgeArgs) -> Result<()> {
@@ -393,6 +403,7 @@ async fn run_bridge(a: BridgeArgs) -> Result<()> {
         swarm_endpoints,
         exit_after_landing: a.exit_after_landing,
         swarm_key: swarm_key(&a.fleet, &fleet)?,
+        swarm_state: a.swarm_state.clone(),
     };
     let stop = async {
         let _ = tokio::signal::ctrl_c().await;
@@ -433,7 +444,7 @@ struct BridgeYielded(String);
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    init_logging(&cli.log);
+    let _log_guard = init_logging(&cli.log);
     launch::exit_with_parent();
     // The bridge is one select loop: on one thread it has no cross-thread wake-ups, which is
     // most of what a second worker would cost a companion computer per setpoint.

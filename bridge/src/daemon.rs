@@ -26,6 +26,8 @@ pub struct DaemonOptions {
     pub exit_after_landing: bool,
     /// The swarm link's signing key (`[swarm] key_file`); `None`: unsigned.
     pub swarm_key: Option<SigningKey>,
+    /// Where the signed streams' last timestamps are kept across restarts (`--swarm-state`).
+    pub swarm_state: Option<std::path::PathBuf>,
 }
 
 /// What the daemon did, returned when it exits.
@@ -135,6 +137,7 @@ pub async fn run(
     )
     .with_clock_window(bridge.config().clock_window);
     let mut refusals = laei_proto::RefusalLog::default();
+    let mut streams = laei_proto::StreamState::open(opts.swarm_state.clone(), &mut codec);
     if signing {
         tracing::info!(
             uav = id,
@@ -209,6 +212,7 @@ pub async fn run(
                 outs
             }
         };
+        streams.maybe_save(&codec);
         for o in outputs {
             match o {
                 Output::Mavlink(m) => link.send(enc.encode(&m)),
@@ -267,6 +271,7 @@ pub async fn run(
     }
     let stats = link.stats();
     let c = bridge.counters();
+    streams.save_now(&codec);
     Ok(RunSummary {
         id,
         final_phase: bridge.phase().name().to_string(),

@@ -112,6 +112,9 @@ pub async fn run(
     let mut codec = Codec::new(sup.sysid(), SUPERVISOR_COMPONENT, opts.key)
         .with_clock_window(sup.config().clock_window);
     let mut refusals = laei_proto::RefusalLog::default();
+    // Beside the journal: the signed streams' last timestamps, so a restart reopens no replays.
+    let mut streams =
+        laei_proto::StreamState::open(Some(opts.journal.with_extension("streams")), &mut codec);
     let mut echoes: std::collections::VecDeque<u64> = std::collections::VecDeque::new();
     // The last journal write failed (its error): guidance is withheld until one succeeds.
     let mut journal_failure: Option<String> = None;
@@ -216,6 +219,7 @@ pub async fn run(
         let recovery = outputs
             .iter()
             .any(|o| matches!(o, Output::Event(SupervisorEvent::Recovery { .. })));
+        streams.maybe_save(&codec);
         let mut round_journal_failed = false;
         for o in outputs {
             match o {
@@ -299,6 +303,7 @@ pub async fn run(
         }
     }
     let stats = codec.stats();
+    streams.save_now(&codec);
     Ok(MothershipSummary {
         sysid: sup.sysid(),
         role: sup.role(),

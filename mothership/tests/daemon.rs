@@ -284,3 +284,42 @@ async fn guidance_that_cannot_be_journalled_is_not_sent_and_the_client_is_told()
     let _ = stop_tx.send(());
     task.await.expect("join").expect("run");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_restarted_mothership_refuses_a_capture_taken_before_the_restart() {
+    use laei_proto::dialect::*;
+    use laei_proto::{Codec, SigningKey, signing_timestamp_now};
+    let dir = tempfile::tempdir().expect("tmp");
+    let key = SigningKey::from_bytes([7; 32]);
+    let state = MavMessage::LAEI_UAV_STATE(LAEI_UAV_STATE_DATA {
+        uav_id: 1,
+        phase: LaeiPhase::LAEI_PHASE_READY,
+        ..Default::default()
+    });
+    // A bridge's signed frame, captured by an attacker on its way to the mothership.
+    let captured = Codec::new(1, 191, Some(key.clone())).encode(&state, signing_timestamp_now());
+    let mut refused = Vec::new();
+    for _run in 0..2 {
+        let (mut opts, _) = options(dir.path(), None);
+        opts.key = Some(key.clone());
+        opts.admin = None;
+        let to = opts.swarm.local_addr().expect("addr");
+        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        let task = tokio::spawn(run(opts, async {
+            let _ = stop_rx.await;
+        }));
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        let tx = tokio::net::UdpSocket::bind("127.0.0.1:0")
+            .await
+            .expect("tx");
+        tx.send_to(&captured, to).await.expect("send");
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let _ = stop_tx.send(());
+        let summary = task.await.expect("join").expect("run");
+        refused.push(summary.swarm_rejected.get("replayed").copied().unwrap_or(0));
+    }
+    // First run: the frame is new. After the restart it is a replay (before: accepted again,
+    // being within the new-stream window).
+    assert_eq!(refused, vec![0, 1]);
+    assert!(dir.path().join("journal.streams").exists());
+}

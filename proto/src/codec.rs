@@ -437,6 +437,30 @@ impl Codec {
     }
 }
 
+/// Signed streams' last timestamps as text, one `link system component timestamp` line each
+/// (what [`Codec::streams`] returns), for a state file.
+pub fn streams_to_text(streams: &[((u8, u8, u8), u64)]) -> String {
+    streams
+        .iter()
+        .map(|((l, s, c), t)| format!("{l} {s} {c} {t}\n"))
+        .collect()
+}
+
+/// Parses [`streams_to_text`]; a damaged line is skipped (a state file lost to a crash costs at
+/// most the protection it gave, never the start-up).
+pub fn streams_from_text(text: &str) -> Vec<((u8, u8, u8), u64)> {
+    text.lines()
+        .filter_map(|line| {
+            let mut it = line.split_whitespace();
+            let l = it.next()?.parse().ok()?;
+            let s = it.next()?.parse().ok()?;
+            let c = it.next()?.parse().ok()?;
+            let t: u64 = it.next()?.parse().ok()?;
+            (it.next().is_none() && t <= MAX_TIMESTAMP).then_some(((l, s, c), t))
+        })
+        .collect()
+}
+
 /// CRC_EXTRA of a message id of the dialect, `None` when the id is not in it.
 pub fn crc_extra(msgid: u32) -> Option<u8> {
     MavMessage::default_message_from_id(msgid).map(|_| MavMessage::extra_crc(msgid))

@@ -43,16 +43,30 @@ impl SigningKey {
         Ok(Self(out))
     }
 
-    /// Reads a key file.
+    /// Reads a key file. On Unix a file that group or others may read is refused: the key is
+    /// the whole of the swarm link's authentication.
     pub fn load(path: &Path) -> Result<Self, ProtoError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ProtoError::KeyFile {
+        let io = |source| ProtoError::KeyFile {
             path: path.display().to_string(),
             source,
-        })?;
-        Self::from_hex(&text).map_err(|e| match e {
+        };
+        let text = std::fs::read_to_string(path).map_err(io)?;
+        let key = Self::from_hex(&text).map_err(|e| match e {
             ProtoError::BadKey(why) => ProtoError::BadKey(format!("{}: {why}", path.display())),
             other => other,
-        })
+        })?;
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let mode = std::fs::metadata(path).map_err(io)?.permissions().mode() & 0o777;
+            if mode & 0o077 != 0 {
+                return Err(ProtoError::KeyPermissions {
+                    path: path.display().to_string(),
+                    mode,
+                });
+            }
+        }
+        Ok(key)
     }
 
     /// The key as 64 hex digits (for writing a new key file).

@@ -22,12 +22,14 @@ pub mod codec;
 pub mod eta;
 pub mod key;
 pub mod refusals;
+pub mod stream_state;
 
 pub use codec::{Codec, CodecStats, Frame, Rejected, signing_timestamp, signing_timestamp_now};
 pub use generated::laei as dialect;
 pub use key::SigningKey;
 pub use mavlink_core::MavHeader;
 pub use refusals::RefusalLog;
+pub use stream_state::StreamState;
 
 /// Component id the bridges send with (MAV_COMP_ID_ONBOARD_COMPUTER).
 pub const BRIDGE_COMPONENT: u8 = 191;
@@ -54,6 +56,10 @@ pub enum ProtoError {
     },
     #[error("bad swarm key: {0}")]
     BadKey(String),
+    #[error(
+        "the swarm key file {path} is readable by group or others (mode {mode:03o}): `chmod 600 {path}`"
+    )]
+    KeyPermissions { path: String, mode: u32 },
 }
 
 /// Bit `id` of a 256-bit UAV set as carried in `LAEI_SUPERVISOR_HEARTBEAT.failed`.

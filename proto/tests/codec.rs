@@ -390,3 +390,13 @@ fn a_restarted_codec_given_its_saved_streams_refuses_what_was_captured_before() 
     guarded.restore_streams(&[((0, 250, 190), u64::MAX >> 16)], later);
     assert!(guarded.streams().is_empty());
 }
+
+#[test]
+fn stream_state_survives_a_round_trip_through_text_and_damage_is_skipped() {
+    use laei_proto::codec::{streams_from_text, streams_to_text};
+    let v = vec![((0, 250, 190), TS), ((3, 1, 191), TS + 7)];
+    assert_eq!(streams_from_text(&streams_to_text(&v)), v);
+    let damaged =
+        "0 250 190 123\nnot a line\n1 2 3\n1 2 3 4 5\n300 1 1 9\n0 1 191 99999999999999999\n";
+    assert_eq!(streams_from_text(damaged), vec![((0, 250, 190), 123)]);
+}
