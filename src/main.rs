@@ -343,6 +343,15 @@ mod mock {
 /// The swarm link's key named by `[swarm] key_file` (relative to the fleet file), if any.
 pub fn swarm_key(fleet_path: &Path, fleet: &Fleet) -> Result<Option<laei_proto::SigningKey>> {
     if fleet.swarm.key_file.trim().is_empty() {
+        if !fleet.swarm.allow_unsigned {
+            anyhow::bail!(
+                "{}: the swarm link is unsigned ([swarm] key_file is empty): anyone who can send to \
+                 the swarm port could lead the swarm. Set key_file (`laei keygen swarm.key`), or \
+                 `allow_unsigned = true` under [swarm] for a lab",
+                fleet_path.display()
+            );
+        }
+        tracing::warn!("swarm link unsigned ([swarm] allow_unsigned = true): for a lab only");
         return Ok(None);
     }
     let path = relative_to(fleet_path, &fleet.swarm.key_file);

@@ -245,3 +245,37 @@ fn silent_px4_and_garbage_bytes() {
     assert!(s["px4_bad_frames"].as_u64().expect("bad frames") > 0, "{s}");
     assert_eq!(s["swarm_rejected"], 4, "{s}");
 }
+
+#[test]
+fn an_unsigned_swarm_link_is_refused_unless_the_fleet_file_allows_it() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let text = std::fs::read_to_string("fleet.toml").expect("fleet");
+    assert!(text.contains("allow_unsigned = true"));
+    let fleet = dir.path().join("fleet.toml");
+    // The line gone: the default, refused.
+    let refused: String = text
+        .lines()
+        .filter(|l| !l.starts_with("allow_unsigned"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&fleet, refused).expect("write");
+    for args in [
+        &[
+            "mothership",
+            "--admin",
+            "off",
+            "--bind",
+            "127.0.0.1:0",
+            "--fleet",
+        ][..],
+        &["bridge", "--uav", "1", "--fleet"][..],
+    ] {
+        let out = laei().args(args).arg(&fleet).output().expect("run");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} started unsigned");
+        assert!(
+            err.contains("unsigned") && err.contains("allow_unsigned = true"),
+            "{args:?}: {err}"
+        );
+    }
+}

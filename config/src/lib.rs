@@ -310,6 +310,10 @@ pub struct Swarm {
     /// of the local clock is refused (and its timestamp never adopted), and a stream first heard
     /// further behind the newest timestamp is refused. Keep the hosts within it (GPS time, chrony).
     pub clock_window_s: f64,
+    /// Fly with an unsigned swarm link (no `key_file`). Off by default: `laei bridge` and
+    /// `laei mothership` refuse to start unsigned unless the fleet file says so, since on an
+    /// unsigned link anyone who can send to the swarm port can lead the swarm. For a lab.
+    pub allow_unsigned: bool,
 }
 
 impl Default for Swarm {
@@ -318,6 +322,7 @@ impl Default for Swarm {
             endpoints: Vec::new(),
             key_file: String::new(),
             clock_window_s: 10.0,
+            allow_unsigned: false,
         }
     }
 }
