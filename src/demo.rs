@@ -68,11 +68,17 @@ pub struct DemoArgs {
     /// resumes, hears the backup's higher term and steps down.
     #[arg(long, requires = "kill_mothership")]
     pub restart_mothership_after: Option<f64>,
-    /// Sign the swarm link: a fresh key in OUT/swarm.key, named by the OUT/fleet.toml flown.
+    /// Fly the swarm link unsigned (a lab comparison: anyone who can send to it steers the swarm).
+    /// By default the demo signs it with a fresh key in OUT/swarm.key, named by the OUT/fleet.toml
+    /// flown.
     #[arg(long)]
+    pub unsigned: bool,
+    /// Sign the swarm link (the default; kept so older command lines work).
+    #[arg(long, hide = true, conflicts_with = "unsigned")]
     pub sign: bool,
     /// At this many seconds a rogue endpoint sends every UAV a reassignment to a far corner,
-    /// unsigned and signed with a wrong key (with `--sign` both must be refused and counted).
+    /// unsigned and signed with a wrong key (signed, both must be refused and counted; with
+    /// `--unsigned` the rogue takes the swarm over).
     #[arg(long)]
     pub rogue_at: Option<f64>,
     /// Impair the swarm link at the relay (loss, latency, jitter, duplication, reordering, a cut).
@@ -96,6 +102,8 @@ pub struct UavResult {
 struct Summary {
     fleet: String,
     controller: String,
+    /// The swarm link was signed (the default; `--unsigned` turns it off).
+    signed: bool,
     ok: bool,
     wall_time_s: f64,
     collisions: u64,
@@ -209,7 +217,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         }
         None => a.fleet.clone(),
     };
-    let fleet_path = if a.sign {
+    let fleet_path = if !a.unsigned && fleet.swarm.key_file.is_empty() {
         let key = std::path::absolute(a.out.join("swarm.key")).context("key path")?;
         let _ = std::fs::remove_file(&key);
         crate::mothership_cmd::keygen(crate::mothership_cmd::KeygenArgs { out: key.clone() })?;
@@ -218,9 +226,22 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         std::fs::write(&path, fleet.to_toml())
             .with_context(|| format!("write {}", path.display()))?;
         path
+    } else if a.unsigned && (!fleet.swarm.key_file.is_empty() || !fleet.swarm.allow_unsigned) {
+        // Asked for: the bridges and motherships would refuse an unsigned link otherwise.
+        fleet.swarm.key_file.clear();
+        fleet.swarm.allow_unsigned = true;
+        let path = a.out.join("fleet.toml");
+        std::fs::write(&path, fleet.to_toml())
+            .with_context(|| format!("write {}", path.display()))?;
+        path
     } else {
         fleet_path
     };
+    if fleet.swarm.key_file.is_empty() {
+        eprintln!("swarm link UNSIGNED (--unsigned): anyone who can send to it steers the swarm");
+    } else {
+        eprintln!("swarm link signed with {}", fleet.swarm.key_file);
+    }
     let started_unix = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs_f64())
@@ -606,6 +627,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     let summary = Summary {
         fleet: fleet_path.display().to_string(),
         controller: controller.to_string(),
+        signed: !fleet.swarm.key_file.is_empty(),
         ok,
         wall_time_s: started.elapsed().as_secs_f64(),
         collisions: results.iter().map(|r| r.metrics.collisions).sum(),

@@ -99,6 +99,13 @@ impl Supervisors {
             .args(["--endpoint", &self.relay])
             .arg("--journal")
             .arg(self.out.join(format!("{role}.journal.json")))
+            // A restarted primary carries on from the journal its kill left; a first start is
+            // fresh (the journal of an earlier demo in the same directory was removed).
+            .arg(if role == "primary" && self.restarts > 0 {
+                "--resume"
+            } else {
+                "--fresh"
+            })
             .arg("--summary")
             .arg(self.out.join(format!("mothership-{role}.json")))
             .stdout(std::process::Stdio::piped());

@@ -150,7 +150,27 @@ impl Client {
     }
 }
 
+/// An error already printed on stdout as `{"ok": false, "error": …}` (with `--json`), so a
+/// script reading the JSON sees it; the process still exits 1.
+#[derive(Debug, thiserror::Error)]
+#[error("reported as JSON")]
+pub struct ReportedAsJson;
+
 pub async fn run(a: FleetArgs) -> Result<()> {
+    let json = a.json;
+    match run_inner(a).await {
+        Err(e) if json => {
+            println!(
+                "{}",
+                serde_json::json!({ "ok": false, "error": format!("{e:#}") })
+            );
+            Err(ReportedAsJson.into())
+        }
+        r => r,
+    }
+}
+
+async fn run_inner(a: FleetArgs) -> Result<()> {
     let fleet = laei_config::Fleet::load(&a.fleet).ok();
     let addr = a
         .admin
@@ -283,10 +303,20 @@ pub async fn run(a: FleetArgs) -> Result<()> {
             }
             return Ok(());
         }
-        FleetCmd::Start { uav } => c.call("POST", "/command", Some(cmd(*uav, "start"))).await?,
-        FleetCmd::Hold { uav } => c.call("POST", "/command", Some(cmd(*uav, "hold"))).await?,
-        FleetCmd::Land { uav } => c.call("POST", "/command", Some(cmd(*uav, "land"))).await?,
-        FleetCmd::Rtl { uav } => c.call("POST", "/command", Some(cmd(*uav, "rtl"))).await?,
+        FleetCmd::Start { uav }
+        | FleetCmd::Hold { uav }
+        | FleetCmd::Land { uav }
+        | FleetCmd::Rtl { uav } => {
+            let name = match &a.cmd {
+                FleetCmd::Start { .. } => "start",
+                FleetCmd::Hold { .. } => "hold",
+                FleetCmd::Land { .. } => "land",
+                _ => "rtl",
+            };
+            let answer = c.call("POST", "/command", Some(cmd(*uav, name))).await?;
+            let report = command_answers(&c, &answer, COMMAND_WAIT_S).await?;
+            return print_answers(name, &answer, &report, a.json);
+        }
     };
     if a.json {
         println!("{answer}");
@@ -296,6 +326,99 @@ pub async fn run(a: FleetArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&answer)?);
     }
     Ok(())
+}
+
+/// Seconds the console waits for each UAV's own answer to a command.
+const COMMAND_WAIT_S: f64 = 3.0;
+
+/// Prints each UAV's answer (`UAV 3: accepted`, or the JSON of the request and the answers) and
+/// fails unless every addressed UAV accepted.
+fn print_answers(
+    what: &str,
+    request: &serde_json::Value,
+    report: &std::collections::BTreeMap<u64, serde_json::Value>,
+    json: bool,
+) -> Result<()> {
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({ "request": request, "uavs": report })
+        );
+    } else {
+        for (id, line) in report {
+            println!("UAV {id}: {}", line["answer"].as_str().unwrap_or("?"));
+        }
+    }
+    let accepted = report.values().filter(|r| r["accepted"] == true).count();
+    if accepted < report.len() {
+        bail!("{what}: {accepted} of {} UAVs accepted", report.len());
+    }
+    Ok(())
+}
+
+/// Each addressed UAV's own answer to a START/HOLD/LAND/RTL: its LAEI_ACK for the command's
+/// (term, sequence), read from the supervisor's status, or none within `wait` seconds.
+async fn command_answers(
+    c: &Client,
+    answer: &serde_json::Value,
+    wait: f64,
+) -> Result<std::collections::BTreeMap<u64, serde_json::Value>> {
+    use serde_json::json;
+    let term = answer["term"].as_u64();
+    let mut waiting: std::collections::BTreeMap<u64, u64> = answer["seq"]
+        .as_object()
+        .map(|m| {
+            m.iter()
+                .filter_map(|(id, seq)| Some((id.parse().ok()?, seq.as_u64()?)))
+                .collect()
+        })
+        .unwrap_or_default();
+    let mut report = std::collections::BTreeMap::new();
+    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(wait.max(0.1));
+    while !waiting.is_empty() && tokio::time::Instant::now() < deadline {
+        tokio::time::sleep(Duration::from_millis(150)).await;
+        let status: FleetStatus =
+            serde_json::from_value(c.call("GET", "/status", None).await?).context("status")?;
+        for u in &status.uavs {
+            let id = u64::from(u.id);
+            let Some(seq) = waiting.get(&id).copied() else {
+                continue;
+            };
+            let Some(ack) = u
+                .command_ack
+                .as_ref()
+                .filter(|a| u64::from(a.seq) == seq && term.is_none_or(|t| u64::from(a.term) == t))
+            else {
+                continue;
+            };
+            waiting.remove(&id);
+            let accepted = ack.result == "accepted";
+            let answer = if accepted {
+                format!("accepted ({})", u.phase)
+            } else {
+                format!(
+                    "refused by the UAV: {} (not possible in phase {}{})",
+                    ack.result,
+                    u.phase,
+                    u.px4_mode
+                        .as_ref()
+                        .map(|m| format!(", PX4 {m}"))
+                        .unwrap_or_default()
+                )
+            };
+            report.insert(
+                id,
+                json!({ "accepted": accepted, "answer": answer, "result": ack.result }),
+            );
+        }
+    }
+    for id in waiting.keys() {
+        report.insert(
+            *id,
+            json!({ "accepted": false, "answer": format!("no answer within {wait} s"), "result": null }),
+        );
+    }
+    Ok(report)
 }
 
 /// Phases a UAV is in only after it accepted a launch.

@@ -13,6 +13,7 @@ mod figure;
 mod fleet_cmd;
 mod impair_cmd;
 mod launch;
+mod logfile;
 mod mothership_cmd;
 mod plot;
 mod policy_serve;
@@ -41,6 +42,15 @@ struct Cli {
     /// Log filter (tracing EnvFilter syntax), e.g. `info`, `laei_bridge=debug`.
     #[arg(long, global = true, default_value = "info", env = "LAEI_LOG")]
     log: String,
+    /// Write the log to this file instead of stderr, rotated by size (FILE.1, FILE.2, …).
+    #[arg(long, global = true, value_name = "FILE")]
+    log_file: Option<PathBuf>,
+    /// Rotate the log file when it would pass this many MiB.
+    #[arg(long, global = true, value_name = "MIB", default_value_t = 16)]
+    log_max_mib: u64,
+    /// Rotated log files kept beside the log file (the oldest is deleted).
+    #[arg(long, global = true, value_name = "N", default_value_t = 4)]
+    log_keep: u32,
     #[command(subcommand)]
     cmd: Cmd,
 }
@@ -375,21 +385,58 @@ pub fn relative_to(fleet_path: &Path, file: &str) -> PathBuf {
     }
 }
 
-/// Logs go through a non-blocking writer: a writer thread owns stderr, the loops only queue lines
-/// (dropping them, counted by tracing-appender, if 128 000 are queued), so a slow disk or a
-/// stalled pipe never holds up the setpoint loop. The guard flushes what is queued at exit.
-fn init_logging(filter: &str) -> tracing_appender::non_blocking::WorkerGuard {
-    let filter = tracing_subscriber::EnvFilter::try_new(filter)
+/// `laei fleet status | head -1`: once the reader has closed the pipe, printing to stdout fails
+/// and `println!` panics. The reader had what it wanted: exit quietly, as a Unix tool killed by
+/// SIGPIPE would, instead of a panic message and status 101. Every other panic is reported as
+/// before.
+fn quiet_broken_pipe() {
+    let report = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let payload = info.payload();
+        let msg = payload
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| payload.downcast_ref::<&str>().copied())
+            .unwrap_or("");
+        if msg.contains("failed printing to stdout") && msg.contains("Broken pipe") {
+            std::process::exit(0);
+        }
+        report(info)
+    }));
+}
+
+/// Logs go through a non-blocking writer: a writer thread owns stderr or the log file, the loops
+/// only queue lines (dropping them, counted by tracing-appender, if 128 000 are queued), so a slow
+/// disk or a stalled pipe never holds up the setpoint loop. A log file is rotated by size
+/// ([`logfile::RotatingFile`]) so a flood cannot fill the companion computer's disk. The guard
+/// flushes what is queued at exit.
+fn init_logging(cli: &Cli) -> Result<tracing_appender::non_blocking::WorkerGuard> {
+    let filter = tracing_subscriber::EnvFilter::try_new(&cli.log)
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     use std::io::IsTerminal;
-    let (writer, guard) = tracing_appender::non_blocking(std::io::stderr());
+    let (writer, guard, ansi) = match &cli.log_file {
+        Some(path) => {
+            let file = logfile::RotatingFile::open(
+                path,
+                cli.log_max_mib.saturating_mul(1 << 20),
+                cli.log_keep,
+            )
+            .with_context(|| format!("--log-file {}", path.display()))?;
+            let (w, g) = tracing_appender::non_blocking(file);
+            (w, g, false)
+        }
+        None => {
+            let (w, g) = tracing_appender::non_blocking(std::io::stderr());
+            (w, g, std::io::stderr().is_terminal())
+        }
+    };
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(writer)
-        .with_ansi(std::io::stderr().is_terminal())
+        .with_ansi(ansi)
         .with_target(false)
         .init();
-    guard
+    Ok(guard)
 }
 
 async fn run_bridge(a: BridgeArgs) -> Result<()> {
@@ -452,8 +499,15 @@ async fn run_bridge(a: BridgeArgs) -> Result<()> {
 struct BridgeYielded(String);
 
 fn main() -> std::process::ExitCode {
+    quiet_broken_pipe();
     let cli = Cli::parse();
-    let _log_guard = init_logging(&cli.log);
+    let _log_guard = match init_logging(&cli) {
+        Ok(g) => g,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            return std::process::ExitCode::FAILURE;
+        }
+    };
     launch::exit_with_parent();
     // The bridge is one select loop: on one thread it has no cross-thread wake-ups, which is
     // most of what a second worker would cost a companion computer per setpoint.
@@ -515,6 +569,10 @@ fn main() -> std::process::ExitCode {
         Err(e) if e.downcast_ref::<BridgeYielded>().is_some() => {
             eprintln!("{e:#}");
             std::process::ExitCode::from(3)
+        }
+        // Already printed as JSON on stdout (`laei fleet … --json`).
+        Err(e) if e.downcast_ref::<fleet_cmd::ReportedAsJson>().is_some() => {
+            std::process::ExitCode::FAILURE
         }
         Err(e) => {
             eprintln!("error: {e:#}");

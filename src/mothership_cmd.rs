@@ -29,6 +29,14 @@ pub struct MothershipArgs {
     /// The journal file (default: laei-ROLE.journal.json beside the fleet file).
     #[arg(long)]
     pub journal: Option<PathBuf>,
+    /// Carry on from the journal an earlier run left (its term, epoch, goals and failed UAVs);
+    /// with no journal there, start fresh. For a service that restarts after a crash.
+    #[arg(long, conflicts_with = "fresh")]
+    pub resume: bool,
+    /// Start over: the fleet file's goals, no failed UAVs, epoch 0. A journal an earlier run left
+    /// is moved to JOURNAL.old, not deleted.
+    #[arg(long)]
+    pub fresh: bool,
     /// The admin API address, overriding [mothership] admin; `off` disables it.
     #[arg(long)]
     pub admin: Option<String>,
@@ -38,6 +46,52 @@ pub struct MothershipArgs {
     /// Seed of the recovery's random perturbation.
     #[arg(long, default_value_t = 2024)]
     pub seed: u64,
+}
+
+/// Applies `--resume`/`--fresh` to the journal at `path` before the daemon opens it; returns what
+/// is resumed (`None`: a fresh start). A journal there with neither flag is an error: a restarted
+/// supervisor never picks old goals and failed UAVs up silently.
+fn journal_mode(path: &std::path::Path, resume: bool, fresh: bool) -> Result<Option<String>> {
+    let shown = path.display();
+    let earlier = match laei_mothership::journal::Journal::new(path).load() {
+        Ok(Some(snap)) => Some(format!(
+            "term {}, epoch {}, failed {:?}, {} goals",
+            snap.term,
+            snap.epoch,
+            snap.failed,
+            snap.goals.len()
+        )),
+        Ok(None) => None,
+        // Damaged: --fresh moves it away; otherwise the daemon says what is wrong with it.
+        Err(e) if fresh => Some(format!("unreadable: {e}")),
+        Err(e) => return Err(e).context("the journal"),
+    };
+    match (earlier, resume, fresh) {
+        (None, true, _) => {
+            eprintln!("no journal at {shown}: starting fresh");
+            Ok(None)
+        }
+        (None, false, _) => Ok(None),
+        (Some(what), true, _) => {
+            eprintln!("resuming from {shown}: {what}");
+            Ok(Some(what))
+        }
+        (Some(what), false, true) => {
+            let mut old = path.as_os_str().to_owned();
+            old.push(".old");
+            std::fs::rename(path, &old)
+                .with_context(|| format!("move the old journal {shown} aside"))?;
+            eprintln!(
+                "starting fresh; the earlier journal ({what}) is kept as {}",
+                std::path::Path::new(&old).display()
+            );
+            Ok(None)
+        }
+        (Some(what), false, false) => anyhow::bail!(
+            "{shown} holds an earlier run ({what}): pass --resume to carry on from it or --fresh \
+             to start over (the old journal is kept as {shown}.old)"
+        ),
+    }
 }
 
 pub async fn run(a: MothershipArgs) -> Result<()> {
@@ -102,10 +156,12 @@ pub async fn run(a: MothershipArgs) -> Result<()> {
             ),
         )
     });
+    let resumed = journal_mode(&journal, a.resume, a.fresh)?;
     let ready = serde_json::json!({
         "swarm": swarm.local_addr()?.to_string(),
         "admin": admin.as_ref().and_then(|l| l.local_addr().ok()).map(|a| a.to_string()),
         "journal": journal.display().to_string(),
+        "resumed": resumed,
     });
     println!("READY {ready}");
     let opts = MothershipOptions {

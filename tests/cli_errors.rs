@@ -279,3 +279,100 @@ fn an_unsigned_swarm_link_is_refused_unless_the_fleet_file_allows_it() {
         );
     }
 }
+
+/// Issue 20: a restarted mothership never picks an earlier run's goals and failed UAVs up
+/// silently. With a journal there it needs `--resume` or `--fresh`; `--fresh` keeps the old one.
+#[test]
+fn a_journal_from_an_earlier_run_needs_resume_or_fresh() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let journal = dir.path().join("primary.journal.json");
+    let snap = r#"{"format":"laei-journal/1","term":3,"epoch":5,"goals":{},"failed":[3],
+        "eta":{},"recoveries":1,"command_seq":0,"acked":{}}"#;
+    let base = |extra: &[&str]| {
+        let mut c = laei();
+        c.args(["mothership", "--fleet", "fleet.toml", "--admin", "off"])
+            .args(["--bind", "127.0.0.1:0", "--journal"])
+            .arg(&journal)
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
+        c
+    };
+    std::fs::write(&journal, snap).expect("journal");
+    let out = base(&[]).output().expect("run");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "started on an old journal unasked");
+    assert!(
+        err.contains("--resume") && err.contains("--fresh") && err.contains("epoch 5"),
+        "{err}"
+    );
+    for (flag, says) in [("--resume", "resuming from"), ("--fresh", "starting fresh")] {
+        std::fs::write(&journal, snap).expect("journal");
+        let mut child = base(&[flag]).spawn().expect("spawn");
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().expect("stdout"))
+            .read_line(&mut line)
+            .expect("READY");
+        assert!(line.starts_with("READY"), "{flag}: {line}");
+        let _ = child.kill();
+        let out = child.wait_with_output().expect("wait");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(says), "{flag}: {err}");
+    }
+    // --fresh moved the old journal aside, whole.
+    let old = std::fs::read_to_string(dir.path().join("primary.journal.json.old")).expect("old");
+    assert!(old.contains("\"epoch\":5"), "{old}");
+}
+
+/// Issue 20: `laei fleet status | head -1` exits quietly instead of panicking on the closed
+/// pipe, and `--json` errors are JSON on stdout.
+#[test]
+fn a_closed_pipe_is_quiet_and_json_errors_are_json() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut ms = laei()
+        .args([
+            "mothership",
+            "--fleet",
+            "fleet.toml",
+            "--admin",
+            "127.0.0.1:0",
+        ])
+        .args(["--bind", "127.0.0.1:0", "--fresh", "--journal"])
+        .arg(dir.path().join("j.json"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn");
+    let mut line = String::new();
+    BufReader::new(ms.stdout.take().expect("stdout"))
+        .read_line(&mut line)
+        .expect("READY");
+    let ready: serde_json::Value =
+        serde_json::from_str(line.trim_start_matches("READY ").trim()).expect("READY json");
+    let admin = ready["admin"].as_str().expect("admin").to_string();
+    let mut status = laei()
+        .args(["fleet", "--admin", &admin, "status"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    drop(status.stdout.take()); // the reader is gone before anything is printed
+    let out = status.wait_with_output().expect("wait");
+    let _ = ms.kill();
+    let _ = ms.wait();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(out.status.code(), Some(0), "{err}");
+
+    let out = laei()
+        .args(["fleet", "--admin", "127.0.0.1:1", "--json", "status"])
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(1));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    assert_eq!(v["ok"], false);
+    assert!(
+        v["error"].as_str().expect("error").contains("unreachable"),
+        "{v}"
+    );
+}

@@ -38,6 +38,9 @@ fn demo_flies_every_uav_to_its_goal_without_collisions() {
         "demo failed:\n{stdout}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // Signed by default (issue 19), with a fresh key.
+    assert_eq!(summary["signed"], true, "{summary}");
+    assert!(dir.path().join("swarm.key").exists());
     let uavs = summary["uavs"].as_array().expect("uavs");
     assert_eq!(uavs.len(), 5);
     for u in uavs {
@@ -226,11 +229,11 @@ fn the_backup_takes_over_from_a_killed_primary_which_returns_and_steps_down() {
     }
 }
 
-/// Issue #4, end to end (4): with the swarm link signed, a rogue endpoint's unsigned and forged
-/// reassignments (and its high-term heartbeat) are refused and counted by every bridge.
+/// Issue #4, end to end (4): with the swarm link signed (the default), a rogue endpoint's unsigned
+/// and forged reassignments (and its high-term heartbeat) are refused and counted by every bridge.
 #[test]
 fn a_rogue_reassignment_is_refused_on_a_signed_link() {
-    let (out, summary, dir) = demo(&["--sign", "--rogue-at", "8"]);
+    let (out, summary, dir) = demo(&["--rogue-at", "8"]);
     assert_ok(&out);
     for u in summary["uavs"].as_array().expect("uavs") {
         assert_eq!(u["collisions"], 0, "{u}");
@@ -250,10 +253,11 @@ fn a_rogue_reassignment_is_refused_on_a_signed_link() {
 }
 
 /// Chaos on the swarm link (issue #6): 20 % loss and 200 ± 20 ms latency at the relay. The
-/// mission completes with 0 collisions, and the relay really dropped a fifth.
+/// mission completes with 0 collisions, and the relay really dropped a fifth. The link is signed
+/// (the default): the jitter reorders frames, and the replay window takes them (issue 19).
 #[test]
 fn the_mission_completes_on_a_swarm_link_with_20_percent_loss_and_200_ms_latency() {
-    let (out, summary, _dir) = demo(&[
+    let (out, summary, dir) = demo(&[
         "--swarm-loss",
         "0.2",
         "--swarm-latency-ms",
@@ -271,6 +275,11 @@ fn the_mission_completes_on_a_swarm_link_with_20_percent_loss_and_200_ms_latency
     let lost = imp["lost"].as_f64().expect("lost");
     assert!(received > 1000.0, "{imp}");
     assert!((lost / received - 0.2).abs() < 0.03, "{imp}");
+    assert_eq!(summary["signed"], true);
+    for id in 1..=5 {
+        let b = read_json(&dir.path().join(format!("bridge-{id}.json")));
+        assert_eq!(b["swarm_auth_rejected"], 0, "reordered frames refused: {b}");
+    }
 }
 
 /// Chaos (issue #6): the supervisors' links cut for 10 s mid-flight. The bridges fly on in

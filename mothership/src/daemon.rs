@@ -224,7 +224,7 @@ pub async fn run(
         for o in outputs {
             match o {
                 // Persist first: nothing that is sent can be lost by a crash after it.
-                Output::Journal(snap) => match journal.store(&snap) {
+                Output::Journal(snap) => match journal.store_off_thread(snap).await {
                     Ok(()) => journal_failure = None,
                     Err(e) => {
                         round_journal_failed = true;
@@ -278,7 +278,7 @@ pub async fn run(
         // Retry the journal with the current state; guidance resumes once it is written (the
         // supervisor resends what was not acknowledged).
         if journal_failure.is_some() && matches!(work, Work::Tick) {
-            match journal.store(&sup.snapshot()) {
+            match journal.store_off_thread(sup.snapshot()).await {
                 Ok(()) => {
                     tracing::warn!(
                         "the journal can be written again; guidance resumes ({withheld} message(s) were withheld)"
@@ -442,7 +442,31 @@ fn handle(
                 }
             };
             match sup.command(uav, c) {
-                Ok(o) => ok(sup, o),
+                Ok(o) => {
+                    // Each addressed UAV and the sequence number its LAEI_ACK will carry, so the
+                    // console can report every UAV's own answer.
+                    let seq = o.iter().find_map(|out| match out {
+                        Output::Send(ld::MavMessage::LAEI_MISSION_COMMAND(c)) => Some(c.seq),
+                        _ => None,
+                    });
+                    let addressed: Vec<u8> = match uav {
+                        Some(id) => vec![id],
+                        None => sup.uavs().map(|r| r.id).collect(),
+                    };
+                    let seq: std::collections::BTreeMap<String, u32> = addressed
+                        .iter()
+                        .filter_map(|id| Some((id.to_string(), seq?)))
+                        .collect();
+                    (
+                        AdminReply::Ok(serde_json::json!({
+                            "ok": true,
+                            "term": sup.term(),
+                            "epoch": sup.epoch(),
+                            "seq": seq,
+                        })),
+                        o,
+                    )
+                }
                 Err(e) => err(e),
             }
         }

@@ -72,6 +72,25 @@ impl Journal {
         Ok(Some(snap))
     }
 
+    /// [`Journal::store`] on tokio's blocking pool: the write and its fsyncs hold up no runtime
+    /// thread (the admin server and the socket keep being served), while the caller, awaiting it,
+    /// still sends nothing it records before it is durable.
+    pub async fn store_off_thread(&mut self, snap: Snapshot) -> Result<(), JournalError> {
+        let mut j = self.clone();
+        let shown = self.path.display().to_string();
+        let (j, r) = tokio::task::spawn_blocking(move || {
+            let r = j.store(&snap);
+            (j, r)
+        })
+        .await
+        .map_err(|e| JournalError::Write {
+            path: shown,
+            source: std::io::Error::other(e),
+        })?;
+        *self = j;
+        r
+    }
+
     /// Replaces the journal with `snap`, durably.
     pub fn store(&mut self, snap: &Snapshot) -> Result<(), JournalError> {
         let err = |source| JournalError::Write {

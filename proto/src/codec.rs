@@ -5,7 +5,11 @@
 //! CRC_EXTRA, the message id and payload, and — when a key is configured — the signature and its
 //! timestamp. Signing follows <https://mavlink.io/en/guide/message_signing.html>: SHA-256 over
 //! key ‖ frame ‖ link id ‖ timestamp, the first 48 bits; timestamps in 10 µs units since
-//! 2015-01-01 UTC must grow per (link id, system, component) stream. Both ends of the clock are
+//! 2015-01-01 UTC are unique per (link id, system, component) stream. A datagram network reorders,
+//! so a stream accepts a frame older than its newest one when it is less than [`REORDER_WINDOW`]
+//! (0.5 s) older and its timestamp was not seen before (the last [`REORDER_SLOTS`] timestamps are
+//! remembered; below the oldest of them everything is refused), the anti-replay window of IPsec
+//! (RFC 4303 §3.4.3) applied to MAVLink's timestamps. Both ends of the clock are
 //! bounded by one window (default [`CLOCK_WINDOW`], 10 s: what hosts kept in agreement by GPS time
 //! or chrony need, with room): a frame stamped further ahead of the local clock is refused and its
 //! timestamp never adopted, and a stream first heard further behind the newest timestamp is
@@ -27,6 +31,10 @@ const IFLAG_SIGNED: u8 = 0x01;
 /// The default clock window (10 µs units: 10 s): how far ahead of the local clock a timestamp may
 /// be, and how far behind the newest timestamp a new stream may start.
 pub const CLOCK_WINDOW: u64 = 10 * 100_000;
+/// How much older than a stream's newest frame a reordered frame may be (10 µs units: 0.5 s).
+pub const REORDER_WINDOW: u64 = 50_000;
+/// How many recent timestamps each stream remembers to refuse a second copy inside the window.
+pub const REORDER_SLOTS: usize = 64;
 /// The largest timestamp the 48-bit field holds.
 pub const MAX_TIMESTAMP: u64 = (1 << 48) - 1;
 /// 2015-01-01T00:00:00Z as a Unix time.
@@ -75,7 +83,8 @@ pub enum Rejected {
     BadSignature {
         msgid: u32,
     },
-    /// The timestamp is not newer than the last one of its stream (a replay or a reordered copy).
+    /// The timestamp was seen before on its stream, or is older than the stream's reorder window
+    /// (a replay, or a copy delayed beyond the window).
     Replayed {
         msgid: u32,
     },
@@ -203,7 +212,56 @@ struct Signing {
     newest: u64,
     /// [`CLOCK_WINDOW`] unless set.
     window: u64,
-    streams: HashMap<(u8, u8, u8), u64>,
+    /// [`REORDER_WINDOW`] unless set.
+    reorder: u64,
+    streams: HashMap<(u8, u8, u8), Stream>,
+}
+
+/// What one signed stream has accepted: its newest timestamp, the recent ones, and the floor at
+/// or below which every timestamp is refused.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Stream {
+    newest: u64,
+    floor: u64,
+    recent: std::collections::BTreeSet<u64>,
+}
+
+impl Stream {
+    /// A stream opened by its first frame: later frames up to the reorder window older pass.
+    fn opened(ts: u64, reorder: u64) -> Self {
+        Self {
+            newest: ts,
+            floor: ts.saturating_sub(reorder),
+            recent: [ts].into(),
+        }
+    }
+
+    /// A stream restored from a state file: nothing at or below its saved timestamp passes.
+    fn restored(ts: u64) -> Self {
+        Self {
+            newest: ts,
+            floor: ts,
+            recent: Default::default(),
+        }
+    }
+
+    /// Whether `ts` is new to this stream; if so it is recorded.
+    fn accept(&mut self, ts: u64, reorder: u64) -> bool {
+        if ts <= self.floor || self.recent.contains(&ts) {
+            return false;
+        }
+        self.recent.insert(ts);
+        self.newest = self.newest.max(ts);
+        self.floor = self.floor.max(self.newest.saturating_sub(reorder));
+        while self.recent.len() > REORDER_SLOTS {
+            if let Some(oldest) = self.recent.pop_first() {
+                self.floor = self.floor.max(oldest);
+            }
+        }
+        let floor = self.floor;
+        self.recent.retain(|t| *t > floor);
+        true
+    }
 }
 
 impl Codec {
@@ -220,6 +278,7 @@ impl Codec {
                 last_sent: 0,
                 newest: 0,
                 window: CLOCK_WINDOW,
+                reorder: REORDER_WINDOW,
                 streams: HashMap::new(),
             }),
             stats: CodecStats::default(),
@@ -242,12 +301,21 @@ impl Codec {
         self
     }
 
+    /// How much older than a stream's newest frame a reordered frame may be (10 µs units; see
+    /// [`REORDER_WINDOW`]); 0 makes every stream strictly increasing.
+    pub fn with_reorder_window(mut self, reorder: u64) -> Self {
+        if let Some(s) = &mut self.signing {
+            s.reorder = reorder;
+        }
+        self
+    }
+
     /// Each signed stream's last timestamp, to keep across a restart ([`Codec::restore_streams`]).
     pub fn streams(&self) -> Vec<((u8, u8, u8), u64)> {
         let mut v: Vec<_> = self
             .signing
             .iter()
-            .flat_map(|s| s.streams.iter().map(|(k, t)| (*k, *t)))
+            .flat_map(|s| s.streams.iter().map(|(k, st)| (*k, st.newest)))
             .collect();
         v.sort_unstable();
         v
@@ -262,8 +330,10 @@ impl Codec {
             let limit = now_ts.saturating_add(s.window).min(MAX_TIMESTAMP);
             for (k, t) in saved {
                 if *t <= limit {
-                    let e = s.streams.entry(*k).or_insert(*t);
-                    *e = (*e).max(*t);
+                    let e = s.streams.entry(*k).or_insert_with(|| Stream::restored(*t));
+                    if *t > e.newest {
+                        *e = Stream::restored(*t);
+                    }
                     s.newest = s.newest.max(*t);
                     s.last_sent = s.last_sent.max(*t);
                 }
@@ -396,15 +466,19 @@ impl Codec {
             if ts > now_ts.saturating_add(s.window) {
                 return (total, Err(Rejected::FutureTimestamp { msgid }));
             }
-            match s.streams.get(&stream) {
-                Some(last) if ts <= *last => return (total, Err(Rejected::Replayed { msgid })),
-                Some(_) => {}
+            match s.streams.get_mut(&stream) {
+                Some(st) => {
+                    if !st.accept(ts, s.reorder) {
+                        return (total, Err(Rejected::Replayed { msgid }));
+                    }
+                }
                 None if ts.saturating_add(s.window) < s.newest => {
                     return (total, Err(Rejected::StaleStream { msgid }));
                 }
-                None => {}
+                None => {
+                    s.streams.insert(stream, Stream::opened(ts, s.reorder));
+                }
             }
-            s.streams.insert(stream, ts);
             s.newest = s.newest.max(ts);
         }
         let msg = match MavMessage::parse(MavlinkVersion::V2, msgid, raw.payload()) {

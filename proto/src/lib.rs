@@ -24,7 +24,10 @@ pub mod key;
 pub mod refusals;
 pub mod stream_state;
 
-pub use codec::{Codec, CodecStats, Frame, Rejected, signing_timestamp, signing_timestamp_now};
+pub use codec::{
+    Codec, CodecStats, Frame, REORDER_SLOTS, REORDER_WINDOW, Rejected, signing_timestamp,
+    signing_timestamp_now,
+};
 pub use generated::laei as dialect;
 pub use key::SigningKey;
 pub use mavlink_core::MavHeader;

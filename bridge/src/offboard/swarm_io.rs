@@ -267,6 +267,16 @@ impl Bridge {
                 Err(blocking) if !blocking.is_empty() => LAEI_ACK_RESULT_NO_GO,
                 Err(_) => LAEI_ACK_RESULT_UNSUPPORTED,
             },
+            // After landing or yielding there is no mission to start or hold: say so rather
+            // than accept and do nothing (a new flight is a new launch).
+            LAEI_COMMAND_START | LAEI_COMMAND_HOLD
+                if matches!(
+                    self.phase,
+                    Phase::Landing | Phase::Returning | Phase::Landed | Phase::Yielded { .. }
+                ) =>
+            {
+                LAEI_ACK_RESULT_UNSUPPORTED
+            }
             LAEI_COMMAND_START => {
                 self.holding = false;
                 LAEI_ACK_RESULT_ACCEPTED

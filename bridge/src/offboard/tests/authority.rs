@@ -373,4 +373,16 @@ fn landing_ends_in_landed_when_px4_disarms_on_the_ground() {
         .run(&mut b, t + 7000, t + 10_000);
     assert!(commands(&out).is_empty() && setpoints(&out).is_empty());
     assert!(b.finished());
+    // Landed: START and HOLD are answered UNSUPPORTED (issue 20: the console said "ok" and
+    // nothing happened).
+    for (seq, c) in [
+        (2, ld::LaeiCommand::LAEI_COMMAND_START),
+        (3, ld::LaeiCommand::LAEI_COMMAND_HOLD),
+    ] {
+        let out = mission_command(&mut b, t + 10_000, seq, c, ld::LaeiCommandFlags::empty());
+        assert_eq!(
+            super::command_acks(&out),
+            vec![(seq, ld::LaeiAckResult::LAEI_ACK_RESULT_UNSUPPORTED)]
+        );
+    }
 }
