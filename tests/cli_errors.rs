@@ -20,11 +20,11 @@ fn invalid_fleet_files_exit_non_zero_naming_the_field() {
         ("config/tests/fixtures/invalid-nan.toml", "guidance.v_max"),
         (
             "config/tests/fixtures/invalid-duplicate-id.toml",
-            "uav[1].id",
+            "uav[id=1].id",
         ),
         (
             "config/tests/fixtures/invalid-duplicate-port.toml",
-            "uav[1].px4",
+            "uav[id=2].px4",
         ),
     ] {
         for sub in [

@@ -3,13 +3,21 @@
 //! Every table denies unknown fields, every number has a default where one makes sense, and
 //! [`Fleet::validate`] names the first bad field and its value (NaN included) so a typo never
 //! flies. Positions in the file are VMAS units unless a field name says metres (`_m`) or seconds
-//! (`_s`).
+//! (`_s`). Errors name a UAV by its `id` (`uav[id=3].goal`), never by its place in the file.
+//!
+//! Two checks need more than the fleet and are left to the caller: [`check_rate_against_dt`]
+//! (or [`Fleet::check_rate_against_policy`]) once the model's metadata is loaded, and
+//! [`Fleet::check_files`] for the key and token files the fleet names.
 
-use laei_link::ConnectionSpec;
 use laei_transforms::{FrameParams, Transform, VmasPos};
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
 use std::path::Path;
+
+mod checks;
+mod validate;
+
+pub use checks::{RATE_DT_TOLERANCE, check_rate_against_dt, relative_to};
+pub use validate::{MAX_RATE_HZ, MAX_SECONDS};
 
 /// Why a fleet file was refused.
 #[derive(Debug, thiserror::Error)]
@@ -20,7 +28,9 @@ pub enum ConfigError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{path}: {source}")]
+    /// Not TOML, or not a fleet (an unknown field, a wrong type). The TOML parser's message is
+    /// the source only, so a printed error chain (`{:#}`) says it once.
+    #[error("cannot parse {path}")]
     Parse {
         path: String,
         #[source]
@@ -34,12 +44,43 @@ pub enum ConfigError {
     },
     #[error(transparent)]
     Transform(#[from] laei_transforms::TransformError),
-    #[error("{field}: {source}")]
+    /// A PX4 connection string that does not parse; the reason is the source.
+    #[error("{field}: not a connection string the bridge can open")]
     Link {
         field: String,
         #[source]
         source: laei_link::LinkError,
     },
+    /// A file the fleet file names (`[swarm] key_file`, `[mothership] admin_token_file`) that is
+    /// missing or cannot be read: [`Fleet::check_files`].
+    #[error("{field} = {value:?}: {path} {problem}")]
+    File {
+        field: String,
+        /// As the fleet file writes it.
+        value: String,
+        /// Resolved against the fleet file's directory.
+        path: String,
+        /// "does not exist" or "cannot be read".
+        problem: &'static str,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// A number as an error message shows it: as written for everyday magnitudes (`0.3`, `1000`),
+/// with an exponent for huge and tiny ones (`1e308`, not 309 digits).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Num(pub f64);
+
+impl std::fmt::Display for Num {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let a = self.0.abs();
+        if a.is_finite() && (a >= 1e16 || (a != 0.0 && a < 1e-4)) {
+            write!(f, "{:e}", self.0)
+        } else {
+            write!(f, "{}", self.0)
+        }
+    }
 }
 
 fn invalid(
@@ -130,7 +171,9 @@ pub struct Guidance {
 }
 
 impl Guidance {
-    /// The smallest values guidance may take (a supervisor's η below these is refused).
+    /// The smallest values guidance may take: the swarm link's bounds. A supervisor's η below
+    /// these is refused by the bridges, and a fleet file's `[guidance]` by [`Fleet::validate`].
+    /// The one copy of these numbers in code (the bridge and the mothership use these).
     pub const MIN: Guidance = Guidance {
         alpha_safe: 0.05,
         alpha_avoid: 0.0,
@@ -528,364 +571,6 @@ impl Fleet {
             .ok_or_else(|| invalid("uav", index, "no such index"))?;
         Ok(Transform::for_vehicle(&self.transform, index, uav.start())?)
     }
-
-    /// Checks every field; the error names the first bad one.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        self.transform.validate()?;
-        if self.policy.model.trim().is_empty() {
-            return Err(invalid(
-                "policy.model",
-                "\"\"",
-                "must name the model directory",
-            ));
-        }
-        let m = &self.mission;
-        positive("mission.goal_radius", m.goal_radius)?;
-        positive("mission.uav_radius", m.uav_radius)?;
-        seconds("mission.hold_s", m.hold_s, true)?;
-        seconds("mission.timeout_s", m.timeout_s, false)?;
-        for (i, v) in m.bounds.iter().enumerate() {
-            finite(&format!("mission.bounds[{i}]"), *v)?;
-        }
-        if m.bounds[0] >= m.bounds[2] || m.bounds[1] >= m.bounds[3] {
-            return Err(invalid(
-                "mission.bounds",
-                format!("{:?}", m.bounds),
-                "must be [x_min, y_min, x_max, y_max] with min < max",
-            ));
-        }
-        let g = &self.guidance;
-        positive("guidance.alpha_safe", g.alpha_safe)?;
-        non_negative("guidance.alpha_avoid", g.alpha_avoid)?;
-        positive("guidance.v_max", g.v_max)?;
-        seconds("guidance.tau_comm", g.tau_comm, false)?;
-        non_negative("guidance.tau_reassign", g.tau_reassign)?;
-        non_negative("guidance.rho_recover", g.rho_recover)?;
-        if g.rho_recover > 1.0 {
-            return Err(invalid(
-                "guidance.rho_recover",
-                g.rho_recover,
-                "must be in [0, 1]",
-            ));
-        }
-        let c = &self.control;
-        rate("control.rate_hz", c.rate_hz)?;
-        rate("control.setpoint_rate_hz", c.setpoint_rate_hz)?;
-        if c.setpoint_rate_hz < 20.0 {
-            return Err(invalid(
-                "control.setpoint_rate_hz",
-                c.setpoint_rate_hz,
-                "must be at least 20 (PX4 offboard needs a steady stream)",
-            ));
-        }
-        seconds("control.prime_s", c.prime_s, false)?;
-        positive("control.climb_mps", c.climb_mps)?;
-        seconds("control.stall_s", c.stall_s, false)?;
-        seconds("control.neighbor_timeout_s", c.neighbor_timeout_s, false)?;
-        positive("control.brake_mps2", c.brake_mps2)?;
-        for (field, v) in [
-            ("control.reaction_s", c.reaction_s),
-            ("control.velocity_lag_s", c.velocity_lag_s),
-        ] {
-            non_negative(field, v)?;
-            seconds(field, v, true)?;
-        }
-        seconds("control.climb_timeout_s", c.climb_timeout_s, false)?;
-        seconds("swarm.clock_window_s", self.swarm.clock_window_s, false)?;
-        if self.swarm.clock_window_s > 300.0 {
-            return Err(invalid(
-                "swarm.clock_window_s",
-                self.swarm.clock_window_s,
-                "must be at most 300 s (a wider window reopens replays of old captures)",
-            ));
-        }
-        let ms = &self.mothership;
-        if ms.primary_sysid == 0 || ms.backup_sysid == 0 || ms.primary_sysid == ms.backup_sysid {
-            return Err(invalid(
-                "mothership.backup_sysid",
-                ms.backup_sysid,
-                "primary and backup need distinct non-zero system ids",
-            ));
-        }
-        for u in &self.uavs {
-            if u.id == u32::from(ms.primary_sysid) || u.id == u32::from(ms.backup_sysid) {
-                return Err(invalid(
-                    "mothership.primary_sysid",
-                    ms.primary_sysid,
-                    "a UAV uses the same id on the swarm link",
-                ));
-            }
-        }
-        rate("mothership.heartbeat_hz", ms.heartbeat_hz)?;
-        seconds("mothership.state_timeout_s", ms.state_timeout_s, false)?;
-        finite("mothership.critical_battery_pct", ms.critical_battery_pct)?;
-        if !(0.0..=100.0).contains(&ms.critical_battery_pct) {
-            return Err(invalid(
-                "mothership.critical_battery_pct",
-                ms.critical_battery_pct,
-                "must be in [0, 100]",
-            ));
-        }
-        seconds("mothership.takeover_s", ms.takeover_s, false)?;
-        seconds("mothership.reassign_period_s", ms.reassign_period_s, false)?;
-        seconds("mothership.resend_s", ms.resend_s, false)?;
-        positive("mothership.coverage_r", ms.coverage_r)?;
-        if ms.admin.parse::<std::net::SocketAddr>().is_err() {
-            return Err(invalid(
-                "mothership.admin",
-                format!("{:?}", ms.admin),
-                "must be IP:PORT",
-            ));
-        }
-        let p = &self.px4;
-        seconds("px4.heartbeat_timeout_s", p.heartbeat_timeout_s, false)?;
-        seconds("px4.command_timeout_s", p.command_timeout_s, false)?;
-        seconds("px4.position_timeout_s", p.position_timeout_s, false)?;
-        // The bridge reads the PX4 link once per setpoint period; a position is up to that much
-        // older when it is handled than when it arrived.
-        let least = 3.0 / self.control.setpoint_rate_hz;
-        if p.position_timeout_s < least {
-            return Err(invalid(
-                "px4.position_timeout_s",
-                p.position_timeout_s,
-                format!(
-                    "must be at least three setpoint periods ({least:.3} s): the PX4 link is read once per period"
-                ),
-            ));
-        }
-        if p.command_attempts == 0 {
-            return Err(invalid("px4.command_attempts", 0, "must be at least 1"));
-        }
-        seconds("px4.offboard_loss_s", p.offboard_loss_s, false)?;
-        // A gap of a few setpoint periods is normal scheduling; PX4's own floor is 2 Hz.
-        let shortest = 3.0 / self.control.setpoint_rate_hz;
-        if p.offboard_loss_s < shortest {
-            return Err(invalid(
-                "px4.offboard_loss_s",
-                p.offboard_loss_s,
-                format!(
-                    "must be at least three setpoint periods ({shortest:.3} s); PX4's COM_OF_LOSS_T is 1.0 by default"
-                ),
-            ));
-        }
-        if !(1..=10).contains(&p.arm_attempts) {
-            return Err(invalid(
-                "px4.arm_attempts",
-                p.arm_attempts,
-                "must be 1..=10: a refused ARM is retried only that often per launch",
-            ));
-        }
-        for (i, name) in p.mute_streams.iter().enumerate() {
-            let field = format!("px4.mute_streams[{i}]");
-            if laei_link::px4::message_id(name).is_none() {
-                return Err(invalid(
-                    field,
-                    format!("{name:?}"),
-                    "is not a MAVLink common message name (e.g. \"ATTITUDE\")",
-                ));
-            }
-            if laei_link::px4::BRIDGE_READS.contains(&name.as_str()) {
-                return Err(invalid(
-                    field,
-                    format!("{name:?}"),
-                    "the bridge reads this message; it cannot be turned off",
-                ));
-            }
-        }
-        for (i, e) in self.swarm.endpoints.iter().enumerate() {
-            socket_addr(&format!("swarm.endpoints[{i}]"), e)?;
-        }
-        if self.uavs.is_empty() {
-            return Err(invalid("uav", "[]", "the fleet needs at least one [[uav]]"));
-        }
-        let mut ids = HashMap::new();
-        let mut sysids = HashMap::new();
-        let mut ports = HashMap::new();
-        for (i, u) in self.uavs.iter().enumerate() {
-            let f = |name: &str| format!("uav[{i}].{name}");
-            if u.id == 0 || u.id > 255 {
-                return Err(invalid(f("id"), u.id, "must be 1..=255"));
-            }
-            if let Some(j) = ids.insert(u.id, i) {
-                return Err(invalid(
-                    f("id"),
-                    u.id,
-                    format!("duplicate: uav[{j}] has the same id"),
-                ));
-            }
-            if u.sysid == Some(0) {
-                return Err(invalid(f("sysid"), 0, "must be 1..=255"));
-            }
-            if let Some(j) = sysids.insert(u.sysid(), i) {
-                return Err(invalid(
-                    f("sysid"),
-                    u.sysid(),
-                    format!("duplicate: uav[{j}] has the same MAVLink system id"),
-                ));
-            }
-            let spec = ConnectionSpec::parse(&u.px4).map_err(|source| ConfigError::Link {
-                field: f("px4"),
-                source,
-            })?;
-            let key = spec.to_string();
-            if spec.port() != Some(0)
-                && let Some(j) = ports.insert(key, i)
-            {
-                return Err(invalid(
-                    f("px4"),
-                    &u.px4,
-                    format!("duplicate: uav[{j}] uses the same link"),
-                ));
-            }
-            let swarm_port = socket_addr(&f("swarm"), &u.swarm)?;
-            if swarm_port != 0
-                && let Some(j) = ports.insert(format!("swarm:{}", u.swarm), i)
-            {
-                return Err(invalid(
-                    f("swarm"),
-                    &u.swarm,
-                    format!("duplicate: uav[{j}] uses the same swarm port"),
-                ));
-            }
-            for (name, p) in [("start", u.start), ("goal", u.goal)] {
-                for (k, v) in p.iter().enumerate() {
-                    finite(&format!("uav[{i}].{name}[{k}]"), *v)?;
-                }
-                if !(m.bounds[0]..=m.bounds[2]).contains(&p[0])
-                    || !(m.bounds[1]..=m.bounds[3]).contains(&p[1])
-                {
-                    return Err(invalid(
-                        f(name),
-                        format!("{p:?}"),
-                        "is outside mission.bounds",
-                    ));
-                }
-            }
-        }
-        for (i, o) in self.obstacles.iter().enumerate() {
-            finite(&format!("obstacle[{i}].center[0]"), o.center[0])?;
-            finite(&format!("obstacle[{i}].center[1]"), o.center[1])?;
-            positive(&format!("obstacle[{i}].radius"), o.radius)?;
-            for (j, u) in self.uavs.iter().enumerate() {
-                for (name, p) in [("start", u.start()), ("goal", u.goal())] {
-                    if p.distance(o.center()) < o.radius + m.uav_radius {
-                        return Err(invalid(
-                            format!("uav[{j}].{name}"),
-                            format!("{:?}", [p.x, p.y]),
-                            format!("is inside obstacle[{i}]"),
-                        ));
-                    }
-                    if name == "goal"
-                        && p.distance(o.center()) - o.radius < self.guidance.alpha_safe
-                    {
-                        return Err(invalid(
-                            format!("uav[{j}].goal"),
-                            format!("{:?}", [p.x, p.y]),
-                            format!(
-                                "is within guidance.alpha_safe of obstacle[{i}]'s surface: the safety filter would never let the UAV arrive"
-                            ),
-                        ));
-                    }
-                }
-            }
-        }
-        for i in 0..self.uavs.len() {
-            for j in i + 1..self.uavs.len() {
-                if self.uavs[i].start().distance(self.uavs[j].start()) < 2.0 * m.uav_radius {
-                    return Err(invalid(
-                        format!("uav[{j}].start"),
-                        format!("{:?}", self.uavs[j].start),
-                        format!("overlaps uav[{i}].start"),
-                    ));
-                }
-            }
-        }
-        // Every UAV's own frame exists (layering can put one below its origin) and holds its
-        // start and goal (a huge scale can overflow).
-        for (i, u) in self.uavs.iter().enumerate() {
-            let t = self.transform_for(i)?;
-            for (name, p) in [("start", u.start()), ("goal", u.goal())] {
-                if !t.to_ned(p).is_finite() {
-                    return Err(invalid(
-                        format!("uav[{i}].{name}"),
-                        format!("{:?}", [p.x, p.y]),
-                        "is not a finite local position with transform.scale_m",
-                    ));
-                }
-            }
-        }
-        Ok(())
-    }
-}
-
-/// The longest time a fleet file may give, in seconds (about 11.6 days). Longer is a typo; and
-/// the bridge and the mothership turn these numbers into `Duration`s and timer deadlines, which
-/// a value like 1e20 would overflow.
-pub const MAX_SECONDS: f64 = 1e6;
-/// The fastest rate a fleet file may give: a timer period shorter than 1 ms is a typo (and one
-/// that rounds to zero stops the daemons' timers).
-pub const MAX_RATE_HZ: f64 = 1000.0;
-
-fn seconds(field: &str, v: f64, zero_ok: bool) -> Result<(), ConfigError> {
-    if zero_ok && v == 0.0 {
-        return Ok(());
-    }
-    positive(field, v)?;
-    if v > MAX_SECONDS {
-        return Err(invalid(
-            field,
-            v,
-            format!("must be at most {MAX_SECONDS} s"),
-        ));
-    }
-    Ok(())
-}
-
-fn rate(field: &str, hz: f64) -> Result<(), ConfigError> {
-    positive(field, hz)?;
-    if hz > MAX_RATE_HZ || 1.0 / hz > MAX_SECONDS {
-        return Err(invalid(
-            field,
-            hz,
-            format!("must be in [{}, {MAX_RATE_HZ}] Hz", 1.0 / MAX_SECONDS),
-        ));
-    }
-    Ok(())
-}
-
-fn finite(field: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        Err(invalid(field, v, "must be a finite number"))
-    }
-}
-
-fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(field, v, "must be a finite number > 0"))
-    }
-}
-
-fn non_negative(field: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(field, v, "must be a finite number ≥ 0"))
-    }
-}
-
-fn socket_addr(field: &str, s: &str) -> Result<u16, ConfigError> {
-    let (host, port) = s
-        .rsplit_once(':')
-        .ok_or_else(|| invalid(field, s, "expected HOST:PORT"))?;
-    if host.is_empty() {
-        return Err(invalid(field, s, "empty host"));
-    }
-    port.parse::<u16>()
-        .map_err(|_| invalid(field, s, "port must be a number 0-65535"))
 }
 
 #[cfg(test)]

@@ -1,6 +1,8 @@
 use super::*;
 use std::path::PathBuf;
 
+mod checks;
+
 fn fixture(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("tests/fixtures")
@@ -42,46 +44,96 @@ fn the_shipped_fleet_is_the_example_fixture_and_loads() {
     );
 }
 
+/// An error and its sources, as `anyhow` prints them with `{:#}`: "a: b: c".
+fn chain(err: &dyn std::error::Error) -> String {
+    let mut text = err.to_string();
+    let mut source = err.source();
+    while let Some(s) = source {
+        text.push_str(": ");
+        text.push_str(&s.to_string());
+        source = s.source();
+    }
+    text
+}
+
 #[test]
 fn every_invalid_fixture_is_refused_naming_the_field() {
-    let expect = [
-        ("invalid-unknown-field.toml", "goal_raduis"),
-        ("invalid-nan.toml", "guidance.v_max"),
-        ("invalid-duplicate-id.toml", "uav[1].id"),
-        ("invalid-duplicate-port.toml", "uav[1].px4"),
-        ("invalid-slow-setpoints.toml", "control.setpoint_rate_hz"),
-        ("invalid-bad-link.toml", "uav[0].px4"),
-        ("invalid-goal-in-obstacle.toml", "uav[0].goal"),
-        ("invalid-goal-in-margin.toml", "alpha_safe"),
-        ("invalid-negative-scale.toml", "scale_m"),
-        ("invalid-truncated.toml", "invalid-truncated.toml"),
-        ("invalid-controller.toml", "magic"),
-        ("invalid-empty-model.toml", "policy.model"),
-        ("invalid-mothership-sysid.toml", "mothership.primary_sysid"),
-        ("invalid-mothership-admin.toml", "mothership.admin"),
+    let expect: [(&str, &[&str]); 26] = [
+        ("invalid-unknown-field.toml", &["goal_raduis"]),
+        ("invalid-nan.toml", &["guidance.v_max = NaN"]),
+        (
+            "invalid-duplicate-id.toml",
+            &["uav[id=1].id", "1st and the 2nd"],
+        ),
+        (
+            "invalid-duplicate-port.toml",
+            &["uav[id=2].px4", "uav[id=1]"],
+        ),
+        ("invalid-slow-setpoints.toml", &["control.setpoint_rate_hz"]),
+        ("invalid-bad-link.toml", &["uav[id=1].px4", "udp-in"]),
+        ("invalid-goal-in-obstacle.toml", &["uav[id=1].goal"]),
+        ("invalid-goal-in-margin.toml", &["alpha_safe"]),
+        ("invalid-negative-scale.toml", &["scale_m"]),
+        ("invalid-truncated.toml", &["invalid-truncated.toml"]),
+        (
+            "invalid-toml-syntax.toml",
+            &["invalid-toml-syntax.toml", "line 26"],
+        ),
+        ("invalid-controller.toml", &["magic"]),
+        ("invalid-empty-model.toml", &["policy.model"]),
+        (
+            "invalid-mothership-sysid.toml",
+            &["mothership.primary_sysid", "uav[id=3]"],
+        ),
+        ("invalid-mothership-admin.toml", &["mothership.admin"]),
         (
             "invalid-mothership-timeout.toml",
-            "mothership.state_timeout_s",
+            &["mothership.state_timeout_s"],
         ),
-        ("invalid-velocity-lag.toml", "control.velocity_lag_s"),
-        ("invalid-mute-stream.toml", "px4.mute_streams[1]"),
-        ("invalid-mute-needed-stream.toml", "px4.mute_streams[0]"),
-        ("invalid-arm-attempts.toml", "px4.arm_attempts"),
-        ("invalid-offboard-loss.toml", "px4.offboard_loss_s"),
-        ("invalid-clock-window.toml", "swarm.clock_window_s"),
+        ("invalid-velocity-lag.toml", &["control.velocity_lag_s"]),
+        ("invalid-mute-stream.toml", &["px4.mute_streams[1]"]),
+        ("invalid-mute-needed-stream.toml", &["px4.mute_streams[0]"]),
+        ("invalid-arm-attempts.toml", &["px4.arm_attempts"]),
+        ("invalid-offboard-loss.toml", &["px4.offboard_loss_s"]),
+        ("invalid-clock-window.toml", &["swarm.clock_window_s"]),
+        (
+            "invalid-duplicate-goal.toml",
+            &["uav[id=4].goal = [1.2, 0.5]", "uav[id=1].goal [1.2, 0.5]"],
+        ),
+        (
+            "invalid-eta-bounds.toml",
+            &["guidance.v_max = 1e308: must be in [0.05, 1] (the swarm link's bounds)"],
+        ),
+        (
+            "invalid-control-rate.toml",
+            &["control.rate_hz = 1000: must be in (2.083, 50] Hz"],
+        ),
+        (
+            "invalid-uav-named-by-id.toml",
+            &["uav[id=3].goal = [1.2, -1.6]: is outside mission.bounds"],
+        ),
     ];
     let mut seen = 0;
     for (name, path) in fixtures("invalid-") {
-        let (_, needle) = expect
+        let (_, needles) = expect
             .iter()
             .find(|(n, _)| *n == name)
             .unwrap_or_else(|| panic!("add {name} to the table"));
         let err = Fleet::load(&path).expect_err(&name);
-        let text = format!("{err}");
-        assert!(
-            text.contains(needle),
-            "{name}: {text:?} should name {needle}"
-        );
+        let text = chain(&err);
+        for needle in *needles {
+            assert!(
+                text.contains(needle),
+                "{name}: {text:?} should name {needle}"
+            );
+        }
+        // UAVs are named by their id, never by their index in the file.
+        for (at, _) in text.match_indices("uav[") {
+            assert!(
+                text[at..].starts_with("uav[id="),
+                "{name}: {text:?} names a UAV by index"
+            );
+        }
         seen += 1;
     }
     assert_eq!(seen, expect.len());
@@ -150,10 +202,11 @@ fn times_rates_and_layers_that_the_bridge_cannot_use_are_refused() {
             .to_string();
         assert!(err.contains(field), "{key} = {new}: {err}");
     }
-    // The limits themselves are fine, and so is a hold of zero.
+    // The limits themselves are fine, and so is a hold of zero. (A control rate of 1000 Hz is
+    // not: it is above the setpoint rate, `control_rate_must_be_one_the_loop_runs`.)
     for (key, old, new) in [
         ("timeout_s", "150.0", "1e6"),
-        ("rate_hz", "10.0", "1000.0"),
+        ("setpoint_rate_hz", "50.0", "1000.0"),
         ("hold_s", "2.0", "0.0"),
         ("layer_step_m", "0.0", "-1.0"),
     ] {
