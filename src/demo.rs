@@ -202,6 +202,8 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         bail!("--kill-mothership needs --at or --kill-mothership-at");
     }
     let mut fleet = Fleet::load(&a.fleet)?;
+    // A missing key or token file, named now rather than as a supervisor that never got ready.
+    fleet.check_files(&a.fleet)?;
     let px4_cut = a.chaos.px4_cut(&fleet)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
     let fleet_path = match a.seed {

@@ -9,9 +9,10 @@ use tokio::net::TcpStream;
 
 #[derive(clap::Args, Debug)]
 pub struct FleetArgs {
-    /// The mothership's admin API (default: the fleet file's [mothership] admin).
-    #[arg(long, global = true)]
-    pub admin: Option<String>,
+    /// A supervisor's admin API, IP:PORT (repeatable; default: the fleet file's [mothership]
+    /// admin and backup_admin). The console asks every one and talks to the leader.
+    #[arg(long, global = true, value_name = "IP:PORT")]
+    pub admin: Vec<String>,
     /// The fleet file (for the admin address and token file).
     #[arg(long, global = true, default_value = "fleet.toml")]
     pub fleet: PathBuf,
@@ -29,10 +30,10 @@ pub struct FleetArgs {
 pub enum FleetCmd {
     /// A table of every UAV: mode, armed, position, goal, distance, link age, guided/fallback.
     Status,
-    /// The status table, refreshed.
+    /// The status table, refreshed; keeps running through outages and follows a failover.
     Watch {
         /// Seconds between refreshes.
-        #[arg(long, default_value_t = 1.0)]
+        #[arg(long, default_value_t = 1.0, value_name = "S")]
         every: f64,
         /// Stop after this many refreshes (0: until Ctrl-C).
         #[arg(long, default_value_t = 0)]
@@ -172,11 +173,16 @@ pub async fn run(a: FleetArgs) -> Result<()> {
 
 async fn run_inner(a: FleetArgs) -> Result<()> {
     let fleet = laei_config::Fleet::load(&a.fleet).ok();
-    let addr = a
-        .admin
-        .clone()
-        .or_else(|| fleet.as_ref().map(|f| f.mothership.admin.clone()))
-        .unwrap_or_else(|| "127.0.0.1:8750".into());
+    let addrs: Vec<String> = if !a.admin.is_empty() {
+        a.admin.clone()
+    } else if let Some(f) = &fleet {
+        vec![
+            f.mothership.admin.clone(),
+            f.mothership.backup_admin.clone(),
+        ]
+    } else {
+        vec!["127.0.0.1:8750".into(), "127.0.0.1:8751".into()]
+    };
     let token_file = a.token_file.clone().or_else(|| {
         fleet.as_ref().and_then(|f| {
             (!f.mothership.admin_token_file.trim().is_empty())
@@ -192,27 +198,46 @@ async fn run_inner(a: FleetArgs) -> Result<()> {
         ),
         None => None,
     };
-    let c = Client { addr, token };
+    let clients: Vec<Client> = addrs
+        .into_iter()
+        .map(|addr| Client {
+            addr,
+            token: token.clone(),
+        })
+        .collect();
     let cmd =
         |uav: Option<u8>, command: &str| serde_json::json!({ "uav": uav, "command": command });
+    // Requests go to the leader (a standby refuses them).
+    let c: &Client = match &a.cmd {
+        FleetCmd::Status | FleetCmd::Watch { .. } => &clients[0],
+        _ => SwarmView::gather(&clients).await.leader_client(&clients)?,
+    };
     let answer = match &a.cmd {
         FleetCmd::Status => {
-            let v = c.call("GET", "/status", None).await?;
+            let view = SwarmView::gather(&clients).await;
+            let v = view.json()?;
             if !a.json {
-                print_status(&v)?;
+                view.print()?;
                 return Ok(());
             }
             v
         }
         FleetCmd::Watch { every, count } => {
+            use std::io::IsTerminal;
+            let terminal = std::io::stdout().is_terminal();
             let mut n = 0;
             loop {
-                let v = c.call("GET", "/status", None).await?;
+                // An outage is a line of the view, never the end of the watch.
+                let view = SwarmView::gather(&clients).await;
                 if a.json {
-                    println!("{v}");
+                    println!("{}", view.json().unwrap_or_else(|e| serde_json::json!({"ok": false, "error": format!("{e:#}"), "supervisors": view.supervisors_json()})));
                 } else {
-                    print!("\x1b[2J\x1b[H");
-                    print_status(&v)?;
+                    if terminal {
+                        print!("\x1b[2J\x1b[H");
+                    } else if n > 0 {
+                        println!();
+                    }
+                    view.print_or_outage();
                 }
                 n += 1;
                 if *count > 0 && n >= *count {
@@ -286,7 +311,7 @@ async fn run_inner(a: FleetArgs) -> Result<()> {
                 "force": force,
             });
             let answer = c.call("POST", "/launch", Some(body)).await?;
-            let report = launch_answers(&c, &answer, *wait).await?;
+            let report = launch_answers(c, &answer, *wait).await?;
             if a.json {
                 println!(
                     "{}",
@@ -314,7 +339,7 @@ async fn run_inner(a: FleetArgs) -> Result<()> {
                 _ => "rtl",
             };
             let answer = c.call("POST", "/command", Some(cmd(*uav, name))).await?;
-            let report = command_answers(&c, &answer, COMMAND_WAIT_S).await?;
+            let report = command_answers(c, &answer, COMMAND_WAIT_S).await?;
             return print_answers(name, &answer, &report, a.json);
         }
     };
@@ -326,6 +351,145 @@ async fn run_inner(a: FleetArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&answer)?);
     }
     Ok(())
+}
+
+/// What every supervisor of the fleet says, asked at once: the console's picture of who leads.
+struct SwarmView {
+    /// Each address and its status, or why it did not answer.
+    answers: Vec<(String, Result<serde_json::Value, String>)>,
+}
+
+impl SwarmView {
+    async fn gather(clients: &[Client]) -> Self {
+        let mut answers = Vec::new();
+        for c in clients {
+            let r = c
+                .call("GET", "/status", None)
+                .await
+                .map_err(|e| format!("{e:#}"));
+            answers.push((c.addr.clone(), r));
+        }
+        Self { answers }
+    }
+
+    /// The index of the leader: the active supervisor with the highest term (two active ones
+    /// briefly during a takeover; the higher term wins there too, as on the bridges).
+    fn leader(&self) -> Option<usize> {
+        self.answers
+            .iter()
+            .enumerate()
+            .filter_map(|(i, (_, r))| {
+                let v = r.as_ref().ok()?;
+                (v["active"] == true).then(|| (v["term"].as_u64().unwrap_or(0), i))
+            })
+            .max()
+            .map(|(_, i)| i)
+    }
+
+    fn leader_client<'a>(&self, clients: &'a [Client]) -> Result<&'a Client> {
+        match self.leader() {
+            Some(i) => Ok(&clients[i]),
+            None => bail!("no supervisor leads: {}", self.outage()),
+        }
+    }
+
+    /// Why no supervisor leads, address by address.
+    fn outage(&self) -> String {
+        self.answers
+            .iter()
+            .map(|(addr, r)| match r {
+                Ok(v) => format!(
+                    "{addr}: supervisor {} in standby (term {})",
+                    v["supervisor_id"], v["term"]
+                ),
+                Err(e) if self.answers.len() == 1 => e.clone(),
+                Err(e) => format!("{addr}: {e}"),
+            })
+            .collect::<Vec<_>>()
+            .join("; ")
+    }
+
+    fn supervisors_json(&self) -> serde_json::Value {
+        let leader = self.leader();
+        serde_json::Value::Array(
+            self.answers
+                .iter()
+                .enumerate()
+                .map(|(i, (addr, r))| match r {
+                    Ok(v) => serde_json::json!({
+                        "admin": addr, "answered": true, "leads": Some(i) == leader,
+                        "supervisor_id": v["supervisor_id"], "role": v["role"],
+                        "active": v["active"], "term": v["term"], "epoch": v["epoch"],
+                        "following": v["following"],
+                    }),
+                    Err(e) => serde_json::json!({ "admin": addr, "answered": false, "error": e }),
+                })
+                .collect(),
+        )
+    }
+
+    /// The leader's status (any answering supervisor's without one) with every supervisor's
+    /// line under `supervisors`.
+    fn json(&self) -> Result<serde_json::Value> {
+        let i = self
+            .leader()
+            .or_else(|| self.answers.iter().position(|(_, r)| r.is_ok()));
+        let Some(Ok(v)) = i.map(|i| &self.answers[i].1) else {
+            bail!("no supervisor answers: {}", self.outage());
+        };
+        let mut v = v.clone();
+        if let Some(o) = v.as_object_mut() {
+            o.insert("supervisors".into(), self.supervisors_json());
+        }
+        Ok(v)
+    }
+
+    /// One line per supervisor: who leads with which term, who follows, who is unreachable.
+    fn print_supervisors(&self) {
+        let leader = self.leader();
+        for (i, (addr, r)) in self.answers.iter().enumerate() {
+            match r {
+                Ok(v) => println!(
+                    "{} supervisor {} ({}) at {addr}: {}",
+                    if Some(i) == leader { "*" } else { " " },
+                    v["supervisor_id"],
+                    v["role"].as_str().unwrap_or("?").to_ascii_lowercase(),
+                    if Some(i) == leader {
+                        format!("LEADS, term {}, epoch {}", v["term"], v["epoch"])
+                    } else if v["active"] == true {
+                        format!("active with a lower term {} (stepping down)", v["term"])
+                    } else {
+                        format!(
+                            "standby, term {}, following {}",
+                            v["term"],
+                            v["following"]
+                                .as_u64()
+                                .map_or("nobody".to_string(), |f| f.to_string())
+                        )
+                    }
+                ),
+                Err(e) => println!("  {addr}: does not answer ({e})"),
+            }
+        }
+    }
+
+    fn print(&self) -> Result<()> {
+        let v = self.json()?;
+        if self.answers.len() > 1 {
+            self.print_supervisors();
+        }
+        if self.leader().is_none() {
+            println!("NO LEADER: the table is a standby's view");
+        }
+        print_status(&v)
+    }
+
+    /// [`SwarmView::print`], or what is wrong when nobody answers (for `watch`, which goes on).
+    fn print_or_outage(&self) {
+        if let Err(e) = self.print() {
+            println!("{e:#}; retrying");
+        }
+    }
 }
 
 /// Seconds the console waits for each UAV's own answer to a command.

@@ -169,17 +169,7 @@ fn model_dir(
 ) -> PathBuf {
     match over {
         Some(p) => p.to_path_buf(),
-        None => {
-            let m = std::path::Path::new(&fleet.policy.model);
-            if m.is_absolute() {
-                m.to_path_buf()
-            } else {
-                fleet_path
-                    .parent()
-                    .unwrap_or_else(|| std::path::Path::new("."))
-                    .join(m)
-            }
-        }
+        None => relative_to(fleet_path, &fleet.policy.model),
     }
 }
 
@@ -375,15 +365,7 @@ pub fn swarm_key(fleet_path: &Path, fleet: &Fleet) -> Result<Option<laei_proto::
     Ok(Some(key))
 }
 
-/// `file` relative to the directory of `fleet_path` (absolute paths stay as they are).
-pub fn relative_to(fleet_path: &Path, file: &str) -> PathBuf {
-    let p = Path::new(file);
-    if p.is_absolute() {
-        p.to_path_buf()
-    } else {
-        fleet_path.parent().unwrap_or(Path::new(".")).join(p)
-    }
-}
+pub use laei_config::relative_to;
 
 /// `laei fleet status | head -1`: once the reader has closed the pipe, printing to stdout fails
 /// and `println!` panics. The reader had what it wanted: exit quietly, as a Unix tool killed by
@@ -441,6 +423,7 @@ fn init_logging(cli: &Cli) -> Result<tracing_appender::non_blocking::WorkerGuard
 
 async fn run_bridge(a: BridgeArgs) -> Result<()> {
     let fleet = Fleet::load(&a.fleet)?;
+    fleet.check_files(&a.fleet)?;
     let (_, uav) = fleet
         .uav(a.uav)
         .with_context(|| format!("{}: no [[uav]] with id {}", a.fleet.display(), a.uav))?;
@@ -472,6 +455,10 @@ async fn run_bridge(a: BridgeArgs) -> Result<()> {
         ControllerKind::Policy => {
             let dir = model_dir(&a.fleet, &fleet, a.model.as_deref());
             let policy = load_policy(&dir)?;
+            // The policy acts once per training step: a control rate off it flies another policy.
+            fleet
+                .check_rate_against_policy(policy.metadata().physics.dt)
+                .with_context(|| format!("{} against {}", a.fleet.display(), dir.display()))?;
             tracing::info!(uav = a.uav, "flying the learned policy {}", dir.display());
             Bridge::with_policy(cfg, policy)
         }

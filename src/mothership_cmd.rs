@@ -37,7 +37,8 @@ pub struct MothershipArgs {
     /// is moved to JOURNAL.old, not deleted.
     #[arg(long)]
     pub fresh: bool,
-    /// The admin API address, overriding [mothership] admin; `off` disables it.
+    /// The admin API address, overriding [mothership] admin (backup_admin for the backup); `off`
+    /// disables it.
     #[arg(long)]
     pub admin: Option<String>,
     /// Write the run summary as JSON here on exit (Ctrl-C / SIGINT / SIGTERM).
@@ -96,6 +97,7 @@ fn journal_mode(path: &std::path::Path, resume: bool, fresh: bool) -> Result<Opt
 
 pub async fn run(a: MothershipArgs) -> Result<()> {
     let fleet = Fleet::load(&a.fleet)?;
+    fleet.check_files(&a.fleet)?;
     let role = match a.role {
         RoleArg::Primary => Role::Primary,
         RoleArg::Backup => Role::Backup,
@@ -123,10 +125,10 @@ pub async fn run(a: MothershipArgs) -> Result<()> {
         );
     }
     let key = crate::swarm_key(&a.fleet, &fleet)?;
-    let admin_addr = a
-        .admin
-        .clone()
-        .unwrap_or_else(|| fleet.mothership.admin.clone());
+    let admin_addr = a.admin.clone().unwrap_or_else(|| match role {
+        Role::Primary => fleet.mothership.admin.clone(),
+        Role::Backup => fleet.mothership.backup_admin.clone(),
+    });
     let admin = if admin_addr == "off" {
         None
     } else {

@@ -18,8 +18,8 @@ pub const RATE_DT_TOLERANCE: f64 = 0.01;
 
 /// Every `[guidance]` entry within the bounds the swarm link carries η with, [`Guidance::MIN`]
 /// ..= [`Guidance::MAX`]: the fleet file's η is what the supervisor sends every bridge, and a
-/// bridge refuses an η outside them (`Guidance::check_bounds`). The η goes over the link as f32,
-/// so the value a bridge checks is the f32 nearest the file's: that one must be inside too.
+/// bridge refuses an η outside them (`Guidance::check_bounds`, which compares at the link's f32
+/// precision, so a bound itself, say `alpha_safe = 0.6`, arrives as a value the bridge takes).
 pub(crate) fn guidance_within_link_bounds(g: &Guidance) -> Result<(), ConfigError> {
     let (lo, hi) = (Guidance::MIN.to_array(), Guidance::MAX.to_array());
     for (i, v) in g.to_array().into_iter().enumerate() {
@@ -31,17 +31,6 @@ pub(crate) fn guidance_within_link_bounds(g: &Guidance) -> Result<(), ConfigErro
                 field,
                 Num(v),
                 format!("must be in {bounds} (the swarm link's bounds)"),
-            ));
-        }
-        let wire = f64::from(v as f32);
-        if !range.contains(&wire) {
-            return Err(invalid(
-                field,
-                Num(v),
-                format!(
-                    "must be in {bounds} (the swarm link's bounds) as the link carries it: \
-                     the link's f32 makes it {wire}, which every bridge refuses from a supervisor"
-                ),
             ));
         }
     }

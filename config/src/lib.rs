@@ -201,12 +201,14 @@ impl Guidance {
         "rho_recover",
     ];
 
-    /// Every entry finite and within [`Guidance::MIN`] ..= [`Guidance::MAX`]; the error names
-    /// the first that is not.
+    /// Every entry finite and within [`Guidance::MIN`] ..= [`Guidance::MAX`], compared at the
+    /// f32 precision the swarm link carries η with (0.6 arrives as 0.6000000238…, which is the
+    /// bound, not past it); the error names the first that is not.
     pub fn check_bounds(&self) -> Result<(), String> {
         for (i, v) in self.to_array().iter().enumerate() {
             let (lo, hi) = (Self::MIN.to_array()[i], Self::MAX.to_array()[i]);
-            if !v.is_finite() || *v < lo || *v > hi {
+            let (v32, lo32, hi32) = (*v as f32, lo as f32, hi as f32);
+            if !v.is_finite() || v32 < lo32 || v32 > hi32 {
                 return Err(format!("{} = {v} is outside [{lo}, {hi}]", Self::NAMES[i]));
             }
         }
@@ -401,8 +403,11 @@ pub struct MothershipConfig {
     pub resend_s: f64,
     /// Sensing radius of the coverage metric used by recovery (VMAS units).
     pub coverage_r: f64,
-    /// Where the admin API listens (HTTP + JSON). Off loopback it requires `admin_token_file`.
+    /// Where the primary's admin API listens (HTTP + JSON). Off loopback it requires
+    /// `admin_token_file`.
     pub admin: String,
+    /// Where the backup's admin API listens; `laei fleet` asks both and follows the leader.
+    pub backup_admin: String,
     /// File holding the admin API's bearer token, relative to the fleet file.
     pub admin_token_file: String,
 }
@@ -420,6 +425,7 @@ impl Default for MothershipConfig {
             resend_s: 1.0,
             coverage_r: 0.3,
             admin: "127.0.0.1:8750".into(),
+            backup_admin: "127.0.0.1:8751".into(),
             admin_token_file: String::new(),
         }
     }
@@ -548,6 +554,7 @@ impl Fleet {
         f.swarm = Swarm::default();
         f.policy.model = String::new();
         f.mothership.admin = String::new();
+        f.mothership.backup_admin = String::new();
         f.mothership.admin_token_file = String::new();
         for u in &mut f.uavs {
             u.px4 = String::new();

@@ -121,11 +121,19 @@ impl Fleet {
         seconds("mothership.reassign_period_s", ms.reassign_period_s, false)?;
         seconds("mothership.resend_s", ms.resend_s, false)?;
         positive("mothership.coverage_r", ms.coverage_r)?;
-        if ms.admin.parse::<std::net::SocketAddr>().is_err() {
+        for (field, addr) in [
+            ("mothership.admin", &ms.admin),
+            ("mothership.backup_admin", &ms.backup_admin),
+        ] {
+            if addr.parse::<std::net::SocketAddr>().is_err() {
+                return Err(invalid(field, format!("{addr:?}"), "must be IP:PORT"));
+            }
+        }
+        if ms.admin == ms.backup_admin {
             return Err(invalid(
-                "mothership.admin",
-                format!("{:?}", ms.admin),
-                "must be IP:PORT",
+                "mothership.backup_admin",
+                format!("{:?}", ms.backup_admin),
+                "must differ from mothership.admin (two supervisors cannot share a port)",
             ));
         }
         let p = &self.px4;

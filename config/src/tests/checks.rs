@@ -109,35 +109,24 @@ fn guidance_at_the_bounds_is_accepted_as_far_as_the_links_f32_carries_it() {
         a[i] = v;
         guidance_within_link_bounds(&from_array(a)).unwrap_or_else(|e| panic!("{name} = {v}: {e}"));
     }
-    // 0.6 and 0.005 are not: as f32 they are 0.6000000238… and 0.00499999…, which the bridges'
-    // `Guidance::check_bounds` refuses when a supervisor sends them.
-    for (name, v, wire) in [
-        ("alpha_safe", 0.6, "0.6000000238418579"),
-        ("tau_reassign", 0.005, "0.004999999888241291"),
-    ] {
+    // 0.6 and 0.005 too: as f32 they are 0.6000000238… and 0.00499999…, and the bridges'
+    // `Guidance::check_bounds` compares at the link's f32 precision, so it takes them.
+    for (name, v) in [("alpha_safe", 0.6), ("tau_reassign", 0.005)] {
         let i = Guidance::NAMES
             .iter()
             .position(|n| *n == name)
             .expect("name");
         let mut a = Guidance::default().to_array();
         a[i] = v;
+        guidance_within_link_bounds(&from_array(a)).unwrap_or_else(|e| panic!("{name} = {v}: {e}"));
         let sent = laei_like_wire(from_array(a));
-        assert!(
-            sent.check_bounds().is_err(),
-            "the bridge refuses {name} = {v}"
-        );
-        let err = guidance_within_link_bounds(&from_array(a))
-            .expect_err(name)
-            .to_string();
-        assert!(
-            err.starts_with(&format!("guidance.{name} = {v}: must be in [")),
-            "{err}"
-        );
-        assert!(
-            err.contains(&format!("the link's f32 makes it {wire}")),
-            "{err}"
-        );
+        assert!(sent.check_bounds().is_ok(), "the bridge takes {name} = {v}");
     }
+    // Past the bound at f32 precision: refused on both sides.
+    let mut a = Guidance::default().to_array();
+    a[0] = 0.6001;
+    assert!(guidance_within_link_bounds(&from_array(a)).is_err());
+    assert!(laei_like_wire(from_array(a)).check_bounds().is_err());
 }
 
 /// What `laei_proto::eta` does to η: f64 → f32 on the wire → f64 (proto depends on config, so
