@@ -340,8 +340,12 @@ pub async fn run(a: DemoArgs) -> Result<()> {
             &relay_addr.to_string(),
         )
         .await?;
-        if let Some(admin) = s.admin() {
-            eprintln!("motherships up: `laei fleet status --admin {admin}` shows the swarm");
+        let admins: Vec<String> = s.admins().iter().map(|a| format!("--admin {a}")).collect();
+        if !admins.is_empty() {
+            eprintln!(
+                "motherships up: `laei fleet status {}` shows the swarm (`watch` follows a failover)",
+                admins.join(" ")
+            );
         }
         Some(s)
     };

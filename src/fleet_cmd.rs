@@ -40,23 +40,45 @@ pub enum FleetCmd {
         count: u32,
     },
     /// Send UAV a new goal (VMAS units).
-    Assign { uav: u8, x: f64, y: f64 },
+    Assign {
+        /// The UAV's id (as the fleet file names it).
+        uav: u8,
+        /// Goal x in the VMAS frame (VMAS units; `[transform] scale_m` metres each).
+        x: f64,
+        /// Goal y in the VMAS frame (VMAS units).
+        y: f64,
+    },
     /// Mark a UAV failed: recovery re-covers the region with the others.
-    Fail { uav: u8 },
+    Fail {
+        /// The UAV's id (as the fleet file names it).
+        uav: u8,
+    },
+    /// Return a failed UAV that reports healthy again to the swarm, with a travel-optimal goal.
+    Reinstate {
+        /// The UAV's id (as the fleet file names it).
+        uav: u8,
+    },
     /// Set η entries for one UAV (or all with no --uav).
     Params {
+        /// The UAV's id (all UAVs without it).
         #[arg(long)]
         uav: Option<u8>,
+        /// α_safe: the separation kept from neighbours (VMAS units, 0.05–0.6).
         #[arg(long)]
         alpha_safe: Option<f64>,
+        /// α_avoid: the weight of collision avoidance (0–5).
         #[arg(long)]
         alpha_avoid: Option<f64>,
+        /// v_max: the speed limit (VMAS units per VMAS second, 0.05–1).
         #[arg(long)]
         v_max: Option<f64>,
+        /// τ_comm: seconds without guidance before fallback autonomy (0.5–10).
         #[arg(long)]
         tau_comm: Option<f64>,
+        /// τ_reassign: the gain a goal swap must bring (VMAS units, 0.005–0.5).
         #[arg(long)]
         tau_reassign: Option<f64>,
+        /// ρ_recover: how far recovery perturbs goals (0–1).
         #[arg(long)]
         rho_recover: Option<f64>,
     },
@@ -256,6 +278,10 @@ async fn run_inner(a: FleetArgs) -> Result<()> {
         }
         FleetCmd::Fail { uav } => {
             c.call("POST", "/fail", Some(serde_json::json!({"uav": uav})))
+                .await?
+        }
+        FleetCmd::Reinstate { uav } => {
+            c.call("POST", "/reinstate", Some(serde_json::json!({"uav": uav})))
                 .await?
         }
         FleetCmd::Params {
@@ -762,6 +788,12 @@ fn print_status(v: &serde_json::Value) -> Result<()> {
             "unsigned".into()
         }
     );
+    for id in &s.reinstatable {
+        println!(
+            "UAV {id} is failed but reports healthy again: `laei fleet reinstate {id}` returns it \
+             to the swarm"
+        );
+    }
     if s.stats.own_id_heard > 0 {
         println!(
             "ALARM: {} supervisor message(s) with this supervisor's own system id {} came from \

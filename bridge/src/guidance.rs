@@ -111,6 +111,9 @@ pub struct GuidanceState {
     leader_fleet_hash: u32,
     /// The system ids that may lead (the fleet file's supervisors); empty: any.
     supervisors: Vec<u8>,
+    /// The leader's last heartbeat lists this UAV as failed: its goal went to the others, so it
+    /// holds where it is until reinstated rather than fly into a goal another UAV now holds.
+    marked_failed: bool,
 }
 
 impl GuidanceState {
@@ -134,6 +137,7 @@ impl GuidanceState {
             stats: GuidanceStats::default(),
             leader_fleet_hash: 0,
             supervisors: Vec::new(),
+            marked_failed: false,
         }
     }
 
@@ -221,6 +225,7 @@ impl GuidanceState {
             Some((id, term)) if id == from && h.term >= term => {
                 self.last_from_leader = Some(now);
                 self.leader_fleet_hash = h.fleet_hash;
+                self.marked_failed = listed(&h.failed, self.id);
                 if h.term > term {
                     self.leader = Some((id, h.term));
                 }
@@ -239,6 +244,7 @@ impl GuidanceState {
                 self.leader = Some((from, h.term));
                 self.last_from_leader = Some(now);
                 self.leader_fleet_hash = h.fleet_hash;
+                self.marked_failed = listed(&h.failed, self.id);
                 self.stats.reassociations += 1;
                 Outcome::Associated {
                     term: h.term,
@@ -333,6 +339,11 @@ impl GuidanceState {
         Outcome::Obeyed
     }
 
+    /// The leader's last heartbeat lists this UAV as failed (see the field).
+    pub fn marked_failed(&self) -> bool {
+        self.marked_failed
+    }
+
     /// A mission command for us from the leader: [`CommandIn::New`] the first time its
     /// (term, sequence) is seen, [`CommandIn::Again`] for a copy of the last one (the supervisor
     /// sends three; each is answered, so one lost answer does not leave the operator guessing);
@@ -359,6 +370,11 @@ impl GuidanceState {
         self.stats.commands += 1;
         Some(CommandIn::New(c.command))
     }
+}
+
+/// Whether `id` is set in a heartbeat's failed bitmask ([`laei_proto::bits`]).
+fn listed(failed: &[u8; 32], id: u8) -> bool {
+    laei_proto::bits(failed).contains(&id)
 }
 
 /// What [`GuidanceState::on_command`] makes of a mission command.
@@ -568,5 +584,24 @@ mod tests {
             (s.eta().v_max - 0.25).abs() < 1e-6,
             "the last valid eta stays"
         );
+    }
+
+    #[test]
+    fn a_uav_the_leader_lists_as_failed_knows_it_until_the_leader_clears_it() {
+        let mut s = g();
+        let mut h = hb(1);
+        s.on_heartbeat(ms(0), 250, &h);
+        assert!(!s.marked_failed());
+        h.failed[0] = 1 << 3; // UAV 3
+        s.on_heartbeat(ms(100), 250, &h);
+        assert!(s.marked_failed());
+        h.failed[0] = 1 << 2; // another UAV: not us
+        s.on_heartbeat(ms(200), 250, &h);
+        assert!(!s.marked_failed());
+        // A supervisor that is not the leader (a lower term) does not mark us.
+        let mut other = hb(0);
+        other.failed[0] = 1 << 3;
+        s.on_heartbeat(ms(300), 77, &other);
+        assert!(!s.marked_failed());
     }
 }

@@ -9,6 +9,7 @@
 //! | POST | `/assign` | `{ "uav": 3, "x": 1.0, "y": 0.5 }` | `{ "ok": true, "epoch": n }` |
 //! | POST | `/goals` | `{ "goals": [[x, y], …] }` | idem |
 //! | POST | `/fail` | `{ "uav": 3 }` | idem |
+//! | POST | `/reinstate` | `{ "uav": 3 }` | idem (400 unless it is failed and reports healthy) |
 //! | POST | `/params` | `{ "uav": 3 (or omitted: all), "eta": { "v_max": 0.25, … } }` | idem |
 //! | POST | `/command` | `{ "uav": 3 (or omitted), "command": "start" \| "hold" \| "land" \| "rtl" }` | idem |
 //! | POST | `/launch` | `{ "uavs": [1, 3] (or omitted: all), "force": false }` | `{ "ok": true, "sent": [ids], "seq": { id: n }, "held": { id: "why" } }` |
@@ -34,6 +35,7 @@ pub enum AdminRequest {
     Assign { uav: u8, x: f64, y: f64 },
     SetGoals { goals: Vec<[f64; 2]> },
     Fail { uav: u8 },
+    Reinstate { uav: u8 },
     Params { uav: Option<u8>, eta: EtaPatch },
     Command { uav: Option<u8>, command: String },
     Launch { uavs: Option<Vec<u8>>, force: bool },
@@ -203,6 +205,17 @@ pub fn router(tx: Tx, token: Option<String>) -> Router {
                 |State(a): State<Arc<App>>, h: HeaderMap, b: Body<UavBody>| async move {
                     match bad(b) {
                         Ok(b) => ask(&a, &h, AdminRequest::Fail { uav: b.uav }).await,
+                        Err(r) => r,
+                    }
+                },
+            ),
+        )
+        .route(
+            "/reinstate",
+            post(
+                |State(a): State<Arc<App>>, h: HeaderMap, b: Body<UavBody>| async move {
+                    match bad(b) {
+                        Ok(b) => ask(&a, &h, AdminRequest::Reinstate { uav: b.uav }).await,
                         Err(r) => r,
                     }
                 },

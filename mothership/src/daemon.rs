@@ -470,6 +470,10 @@ fn handle(
                 Err(e) => err(e),
             }
         }
+        AdminRequest::Reinstate { uav } => match sup.reinstate(now, uav) {
+            Ok(o) => ok(sup, o),
+            Err(e) => err(e),
+        },
         AdminRequest::Launch { uavs, force } => match sup.launch(uavs.as_deref(), force) {
             Ok((plan, o)) => {
                 let seq: std::collections::BTreeMap<String, u32> = o
@@ -553,6 +557,10 @@ fn log_event(e: &SupervisorEvent) {
         SupervisorEvent::OwnIdHeard { msgid, count } => tracing::error!(
             "ALARM: message {msgid} with this supervisor's own system id came from another \
              sender ({count} so far): someone is impersonating it, or two supervisors share an id"
+        ),
+        SupervisorEvent::Reinstated { id, goals } => tracing::warn!(
+            "UAV {id} reinstated by the operator; goals now {:?}",
+            goals.iter().map(|(u, g)| (*u, g.pos)).collect::<Vec<_>>()
         ),
         SupervisorEvent::MirrorRefused { from, reason } => {
             tracing::warn!("standby: not mirroring supervisor {from}: {reason}")

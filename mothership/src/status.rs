@@ -75,6 +75,9 @@ pub struct FleetStatus {
     pub term: u32,
     pub epoch: u32,
     pub failed: Vec<u8>,
+    /// Failed UAVs that report healthy again: `laei fleet reinstate UAV` returns them.
+    #[serde(default)]
+    pub reinstatable: Vec<u8>,
     pub recoveries: u32,
     pub uavs: Vec<UavStatus>,
     pub stats: SupervisorStats,
@@ -176,6 +179,7 @@ impl FleetStatus {
             term: s.term(),
             epoch: s.epoch(),
             failed: s.failed().iter().copied().collect(),
+            reinstatable: s.reinstatable(now),
             recoveries: s.recoveries(),
             uavs,
             stats: s.stats(),

@@ -378,3 +378,65 @@ fn the_standby_refuses_to_mirror_guidance_a_bridge_would_refuse() {
     assert_eq!(b.goals(), &before);
     assert_eq!(b.stats().mirror_refused, 3);
 }
+
+/// Issue 20: a failed UAV that is heard again, healthy, is offered for reinstatement; reinstated,
+/// it and the others fly the fleet file's goals again, one each (no two UAVs on one goal).
+#[test]
+fn a_failed_uav_heard_healthy_again_is_offered_and_reinstated_with_a_goal_of_its_own() {
+    let f = fleet();
+    let mut s = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Primary));
+    feed(&mut s, &f, 0, 5000, Some((3, 2000)));
+    assert!(s.failed().contains(&3));
+    // Silent: not healthy, not offered, refused.
+    assert!(s.reinstatable(ms(5000)).is_empty());
+    let e = s.reinstate(ms(5000), 3).expect_err("silent");
+    assert!(e.to_string().contains("not heard"), "{e}");
+    // Heard again, healthy.
+    feed(&mut s, &f, 5100, 6000, None);
+    assert!(s.failed().contains(&3), "never reinstated by itself");
+    assert_eq!(s.reinstatable(ms(6000)), vec![3]);
+    let epoch = s.epoch();
+    let out = s.reinstate(ms(6000), 3).expect("reinstated");
+    assert!(s.failed().is_empty());
+    assert!(s.epoch() > epoch);
+    assert!(matches!(
+        out.first(),
+        Some(Output::Event(SupervisorEvent::Reinstated { id: 3, .. }))
+    ));
+    // Journalled before the first assignment of the new epoch, which UAV 3 gets too.
+    let journal = out
+        .iter()
+        .position(|o| matches!(o, Output::Journal(j) if j.failed.is_empty()))
+        .expect("journalled");
+    let sent: Vec<u8> = out
+        .iter()
+        .filter_map(|o| match o {
+            Output::Send(MavMessage::LAEI_GOAL_ASSIGNMENT(a)) if a.epoch == s.epoch() => {
+                Some(a.target_uav)
+            }
+            _ => None,
+        })
+        .collect();
+    assert!(sent.contains(&3), "{sent:?}");
+    let first = out
+        .iter()
+        .position(|o| matches!(o, Output::Send(MavMessage::LAEI_GOAL_ASSIGNMENT(_))))
+        .expect("sent");
+    assert!(journal < first);
+    // The fleet file's goals, each held by exactly one UAV.
+    let mut held: Vec<[i64; 2]> = s
+        .goals()
+        .values()
+        .map(|g| [(g.pos[0] * 1e6) as i64, (g.pos[1] * 1e6) as i64])
+        .collect();
+    held.sort_unstable();
+    let mut planned: Vec<[i64; 2]> = f
+        .uavs
+        .iter()
+        .map(|u| [(u.goal().x * 1e6) as i64, (u.goal().y * 1e6) as i64])
+        .collect();
+    planned.sort_unstable();
+    assert_eq!(held, planned);
+    // Not failed any more: refused.
+    assert!(s.reinstate(ms(6100), 3).is_err());
+}

@@ -43,11 +43,12 @@ impl Bridge {
         let Some((p_ned, v_ned)) = self.position_valid(now) else {
             return; // no fresh state: no output, so the setpoint stream stalls and PX4 fails safe
         };
-        let cmd_vmas = if self.phase == Phase::Mission && !self.holding {
-            self.mission_command(now, p_ned, v_ned, out)
-        } else {
-            VmasVel::ZERO
-        };
+        let cmd_vmas =
+            if self.phase == Phase::Mission && !self.holding && !self.guidance.marked_failed() {
+                self.mission_command(now, p_ned, v_ned, out)
+            } else {
+                VmasVel::ZERO
+            };
         let mut v = self.cfg.transform.vel_to_ned(cmd_vmas);
         v.down = self.vertical_speed(p_ned);
         if v.is_finite() {

@@ -1,7 +1,7 @@
 //! Operator requests (the admin API): checked, then applied like the core's own decisions — a
 //! journal snapshot first, then the guidance.
 
-use super::{Goal, Output, RequestError, Supervisor, eta_message};
+use super::{Goal, Output, RequestError, Supervisor, SupervisorEvent, eta_message};
 use crate::eta::Eta;
 use crate::status::check_names;
 use laei_proto::dialect::*;
@@ -117,6 +117,144 @@ impl Supervisor {
             0.0,
             &mut out,
         );
+        Ok(out)
+    }
+
+    /// Why `id`, failed, is not healthy enough to fly with the swarm again (`None`: it is): it
+    /// must be heard within `state_timeout_s`, report no failsafe, a battery above the critical
+    /// level, and be in the air under its bridge's control (or ready on the ground).
+    pub fn unhealthy(&self, now: Duration, id: u8) -> Option<String> {
+        let rec = self.uavs.get(&id)?;
+        let Some(s) = rec.state.as_ref() else {
+            return Some("never heard".into());
+        };
+        let age = rec.last_heard.map(|h| now.saturating_sub(h));
+        if age.is_none_or(|a| a.as_secs_f64() > self.cfg.ms.state_timeout_s) {
+            return Some(format!(
+                "not heard for {:.1} s",
+                age.map_or(f64::INFINITY, |a| a.as_secs_f64())
+            ));
+        }
+        if s.flags.contains(LaeiUavFlags::LAEI_UAV_FLAGS_FAILSAFE) {
+            return Some("reports failsafe (PX4 has control)".into());
+        }
+        if s.battery_remaining >= 0
+            && f64::from(s.battery_remaining) < self.cfg.ms.critical_battery_pct
+        {
+            return Some(format!("battery {} %", s.battery_remaining));
+        }
+        use LaeiPhase::*;
+        match s.phase {
+            LAEI_PHASE_CLIMBING | LAEI_PHASE_MISSION | LAEI_PHASE_READY => None,
+            p => Some(format!(
+                "in phase {}",
+                format!("{p:?}")
+                    .trim_start_matches("LAEI_PHASE_")
+                    .to_ascii_lowercase()
+            )),
+        }
+    }
+
+    /// Failed UAVs that report healthy again: offered to the operator for reinstatement.
+    pub fn reinstatable(&self, now: Duration) -> Vec<u8> {
+        self.failed
+            .iter()
+            .copied()
+            .filter(|id| self.unhealthy(now, *id).is_none())
+            .collect()
+    }
+
+    /// Returns a failed UAV that reports healthy to the swarm, with a travel-optimal goal: when
+    /// no other UAV is failed, the fleet file's goals are assigned again over every UAV (the
+    /// mission as planned); otherwise the survivors' current goals plus the reinstated UAV's
+    /// own fleet-file goal. Either way every UAV holds a goal of its own (two UAVs sent to one goal
+    /// would deadlock the mission). A new epoch, journalled before it is sent.
+    pub fn reinstate(&mut self, now: Duration, id: u8) -> Result<Vec<Output>, RequestError> {
+        self.require_active()?;
+        if !self.uavs.contains_key(&id) {
+            return Err(RequestError::NoSuchUav(id));
+        }
+        if !self.failed.contains(&id) {
+            return Err(RequestError::Invalid(format!("UAV {id} is not failed")));
+        }
+        if let Some(why) = self.unhealthy(now, id) {
+            return Err(RequestError::Invalid(format!(
+                "UAV {id} is not healthy: {why}"
+            )));
+        }
+        let own_goal = self
+            .cfg
+            .uavs
+            .iter()
+            .find(|(u, _)| *u == id)
+            .map(|(_, g)| *g)
+            .ok_or(RequestError::NoSuchUav(id))?;
+        self.failed.remove(&id);
+        let ops: Vec<(u8, VmasPos)> = self
+            .uavs
+            .values()
+            .filter(|r| !self.failed.contains(&r.id))
+            .filter_map(|r| {
+                let s = r.state.as_ref()?;
+                Some((r.id, VmasPos::new(f64::from(s.x), f64::from(s.y))))
+            })
+            .collect();
+        let goals: Vec<VmasPos> = if self.failed.is_empty() {
+            ops.iter()
+                .filter_map(|(u, _)| self.cfg.uavs.iter().find(|(v, _)| v == u).map(|(_, g)| *g))
+                .collect()
+        } else {
+            ops.iter()
+                .filter_map(|(u, _)| {
+                    if *u == id {
+                        Some(own_goal)
+                    } else {
+                        self.goals.get(u).map(Goal::vmas)
+                    }
+                })
+                .collect()
+        };
+        if goals.len() != ops.len() {
+            self.failed.insert(id);
+            return Err(RequestError::Invalid(format!(
+                "{} goals for {} operational UAVs (a UAV without a goal or a state)",
+                goals.len(),
+                ops.len()
+            )));
+        }
+        let pos: Vec<VmasPos> = ops.iter().map(|(_, p)| *p).collect();
+        let a = match crate::optimal_assignment(&pos, &goals) {
+            Ok(a) => a,
+            Err(e) => {
+                self.failed.insert(id);
+                return Err(RequestError::Invalid(e.to_string()));
+            }
+        };
+        for (i, (u, p)) in ops.iter().enumerate() {
+            let j = a[i];
+            let g = goals[j];
+            self.goals.insert(
+                *u,
+                Goal {
+                    id: j as u8,
+                    pos: [g.x, g.y],
+                },
+            );
+            if let Some(r) = self.uavs.get_mut(u) {
+                r.assigned_distance = p.distance(g);
+            }
+        }
+        self.epoch = self.epoch.saturating_add(1);
+        let mut out = vec![
+            Output::Event(SupervisorEvent::Reinstated {
+                id,
+                goals: self.goals.clone(),
+            }),
+            Output::Journal(self.snapshot()),
+        ];
+        for (u, _) in ops {
+            self.send_guidance(now, u, &mut out);
+        }
         Ok(out)
     }
 

@@ -94,6 +94,11 @@ pub enum SupervisorEvent {
         msgid: u32,
         count: u64,
     },
+    /// A failed UAV the operator returned to the swarm, and the goals everyone flies now.
+    Reinstated {
+        id: u8,
+        goals: BTreeMap<u8, Goal>,
+    },
     /// Guidance from the leader that the standby refused to mirror (not finite, outside the
     /// geofence, a goal id or UAV the fleet does not have).
     MirrorRefused {
