@@ -11,13 +11,13 @@
 #
 # The venvs live outside the repository and are made on the first run with the pinned versions:
 # $LAEI_VENV_MAVSDK (default ~/.cache/laei/venv-mavsdk) and $LAEI_VENV_MAVSDK4 (default
-# ~/.cache/laei/venv-mavsdk4). LAEI_BIN picks the laei binary (default target/release/laei,
-# built if missing).
+# ~/.cache/laei/venv-mavsdk4). LAEI_BIN picks the laei binary (default $CARGO_TARGET_DIR/release/laei, or
+# target/release/laei; built if missing).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 seconds="${1:-60}"
-bin="${LAEI_BIN:-target/release/laei}"
+bin="${LAEI_BIN:-${CARGO_TARGET_DIR:-target}/release/laei}"
 
 # venv DIR PIN [MORE PINS]: DIR has PIN's mavsdk, or is made anew with it.
 venv() {

@@ -7,11 +7,23 @@
 #   scripts/edge-in-the-loop.sh [AARCH64_LAEI] [HOST_LAEI] [OUT_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-board=${1:-target/aarch64-unknown-linux-gnu/cross/laei}
-host=${2:-target/debug/laei}
+tgt=${CARGO_TARGET_DIR:-target}
+board=${1:-$tgt/aarch64-unknown-linux-gnu/cross/laei}
+host=${2:-$tgt/debug/laei}
 out=${3:-out/edge}
+# Built when missing (the aarch64 one with the `cross` profile: needs gcc-aarch64-linux-gnu, the
+# linker .cargo/config.toml names, and `rustup target add aarch64-unknown-linux-gnu`, as
+# scripts/test.sh sets up).
+if [ ! -x "$board" ] && [ -z "${1:-}" ]; then
+  echo "== building $board ==" >&2
+  cargo build --profile cross --target aarch64-unknown-linux-gnu --bin laei
+fi
+if [ ! -x "$host" ] && [ -z "${2:-}" ]; then
+  echo "== building $host ==" >&2
+  cargo build --bin laei
+fi
 for f in "$board" "$host"; do
-  [ -x "$f" ] || { echo "missing $f (cargo build --profile cross --target aarch64-unknown-linux-gnu -p laei; cargo build)"; exit 1; }
+  [ -x "$f" ] || { echo "missing $f"; exit 1; }
 done
 mkdir -p "$out"
 ready="$out/server.out"

@@ -124,6 +124,37 @@ struct Summary {
     journal_audit: Option<crate::demo_journal::Audit>,
 }
 
+/// `OUT/.demo.lock` with this process's id, while a demo writes OUT: a second demo on the same
+/// directory is refused instead of overwriting the first one's logs and summary. A lock left by
+/// a process that is gone is taken over.
+#[derive(Debug)]
+struct OutLock(PathBuf);
+
+impl OutLock {
+    fn take(out: &Path) -> Result<Self> {
+        let path = out.join(".demo.lock");
+        if let Ok(text) = std::fs::read_to_string(&path)
+            && let Ok(pid) = text.trim().parse::<u32>()
+            && pid != std::process::id()
+            && Path::new(&format!("/proc/{pid}")).exists()
+        {
+            bail!(
+                "another laei demo (pid {pid}) is writing {}: wait for it, or pass --out DIR",
+                out.display()
+            );
+        }
+        std::fs::write(&path, std::process::id().to_string())
+            .with_context(|| format!("write {}", path.display()))?;
+        Ok(Self(path))
+    }
+}
+
+impl Drop for OutLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
 /// Records the exit codes of bridges that have exited since the last look.
 fn poll_exits(bridges: &mut [(u32, Child)], exits: &mut [Option<i32>]) {
     for ((_, child), exit) in bridges.iter_mut().zip(exits.iter_mut()) {
@@ -206,6 +237,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     fleet.check_files(&a.fleet)?;
     let px4_cut = a.chaos.px4_cut(&fleet)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
+    let _lock = OutLock::take(&a.out)?;
     let fleet_path = match a.seed {
         Some(seed) => {
             fleet = laei_sim::scenario::random_fleet(&fleet, seed);

@@ -53,6 +53,7 @@ impl Supervisors {
     pub async fn start(exe: &Path, fleet: &Path, out: &Path, relay: &str) -> Result<Self> {
         for role in ["primary", "backup"] {
             let _ = std::fs::remove_file(out.join(format!("{role}.journal.json")));
+            let _ = std::fs::remove_file(out.join(format!("mothership-{role}.events.jsonl")));
         }
         let mut s = Self {
             exe: exe.to_path_buf(),
@@ -108,6 +109,8 @@ impl Supervisors {
             })
             .arg("--summary")
             .arg(self.out.join(format!("mothership-{role}.json")))
+            .arg("--events")
+            .arg(self.out.join(format!("mothership-{role}.events.jsonl")))
             .stdout(std::process::Stdio::piped());
         let mut child = crate::launch::spawn_logged(&mut cmd, &log)?;
         let ready: MothershipReady = crate::launch::read_ready(&mut child, Duration::from_secs(20))
@@ -207,15 +210,23 @@ impl Supervisors {
             primary_restarted_at_s: self.restarted_at,
             ..Default::default()
         };
-        for (role, v) in [("primary", &s.primary), ("backup", &s.backup)] {
-            let Some(v) = v else { continue };
-            let st = &v["stats"];
-            let n = |k: &str| st[k].as_u64().unwrap_or(0);
-            s.detections += n("detections");
-            s.recoveries += n("recoveries");
-            s.takeovers += n("takeovers");
-            s.step_downs += n("step_downs");
-            for e in v["events"].as_array().into_iter().flatten() {
+        // The events come from each supervisor's events file, written as they happened: a
+        // SIGKILLed primary leaves no summary, but its detections and recoveries count.
+        let events_of = |role: &str| -> Vec<serde_json::Value> {
+            std::fs::read_to_string(self.out.join(format!("mothership-{role}.events.jsonl")))
+                .unwrap_or_default()
+                .lines()
+                .filter_map(|l| serde_json::from_str(l).ok())
+                .collect()
+        };
+        for role in ["primary", "backup"] {
+            let evs = events_of(role);
+            let count = |kind: &str| evs.iter().filter(|e| e["event"] == kind).count() as u64;
+            s.detections += count("uav_failed");
+            s.recoveries += count("recovery");
+            s.takeovers += count("took_over");
+            s.step_downs += count("stepped_down");
+            for e in &evs {
                 let t = e["unix_s"].as_f64().map_or(0.0, |u| u - demo_start_unix);
                 let line = match e["event"].as_str().unwrap_or("") {
                     "uav_failed" => format!(

@@ -230,8 +230,9 @@ mod mock {
         /// Cut vehicle ID's link at T for D seconds: `--cut 2@5:3` (repeatable).
         #[arg(long)]
         pub cut: Vec<String>,
-        /// Drop this percentage of datagrams in both directions.
-        #[arg(long, default_value_t = 0.0)]
+        /// Drop this share of datagrams in both directions, 0..1 (as `laei impair --loss` and
+        /// `laei demo --swarm-loss`).
+        #[arg(long, default_value_t = 0.0, value_name = "SHARE")]
         pub loss: f64,
         /// Delay every datagram by this many milliseconds.
         #[arg(long, default_value_t = 0.0)]
@@ -280,7 +281,7 @@ mod mock {
                 .with_context(|| format!("no vehicle with id {id}"))
         };
         let mut faults = Faults {
-            loss_pct: a.loss,
+            loss_pct: a.loss * 100.0,
             latency_ms: a.latency_ms,
             seed: a.seed,
             battery_drain_per_s: a.battery_drain_per_s,
@@ -297,8 +298,8 @@ mod mock {
             };
             faults.cut.push((index_of(id)?, at, dur));
         }
-        if !(0.0..=100.0).contains(&a.loss) {
-            bail!("--loss {} must be a percentage 0-100", a.loss);
+        if !(0.0..=1.0).contains(&a.loss) {
+            bail!("--loss = {}: must be a share in [0, 1]", a.loss);
         }
         Ok(MockOptions {
             fleet,
@@ -323,15 +324,34 @@ mod mock {
         }
         let (tx, rx) = tokio::sync::oneshot::channel();
         let report_path = a.report.clone();
-        let task = tokio::spawn(laei_mock_px4::run(opts, tx));
+        // Ctrl-C or SIGTERM ends the world like a `shutdown` request: the report is written and
+        // the exit is clean.
+        let stop = async {
+            #[cfg(unix)]
+            {
+                let mut term =
+                    tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = async {
+                        match term.as_mut() {
+                            Some(t) => { t.recv().await; }
+                            None => std::future::pending::<()>().await,
+                        }
+                    } => {}
+                }
+            }
+            #[cfg(not(unix))]
+            {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        };
+        let task = tokio::spawn(laei_mock_px4::run_until(opts, tx, stop));
         if let Ok(ready) = rx.await {
             // One machine-readable line for whoever started us (the demo reads it).
             println!("READY {}", serde_json::to_string(&ready)?);
         }
-        let report = tokio::select! {
-            r = task => r.context("mock task")??,
-            _ = tokio::signal::ctrl_c() => bail!("interrupted"),
-        };
+        let report = task.await.context("mock task")??;
         if let Some(p) = report_path {
             std::fs::write(&p, serde_json::to_vec_pretty(&report)?)
                 .with_context(|| format!("write {}", p.display()))?;

@@ -44,6 +44,10 @@ pub struct MothershipArgs {
     /// Write the run summary as JSON here on exit (Ctrl-C / SIGINT / SIGTERM).
     #[arg(long)]
     pub summary: Option<PathBuf>,
+    /// Append every supervisor event (failure, recovery, swap, takeover, …) to this file as a
+    /// JSON line when it happens (a SIGKILL loses none of them, unlike the summary).
+    #[arg(long, value_name = "FILE")]
+    pub events: Option<PathBuf>,
     /// Seed of the recovery's random perturbation.
     #[arg(long, default_value_t = 2024)]
     pub seed: u64,
@@ -174,6 +178,7 @@ pub async fn run(a: MothershipArgs) -> Result<()> {
         journal,
         admin,
         admin_token,
+        events_log: a.events.clone(),
     };
     let stop = async {
         #[cfg(unix)]

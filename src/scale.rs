@@ -268,7 +268,11 @@ async fn fly(
         let mut lines = BufReader::new(stderr).lines();
         while let Ok(Some(line)) = lines.next_line().await {
             if let Some(rest) = line.split("--admin ").nth(1) {
-                let addr: String = rest.chars().take_while(|c| *c != '`').collect();
+                // The primary's address: the first `--admin ADDR` of the line.
+                let addr: String = rest
+                    .chars()
+                    .take_while(|c| *c != '`' && !c.is_whitespace())
+                    .collect();
                 let _ = admin_tx.send(Some(addr));
             }
             if let Some(f) = log.as_mut() {

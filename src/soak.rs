@@ -76,9 +76,10 @@ struct Sample {
 #[derive(Debug, Clone, Serialize)]
 struct ProcessVerdict {
     process: String,
-    rss_after_warmup_mib: f64,
+    /// `None` when the run ended before the warm-up did (nothing to judge).
+    rss_after_warmup_mib: Option<f64>,
     rss_last_mib: f64,
-    growth_pct: f64,
+    growth_pct: Option<f64>,
     cpu_pct_mean: f64,
     flat: bool,
 }
@@ -91,7 +92,8 @@ struct SoakSummary {
     collisions: u64,
     detections: u64,
     processes: Vec<ProcessVerdict>,
-    rss_flat_within_5_pct: bool,
+    /// `None`: not judged, the run was shorter than the warm-up plus two minutes.
+    rss_flat_within_5_pct: Option<bool>,
     /// Per minute, the worst bridge's loop-latency p99 (ms).
     loop_p99_ms_per_min: Vec<f64>,
     loop_p99_ms_max: f64,
@@ -148,6 +150,13 @@ pub async fn run(a: SoakArgs) -> Result<()> {
     let duration = parse_duration(&a.duration)?;
     if !(a.sample_s.is_finite() && a.sample_s >= 0.5) {
         bail!("--sample-s = {}: must be ≥ 0.5", a.sample_s);
+    }
+    if duration.as_secs_f64() < a.warmup_min * 60.0 + 120.0 {
+        eprintln!(
+            "note: --duration {} is shorter than --warmup-min ({}) + 2 min: RSS is recorded in \
+             soak.csv but not judged",
+            a.duration, a.warmup_min
+        );
     }
     let mut fleet = Fleet::load(&a.fleet)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
@@ -370,6 +379,7 @@ fn write_results(
     std::fs::write(a.out.join("soak.csv"), csv).context("write soak.csv")?;
     let warm = a.warmup_min * 60.0;
     let end = duration.as_secs_f64();
+    let judged = end >= warm + 120.0;
     let mean = |v: &[f64]| {
         if v.is_empty() {
             0.0
@@ -385,14 +395,12 @@ fn write_results(
                 .map(|s| s.rss_kib as f64 / 1024.0)
                 .collect()
         };
-        // The minute after warm-up against the last minute.
-        let first = mean(&window(warm, warm + 60.0));
+        // The minute after warm-up against the last minute (a run shorter than the warm-up
+        // plus two minutes has no minute after warm-up to compare: not judged, never "met").
+        let after = window(warm, warm + 60.0);
+        let first = (judged && !after.is_empty()).then(|| mean(&after));
         let last = mean(&window(end - 60.0, end + 1.0));
-        let growth = if first > 0.0 {
-            (last - first) / first * 100.0
-        } else {
-            0.0
-        };
+        let growth = first.filter(|f| *f > 0.0).map(|f| (last - f) / f * 100.0);
         let (c0, c1) = (ss.first(), ss.last());
         let cpu = match (c0, c1) {
             (Some(x), Some(y)) if y.t_s > x.t_s => (y.cpu_s - x.cpu_s) / (y.t_s - x.t_s) * 100.0,
@@ -404,7 +412,7 @@ fn write_results(
             rss_last_mib: last,
             growth_pct: growth,
             cpu_pct_mean: cpu,
-            flat: growth <= 5.0,
+            flat: growth.is_some_and(|g| g <= 5.0),
         });
     }
     // Per-minute bridge figures: the k-th `loop stats` line of each bridge is minute k + 1.
@@ -434,7 +442,7 @@ fn write_results(
     for (k, d) in dropped.iter_mut().enumerate() {
         *d += mock_at((k + 1) as f64 * 60.0).saturating_sub(mock_at(k as f64 * 60.0));
     }
-    let flat = !verdicts.is_empty() && verdicts.iter().all(|v| v.flat);
+    let flat = judged.then(|| !verdicts.is_empty() && verdicts.iter().all(|v| v.flat));
     // The last minute every bridge has reported (its stats line may come after the soak's end).
     let last_minute_setpoints = setpoints.iter().rev().take(2).copied().max().unwrap_or(0);
     let summary = SoakSummary {
@@ -449,7 +457,9 @@ fn write_results(
         dropped_per_min: dropped.clone(),
         setpoints_per_min: setpoints,
         // Still flying at the end: every bridge streamed setpoints in the last whole minute.
-        ok: flat && collisions == 0 && last_minute_setpoints >= uavs.len() as u64 * 50 * 50,
+        ok: flat != Some(false)
+            && collisions == 0
+            && last_minute_setpoints >= uavs.len() as u64 * 50 * 50,
         processes: verdicts,
     };
     std::fs::write(
@@ -536,8 +546,14 @@ fn markdown(s: &SoakSummary) -> String {
     md.push_str("| --- | --- | --- | --- | --- |\n");
     for p in &s.processes {
         md.push_str(&format!(
-            "| {} | {:.1} | {:.1} | {:+.1} % | {:.1} |\n",
-            p.process, p.rss_after_warmup_mib, p.rss_last_mib, p.growth_pct, p.cpu_pct_mean
+            "| {} | {} | {:.1} | {} | {:.1} |\n",
+            p.process,
+            p.rss_after_warmup_mib
+                .map_or("-".to_string(), |r| format!("{r:.1}")),
+            p.rss_last_mib,
+            p.growth_pct
+                .map_or("-".to_string(), |g| format!("{g:+.1} %")),
+            p.cpu_pct_mean
         ));
     }
     let mission_mean = if s.mission_times_s.is_empty() {
@@ -547,7 +563,11 @@ fn markdown(s: &SoakSummary) -> String {
     };
     md.push_str(&format!(
         "\n- RSS flat within 5 % after warm-up: **{}**\n- bridge loop latency p99 (worst bridge, worst minute): {:.2} ms\n- dropped messages: {} in total ({} in the worst minute)\n- mission time: {:.1} s mean\n- setpoints in the last minute (all UAVs): {} (still flying: {})\n",
-        if s.rss_flat_within_5_pct { "met" } else { "NOT met" },
+        match s.rss_flat_within_5_pct {
+            Some(true) => "met",
+            Some(false) => "NOT met",
+            None => "not judged (the run is shorter than --warmup-min + 2 min)",
+        },
         s.loop_p99_ms_max,
         s.dropped_per_min.iter().sum::<u64>(),
         s.dropped_per_min.iter().max().copied().unwrap_or(0),

@@ -376,3 +376,61 @@ fn a_closed_pipe_is_quiet_and_json_errors_are_json() {
         "{v}"
     );
 }
+
+/// Issue 20: `laei mock-px4` on Ctrl-C ends like a `shutdown`: exit 0 and its `--report` written.
+#[test]
+fn the_mock_on_ctrl_c_exits_cleanly_and_writes_its_report() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let report = dir.path().join("world.json");
+    let mut mock = laei()
+        .args(["mock-px4", "--vehicles", "1", "--listen-base", "0"])
+        .args([
+            "--remote-base",
+            "0",
+            "--gcs-base",
+            "0",
+            "--gcs-remote",
+            "none",
+        ])
+        .arg("--report")
+        .arg(&report)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let mut line = String::new();
+    BufReader::new(mock.stdout.take().expect("stdout"))
+        .read_line(&mut line)
+        .expect("READY");
+    assert!(line.starts_with("READY"), "{line}");
+    interrupt(&mock);
+    let out = mock.wait_with_output().expect("wait");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&report).expect("report")).expect("json");
+    assert!(r.is_object(), "{r}");
+}
+
+/// Issue 20: two demos on one output directory: the second is refused, naming the first.
+#[test]
+fn a_second_demo_on_the_same_output_directory_is_refused() {
+    let dir = tempfile::tempdir().expect("tmp");
+    // A live process holds the directory (this test's own process stands in for a demo).
+    std::fs::write(
+        dir.path().join(".demo.lock"),
+        std::process::id().to_string(),
+    )
+    .expect("lock");
+    let out = laei()
+        .args(["demo", "--gcs-base", "0", "--gcs-remote", "none", "--out"])
+        .arg(dir.path())
+        .output()
+        .expect("run");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("another laei demo") && err.contains(&std::process::id().to_string()),
+        "{err}"
+    );
+}

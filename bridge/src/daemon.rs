@@ -222,7 +222,18 @@ pub async fn run(
                         let _ = swarm.try_send_to(&bytes, *e);
                     }
                 }
-                Output::Event(Event::Guidance(GuidanceEvent::Refused { what, from, reason })) => {
+                Output::Event(Event::Guidance(GuidanceEvent::Refused {
+                    what,
+                    from,
+                    reason,
+                    quiet: true,
+                })) => tracing::debug!(uav = id, "ignored {what} from {from}: {reason}"),
+                Output::Event(Event::Guidance(GuidanceEvent::Refused {
+                    what,
+                    from,
+                    reason,
+                    ..
+                })) => {
                     // Counted in the guidance stats; logged at most once per kind per interval.
                     if let Some(n) = refusals.note(start.elapsed(), what) {
                         let more = laei_proto::refusals::more_since(n);
@@ -382,7 +393,9 @@ fn log_event(id: u32, ev: &Event) {
                 previous.map(|p| format!(", was {p}")).unwrap_or_default()
             ),
             GuidanceEvent::Obeyed { what, detail } => tracing::info!(uav = id, "{what}: {detail}"),
-            GuidanceEvent::Refused { what, from, reason } => {
+            GuidanceEvent::Refused {
+                what, from, reason, ..
+            } => {
                 tracing::warn!(uav = id, "ignored {what} from {from}: {reason}")
             }
             GuidanceEvent::Fallback => tracing::warn!(

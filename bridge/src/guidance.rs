@@ -39,9 +39,13 @@ pub enum Refusal {
 impl std::fmt::Display for Refusal {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Refusal::NotLeader { from, leader } => {
-                write!(f, "from supervisor {from}, not the leader ({leader:?})")
+            Refusal::NotLeader { from, leader: None } => {
+                write!(f, "from supervisor {from}, before any leader's heartbeat")
             }
+            Refusal::NotLeader {
+                from,
+                leader: Some(l),
+            } => write!(f, "from supervisor {from}, not the leader ({l})"),
             Refusal::Stale { got, have } => {
                 write!(f, "stale: (term, epoch) {got:?} is not newer than {have:?}")
             }

@@ -78,7 +78,7 @@ pub mod shell;
 pub mod vehicle;
 pub mod world;
 
-pub use shell::{Faults, MockOptions, Ready, ReadyVehicle, run};
+pub use shell::{Faults, MockOptions, Ready, ReadyVehicle, run, run_until};
 pub use vehicle::{Vehicle, VehicleParams};
 pub use world::{
     FinalState, ObstacleM, Totals, TrajSample, VehicleReport, World, WorldConfig, WorldReport,

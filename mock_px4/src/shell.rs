@@ -139,6 +139,16 @@ pub async fn run(
     opts: MockOptions,
     ready: oneshot::Sender<Ready>,
 ) -> Result<WorldReport, MockError> {
+    run_until(opts, ready, std::future::pending()).await
+}
+
+/// [`run`], ending also when `stop` completes (Ctrl-C, SIGTERM), with the same ground truth.
+pub async fn run_until(
+    opts: MockOptions,
+    ready: oneshot::Sender<Ready>,
+    stop: impl std::future::Future<Output = ()>,
+) -> Result<WorldReport, MockError> {
+    let mut stop = std::pin::pin!(stop);
     check_options(&opts)?;
     opts.fleet.validate()?;
     let mut params = VehicleParams::default();
@@ -270,6 +280,7 @@ pub async fn run(
     tick.set_missed_tick_behavior(MissedTickBehavior::Skip);
     loop {
         tokio::select! {
+            _ = &mut stop => break,
             _ = tick.tick() => {
                 let now = start.elapsed();
                 kills.retain(|&(i, at)| {

@@ -42,6 +42,9 @@ pub struct MothershipOptions {
     /// An already bound admin listener, or none.
     pub admin: Option<std::net::TcpListener>,
     pub admin_token: Option<String>,
+    /// Append every event here as a JSON line ([`TimedEvent`]) as it happens, so a killed
+    /// supervisor's detections and recoveries are not lost with its summary.
+    pub events_log: Option<PathBuf>,
 }
 
 /// What the daemon did, returned when it stops.
@@ -145,6 +148,10 @@ pub async fn run(
         "mothership up ({})",
         if sup.active() { "active" } else { "standby" }
     );
+    let events_log = match &opts.events_log {
+        Some(p) => Some(EventsLog::open(p)?),
+        None => None,
+    };
     let start = Instant::now();
     let mut timer = tokio::time::interval(TICK);
     timer.set_missed_tick_behavior(MissedTickBehavior::Skip);
@@ -252,11 +259,15 @@ pub async fn run(
                 }
                 Output::Event(e) => {
                     log_event(&e);
-                    events.push(TimedEvent {
+                    let timed = TimedEvent {
                         t: start.elapsed().as_secs_f64(),
                         unix_s: unix_now(),
                         event: e,
-                    });
+                    };
+                    if let Some(w) = &events_log {
+                        w.write(&timed);
+                    }
+                    events.push(timed);
                 }
             }
         }
@@ -499,6 +510,42 @@ fn handle(
             }
             Err(e) => err(e),
         },
+    }
+}
+
+/// The events file: lines go to a writer thread, so the supervisor's loop never waits on it.
+struct EventsLog(std::sync::mpsc::Sender<String>);
+
+impl EventsLog {
+    fn open(path: &std::path::Path) -> Result<Self, DaemonError> {
+        use std::io::Write;
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .map_err(|source| DaemonError::Socket {
+                what: format!("events log {}", path.display()),
+                source,
+            })?;
+        let (tx, rx) = std::sync::mpsc::channel::<String>();
+        std::thread::spawn(move || {
+            for line in rx {
+                if f.write_all(line.as_bytes())
+                    .and_then(|()| f.flush())
+                    .is_err()
+                {
+                    break;
+                }
+            }
+        });
+        Ok(Self(tx))
+    }
+
+    fn write(&self, e: &TimedEvent) {
+        if let Ok(mut line) = serde_json::to_string(e) {
+            line.push('\n');
+            let _ = self.0.send(line);
+        }
     }
 }
 

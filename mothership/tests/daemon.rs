@@ -26,6 +26,7 @@ fn options(dir: &std::path::Path, token: Option<&str>) -> (MothershipOptions, St
         journal: dir.join("journal.json"),
         admin: Some(admin),
         admin_token: token.map(str::to_string),
+        events_log: Some(dir.join("events.jsonl")),
     };
     (opts, addr)
 }
@@ -110,6 +111,25 @@ async fn admin_api_answers_checks_requests_and_journals_them() {
             .expect("json");
     assert_eq!(j["epoch"].as_u64(), Some(epoch));
     assert_eq!(j["goals"]["3"]["pos"], serde_json::json!([1.0, 0.25]));
+    // Marked failed by the operator: the event is in the events file as it happens (a SIGKILL
+    // would not lose it), before the daemon stops.
+    let (code, ok) = http(&addr, "POST", "/fail", r#"{"uav": 2}"#, None).await;
+    assert_eq!(code, 200, "{ok}");
+    let mut line = None;
+    for _ in 0..50 {
+        line = std::fs::read_to_string(dir.path().join("events.jsonl"))
+            .unwrap_or_default()
+            .lines()
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .find(|e| e["event"] == "uav_failed");
+        if line.is_some() {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let e = line.expect("uav_failed in events.jsonl");
+    assert_eq!(e["id"], 2, "{e}");
+    assert!(e["unix_s"].as_f64().is_some(), "{e}");
     let _ = stop_tx.send(());
     let summary = task.await.expect("join").expect("run");
     assert!(summary.journal_writes >= 2);

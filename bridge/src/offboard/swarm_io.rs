@@ -32,6 +32,8 @@ pub enum GuidanceEvent {
         what: &'static str,
         from: u8,
         reason: String,
+        /// Expected, not worth a warning: guidance heard before the leader's first heartbeat.
+        quiet: bool,
     },
     /// No guidance for τ_comm: fallback autonomy with the last assignment and η.
     Fallback,
@@ -177,7 +179,12 @@ impl Bridge {
                     let g = self.guidance.eta();
                     out.push(guidance_event(GuidanceEvent::Obeyed {
                         what: "eta",
-                        detail: format!("{:?}", g.to_array()),
+                        detail: laei_config::Guidance::NAMES
+                            .iter()
+                            .zip(g.to_array())
+                            .map(|(n, v)| format!("{n}={v}"))
+                            .collect::<Vec<_>>()
+                            .join(" "),
                     }));
                 }
             }
@@ -233,6 +240,7 @@ impl Bridge {
                     what,
                     from,
                     reason: r.to_string(),
+                    quiet: matches!(r, crate::guidance::Refusal::NotLeader { leader: None, .. }),
                 }));
             }
             Outcome::None | Outcome::Associated { .. } => {}
