@@ -44,8 +44,10 @@ pub enum FleetCmd {
         /// The UAV's id (as the fleet file names it).
         uav: u8,
         /// Goal x in the VMAS frame (VMAS units; `[transform] scale_m` metres each).
+        #[arg(allow_negative_numbers = true)]
         x: f64,
         /// Goal y in the VMAS frame (VMAS units).
+        #[arg(allow_negative_numbers = true)]
         y: f64,
     },
     /// Mark a UAV failed: recovery re-covers the region with the others.
@@ -83,7 +85,11 @@ pub enum FleetCmd {
         rho_recover: Option<f64>,
     },
     /// Show the goals, or set new ones (`x,y` each; assigned travel-optimally).
-    Goals { goals: Vec<String> },
+    Goals {
+        /// `x,y` per operational UAV (VMAS units), e.g. `1.2,-1 1.2,0.5`; none: show the goals.
+        #[arg(allow_negative_numbers = true, value_name = "X,Y")]
+        goals: Vec<String>,
+    },
     /// Launch: arm and fly the mission. Sent only to the UAVs (all by default) that report go;
     /// prints each UAV's own answer and fails unless every one launched.
     Launch {
@@ -269,20 +275,35 @@ async fn run_inner(a: FleetArgs) -> Result<()> {
             }
         }
         FleetCmd::Assign { uav, x, y } => {
-            c.call(
-                "POST",
-                "/assign",
-                Some(serde_json::json!({"uav": uav, "x": x, "y": y})),
-            )
-            .await?
+            let answer = c
+                .call(
+                    "POST",
+                    "/assign",
+                    Some(serde_json::json!({"uav": uav, "x": x, "y": y})),
+                )
+                .await?;
+            let report = guidance_answers(c, &answer, &[*uav], Guidance::Goal).await?;
+            return print_answers("assign", &answer, &report, a.json);
         }
         FleetCmd::Fail { uav } => {
             c.call("POST", "/fail", Some(serde_json::json!({"uav": uav})))
                 .await?
         }
         FleetCmd::Reinstate { uav } => {
-            c.call("POST", "/reinstate", Some(serde_json::json!({"uav": uav})))
-                .await?
+            let answer = c
+                .call("POST", "/reinstate", Some(serde_json::json!({"uav": uav})))
+                .await?;
+            // Every UAV not failed flies a new assignment: each one's answer.
+            let status: FleetStatus =
+                serde_json::from_value(c.call("GET", "/status", None).await?).context("status")?;
+            let ids: Vec<u8> = status
+                .uavs
+                .iter()
+                .filter(|u| !u.failed && u.goal.is_some())
+                .map(|u| u.id)
+                .collect();
+            let report = guidance_answers(c, &answer, &ids, Guidance::Goal).await?;
+            return print_answers("reinstate", &answer, &report, a.json);
         }
         FleetCmd::Params {
             uav,
@@ -306,12 +327,16 @@ async fn run_inner(a: FleetArgs) -> Result<()> {
                     eta.insert(k.into(), serde_json::json!(v));
                 }
             }
-            c.call(
-                "POST",
-                "/params",
-                Some(serde_json::json!({"uav": uav, "eta": eta})),
-            )
-            .await?
+            let answer = c
+                .call(
+                    "POST",
+                    "/params",
+                    Some(serde_json::json!({"uav": uav, "eta": eta})),
+                )
+                .await?;
+            let ids = addressed(c, *uav).await?;
+            let report = guidance_answers(c, &answer, &ids, Guidance::Eta).await?;
+            return print_answers("params", &answer, &report, a.json);
         }
         FleetCmd::Goals { goals } if goals.is_empty() => c.call("GET", "/goals", None).await?,
         FleetCmd::Goals { goals } => {
@@ -324,12 +349,24 @@ async fn run_inner(a: FleetArgs) -> Result<()> {
                 let y: f64 = y.trim().parse().with_context(|| format!("goal {g:?}: y"))?;
                 parsed.push([x, y]);
             }
-            c.call(
-                "POST",
-                "/goals",
-                Some(serde_json::json!({ "goals": parsed })),
-            )
-            .await?
+            let answer = c
+                .call(
+                    "POST",
+                    "/goals",
+                    Some(serde_json::json!({ "goals": parsed })),
+                )
+                .await?;
+            // Every operational UAV got one of the goals.
+            let status: FleetStatus =
+                serde_json::from_value(c.call("GET", "/status", None).await?).context("status")?;
+            let ids: Vec<u8> = status
+                .uavs
+                .iter()
+                .filter(|u| !u.failed && u.goal.is_some())
+                .map(|u| u.id)
+                .collect();
+            let report = guidance_answers(c, &answer, &ids, Guidance::Goal).await?;
+            return print_answers("goals", &answer, &report, a.json);
         }
         FleetCmd::Launch { uavs, force, wait } => {
             let body = serde_json::json!({
@@ -516,6 +553,83 @@ impl SwarmView {
             println!("{e:#}; retrying");
         }
     }
+}
+
+/// Which guidance a UAV's answer is awaited for.
+#[derive(Debug, Clone, Copy)]
+enum Guidance {
+    Goal,
+    Eta,
+}
+
+/// The UAVs a request for `uav` (all with `None`) addresses.
+async fn addressed(c: &Client, uav: Option<u8>) -> Result<Vec<u8>> {
+    if let Some(id) = uav {
+        return Ok(vec![id]);
+    }
+    let status: FleetStatus =
+        serde_json::from_value(c.call("GET", "/status", None).await?).context("status")?;
+    Ok(status.uavs.iter().map(|u| u.id).collect())
+}
+
+/// Each UAV's own LAEI_ACK for the guidance of the answer's (term, epoch), or none in time. A
+/// failed UAV is not sent guidance: it is reported as such, not waited for.
+async fn guidance_answers(
+    c: &Client,
+    answer: &serde_json::Value,
+    ids: &[u8],
+    what: Guidance,
+) -> Result<std::collections::BTreeMap<u64, serde_json::Value>> {
+    use serde_json::json;
+    let (Some(term), Some(epoch)) = (answer["term"].as_u64(), answer["epoch"].as_u64()) else {
+        bail!("the mothership's answer has no term and epoch: {answer}");
+    };
+    let mut waiting: std::collections::BTreeSet<u64> = ids.iter().map(|i| u64::from(*i)).collect();
+    let mut report = std::collections::BTreeMap::new();
+    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(COMMAND_WAIT_S);
+    while !waiting.is_empty() && tokio::time::Instant::now() < deadline {
+        tokio::time::sleep(Duration::from_millis(150)).await;
+        let status: FleetStatus =
+            serde_json::from_value(c.call("GET", "/status", None).await?).context("status")?;
+        for u in &status.uavs {
+            let id = u64::from(u.id);
+            if !waiting.contains(&id) {
+                continue;
+            }
+            if u.failed {
+                waiting.remove(&id);
+                report.insert(id, json!({ "accepted": true, "answer": "failed: not sent guidance", "result": null }));
+                continue;
+            }
+            let ack = match what {
+                Guidance::Goal => u.assignment_ack.as_ref(),
+                Guidance::Eta => u.eta_ack.as_ref(),
+            };
+            // Its answer to this (term, epoch) or a later one (a later epoch supersedes it).
+            let Some(ack) = ack.filter(|a| (u64::from(a.term), u64::from(a.seq)) >= (term, epoch))
+            else {
+                continue;
+            };
+            waiting.remove(&id);
+            let accepted = ack.result == "accepted";
+            let answer = if accepted {
+                format!("accepted (term {}, epoch {})", ack.term, ack.seq)
+            } else {
+                format!("refused by the UAV: {}", ack.result)
+            };
+            report.insert(
+                id,
+                json!({ "accepted": accepted, "answer": answer, "result": ack.result }),
+            );
+        }
+    }
+    for id in waiting {
+        report.insert(
+            id,
+            json!({ "accepted": false, "answer": format!("no answer within {COMMAND_WAIT_S} s"), "result": null }),
+        );
+    }
+    Ok(report)
 }
 
 /// Seconds the console waits for each UAV's own answer to a command.
@@ -864,6 +978,8 @@ mod tests {
             px4_mode: None,
             yield_reason: None,
             command_ack: None,
+            assignment_ack: None,
+            eta_ack: None,
             last_text: None,
         }
     }

@@ -81,7 +81,9 @@ enum Cmd {
     /// A swarm-link relay: passes every datagram to every other endpoint that has sent one (the
     /// broadcast medium `laei demo` uses, for setups without a broadcast network).
     Relay {
-        #[arg(long, default_value = "0.0.0.0:15500")]
+        /// Where the relay listens, IP:PORT: the `[swarm] endpoints` the bridges and motherships
+        /// send to; every datagram goes on to everyone who has sent one.
+        #[arg(long, default_value = "0.0.0.0:15500", value_name = "IP:PORT")]
         bind: String,
         #[command(flatten)]
         impair: impair_cmd::SwarmImpairArgs,
@@ -202,9 +204,12 @@ mod mock {
         #[arg(long, default_value_t = 14580)]
         pub listen_base: u16,
         /// Vehicle i sends to REMOTE_HOST:REMOTE_BASE+i (PX4 SITL: 14540) until a peer talks to it.
+        /// Vehicle i sends its onboard link to UDP REMOTE_BASE+i on REMOTE_HOST (PX4 SITL:
+        /// 14540, where `laei bridge` listens); 0: no fixed peer, it answers whoever talks to it.
         #[arg(long, default_value_t = 14540)]
         pub remote_base: u16,
-        #[arg(long, default_value = "127.0.0.1")]
+        /// The host the onboard links send to (the companion computer's address).
+        #[arg(long, default_value = "127.0.0.1", value_name = "HOST")]
         pub remote_host: String,
         /// Vehicle i's GCS link listens on UDP GCS_BASE+i (PX4 SITL: 18570); 0 picks free
         /// ports; a taken port falls back to a free one.

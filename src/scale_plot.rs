@@ -211,9 +211,13 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, panels: &[Panel]) -> 
         for (i, (_, pts)) in p.series.iter().enumerate() {
             let c = COLORS[i % COLORS.len()].0;
             let pts: Vec<(f64, f64)> = pts.iter().copied().filter(|q| q.1.is_finite()).collect();
-            chart
-                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
-                .map_err(err)?;
+            // A line needs two points: a series with one N (a `--quick` run) or none is drawn by
+            // its markers alone (an empty polyline makes resvg warn, once per series).
+            if pts.len() >= 2 {
+                chart
+                    .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+                    .map_err(err)?;
+            }
             chart
                 .draw_series(pts.iter().map(|q| Circle::new(*q, 4, c.filled())))
                 .map_err(err)?;

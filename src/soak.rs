@@ -19,6 +19,7 @@ use tokio::process::{Child, Command};
 
 #[derive(clap::Args, Debug)]
 pub struct SoakArgs {
+    /// The fleet file flown over and over (its goals alternate with its starts).
     #[arg(long, default_value = "fleet.toml")]
     pub fleet: PathBuf,
     #[arg(long, default_value = "out/soak")]

@@ -149,6 +149,9 @@ fn the_console_reports_every_uavs_answer_through_a_reinstatement_and_a_failover(
     assert!(table.contains("laei fleet reinstate 2"), "{table}");
     let (code, out, err) = fleet(&admins, &["reinstate", "2"]);
     assert_eq!(code, 0, "{out}{err}");
+    // Every UAV's own answer to the new assignment, UAV 2's included.
+    assert!(out.contains("UAV 2: accepted (term 1, epoch"), "{out}");
+    assert_eq!(out.matches("accepted").count(), 5, "{out}");
     let s = status(&admins).expect("status");
     assert_eq!(s["failed"], serde_json::json!([]), "{s}");
     // Not failed any more: the mothership says so, exit 1.
@@ -156,6 +159,28 @@ fn the_console_reports_every_uavs_answer_through_a_reinstatement_and_a_failover(
     assert_eq!(code, 1);
     assert!(err.contains("not failed"), "{err}");
 
+    // A goal and η: the UAV's own answers.
+    let s = status(&admins).expect("status");
+    let goal_of = |id: u64| {
+        s["uavs"]
+            .as_array()
+            .and_then(|u| u.iter().find(|u| u["id"] == id))
+            .map(|u| u["goal"].clone())
+            .expect("goal")
+    };
+    let (g1, g2) = (goal_of(1), goal_of(2));
+    let (x, y) = (g1[0].to_string(), g1[1].to_string());
+    let (code, out, err) = fleet(&admins, &["assign", "1", &x, &y]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("UAV 1: accepted"), "{out}");
+    // Another UAV's goal: refused by the mothership (the mission would deadlock).
+    let (x2, y2) = (g2[0].to_string(), g2[1].to_string());
+    let (code, _, err) = fleet(&admins, &["assign", "1", &x2, &y2]);
+    assert_eq!(code, 1);
+    assert!(err.contains("UAV 2's goal"), "{err}");
+    let (code, out, err) = fleet(&admins, &["params", "--v-max", "0.3"]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert_eq!(out.matches("accepted").count(), 5, "{out}");
     // Every UAV's own answer: HOLD accepted by all five, START too.
     let (code, out, err) = fleet(&admins, &["hold"]);
     assert_eq!(code, 0, "{out}{err}");

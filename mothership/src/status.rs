@@ -38,6 +38,12 @@ pub struct UavStatus {
     pub yield_reason: Option<String>,
     /// The UAV's answer to the last mission command: term, sequence and result.
     pub command_ack: Option<CommandAck>,
+    /// Its answer to the last goal assignment it answered (`seq` is the epoch).
+    #[serde(default)]
+    pub assignment_ack: Option<CommandAck>,
+    /// Its answer to the last η update it answered (`seq` is the epoch).
+    #[serde(default)]
+    pub eta_ack: Option<CommandAck>,
     /// The last STATUSTEXT the UAV sent (why a launch was refused or abandoned) and its age (s).
     pub last_text: Option<(String, f64)>,
 }
@@ -64,6 +70,14 @@ fn checks_of(c: LaeiCheck) -> Vec<String> {
 
 fn enum_name(debug: String, prefix: &str) -> String {
     debug.trim_start_matches(prefix).to_ascii_lowercase()
+}
+
+fn ack_of((term, seq, result): (u32, u32, laei_proto::dialect::LaeiAckResult)) -> CommandAck {
+    CommandAck {
+        term,
+        seq,
+        result: enum_name(format!("{result:?}"), "LAEI_ACK_RESULT_"),
+    }
 }
 
 /// The whole fleet.
@@ -160,11 +174,9 @@ impl FleetStatus {
                     yield_reason: st
                         .filter(|x| x.yield_reason != LaeiYieldReason::LAEI_YIELD_REASON_NONE)
                         .map(|x| enum_name(format!("{:?}", x.yield_reason), "LAEI_YIELD_REASON_")),
-                    command_ack: r.command_ack.map(|(term, seq, result)| CommandAck {
-                        term,
-                        seq,
-                        result: enum_name(format!("{result:?}"), "LAEI_ACK_RESULT_"),
-                    }),
+                    command_ack: r.command_ack.map(ack_of),
+                    assignment_ack: r.assignment_ack.map(ack_of),
+                    eta_ack: r.eta_ack.map(ack_of),
                     last_text: r
                         .last_text
                         .as_ref()

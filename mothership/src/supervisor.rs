@@ -108,6 +108,8 @@ impl Supervisor {
                         assigned_distance: 0.0,
                         last_sent: None,
                         command_ack: None,
+                        assignment_ack: None,
+                        eta_ack: None,
                         last_text: None,
                     },
                 )
@@ -229,10 +231,14 @@ impl Supervisor {
             MavMessage::LAEI_UAV_STATE(s) => self.on_state(now, from, s, &mut out),
             MavMessage::LAEI_ACK(a) if a.uav_id == from => {
                 self.stats.acks += 1;
-                if a.acked_msgid == laei_proto::ids::MISSION_COMMAND
-                    && let Some(rec) = self.uavs.get_mut(&a.uav_id)
-                {
-                    rec.command_ack = Some((a.term, a.epoch, a.result));
+                if let Some(rec) = self.uavs.get_mut(&a.uav_id) {
+                    let ack = Some((a.term, a.epoch, a.result));
+                    match a.acked_msgid {
+                        laei_proto::ids::MISSION_COMMAND => rec.command_ack = ack,
+                        laei_proto::ids::GOAL_ASSIGNMENT => rec.assignment_ack = ack,
+                        laei_proto::ids::ETA => rec.eta_ack = ack,
+                        _ => {}
+                    }
                 }
                 if a.acked_msgid == laei_proto::ids::GOAL_ASSIGNMENT {
                     if a.result == LaeiAckResult::LAEI_ACK_RESULT_ACCEPTED {

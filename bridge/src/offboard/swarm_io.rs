@@ -11,8 +11,7 @@ use std::time::Duration;
 
 /// State is published at this period (the issue asks for ≥ 5 Hz).
 const STATE_PERIOD: Duration = Duration::from_millis(100);
-/// A position older than this is not published.
-const STATE_STALE: Duration = Duration::from_secs(1);
+
 /// PX4 streams LOCAL_POSITION_NED at 30 Hz on the onboard link.
 const EXPECTED_POSITION_HZ: f64 = 30.0;
 
@@ -353,11 +352,13 @@ impl Bridge {
         }
     }
 
-    /// This UAV's state; `None` while PX4's position is older than [`STATE_STALE`] (a UAV that
-    /// does not know where it is reports nothing, and the supervisor sees it go silent).
+    /// This UAV's state; `None` once PX4's position is older than `[px4] position_timeout_s`
+    /// (0.5 s), the age at which the bridge stops flying on it too: a UAV that does not know where
+    /// it is reports nothing, so the supervisor's silence timer starts then (it used to go on
+    /// publishing a stale position for 1 s, and a dead autopilot was detected 2 s after it died).
     fn state_message(&mut self, now: Duration) -> Option<ld::MavMessage> {
         let (at, p, v) = self.px4.position?;
-        if now.saturating_sub(at) > STATE_STALE {
+        if now.saturating_sub(at).as_secs_f64() > self.cfg.px4.position_timeout_s {
             return None;
         }
         let t = self.cfg.transform;

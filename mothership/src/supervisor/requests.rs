@@ -48,6 +48,17 @@ impl Supervisor {
             return Err(RequestError::Failed(id));
         }
         self.check_goal(x, y)?;
+        // Two UAVs cannot both settle nearer than α_safe: the mission would deadlock.
+        let alpha = self.cfg.base_eta.alpha_safe;
+        if let Some((other, g)) = self.goals.iter().find(|(u, g)| {
+            **u != id && !self.failed.contains(u) && g.vmas().distance(VmasPos::new(x, y)) < alpha
+        }) {
+            return Err(RequestError::Invalid(format!(
+                "goal ({x}, {y}) is within alpha_safe ({alpha}) of UAV {other}'s goal ({}, {}): \
+                 two UAVs cannot both hold it",
+                g.pos[0], g.pos[1]
+            )));
+        }
         let goal_id = self.goals.get(&id).map(|g| g.id).unwrap_or(0);
         self.goals.insert(
             id,
@@ -270,6 +281,9 @@ impl Supervisor {
         for t in &targets {
             self.eta.insert(*t, e);
         }
+        // A new version of the guidance: each UAV's answer to this η is told apart from its
+        // answers to the η it had (the console waits for it).
+        self.epoch = self.epoch.saturating_add(1);
         let mut out = vec![Output::Journal(self.snapshot())];
         for t in targets {
             out.push(Output::Send(eta_message(t, self.term, self.epoch, &e)));

@@ -126,6 +126,10 @@ pub struct UavRecord {
     pub(super) last_sent: Option<Duration>,
     /// Its answer to the last mission command: (term, sequence, result).
     pub command_ack: Option<(u32, u32, LaeiAckResult)>,
+    /// Its last answer to a goal assignment: (term, epoch, result).
+    pub assignment_ack: Option<(u32, u32, LaeiAckResult)>,
+    /// Its last answer to an η update: (term, epoch, result).
+    pub eta_ack: Option<(u32, u32, LaeiAckResult)>,
     /// The last STATUSTEXT it sent (a refused or abandoned launch says why) and when.
     pub last_text: Option<(Duration, String)>,
 }
