@@ -12,6 +12,13 @@ if ! command -v socat >/dev/null 2>&1; then
   if [ "$(id -u)" = 0 ]; then apt-get update -qq && apt-get install -y -qq socat; else sudo apt-get update -qq && sudo apt-get install -y -qq socat; fi
 fi
 
+# The fleet map's browser test drives Debian's headless Chromium through its chromedriver.
+if ! command -v chromium >/dev/null 2>&1 || ! command -v chromedriver >/dev/null 2>&1; then
+  echo "== installing chromium and chromium-driver =="
+  sudo=""; [ "$(id -u)" = 0 ] || sudo=sudo
+  $sudo apt-get update -qq && DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq chromium chromium-driver
+fi
+
 # The aarch64 part: a cross linker, qemu-user to run the tests, the rustup target.
 aarch64=aarch64-unknown-linux-gnu
 if ! command -v aarch64-linux-gnu-gcc >/dev/null 2>&1 || ! command -v qemu-aarch64 >/dev/null 2>&1; then
@@ -26,9 +33,10 @@ fi
 
 venv=.venv
 # Every module tests/requirements.txt brings, so a venv made before one was added is upgraded;
-# mavsdk.offboard is the gRPC MAVSDK-Python (mavsdk<4) that tests/mavsdk_offboard.py is written for.
-if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -W ignore -c 'import pymavlink, onnxruntime, mavsdk.offboard' 2>/dev/null; then
-  echo "== setting up $venv (pymavlink, onnxruntime, mavsdk) =="
+# mavsdk.offboard is the gRPC MAVSDK-Python (mavsdk<4) that tests/mavsdk_offboard.py is written
+# for, selenium drives the browser test.
+if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -W ignore -c 'import pymavlink, onnxruntime, mavsdk.offboard, selenium' 2>/dev/null; then
+  echo "== setting up $venv (pymavlink, onnxruntime, mavsdk, selenium) =="
   python3 -m venv "$venv"
   "$venv/bin/pip" install --quiet --disable-pip-version-check -r tests/requirements.txt
 fi

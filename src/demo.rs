@@ -68,6 +68,9 @@ pub struct DemoArgs {
     /// resumes, hears the backup's higher term and steps down.
     #[arg(long, requires = "kill_mothership")]
     pub restart_mothership_after: Option<f64>,
+    /// Keep the motherships (and their fleet map) up this many seconds after the mission ends.
+    #[arg(long, value_name = "S")]
+    pub hold_open: Option<f64>,
     /// Fly the swarm link unsigned (a lab comparison: anyone who can send to it steers the swarm).
     /// By default the demo signs it with a fresh key in OUT/swarm.key, named by the OUT/fleet.toml
     /// flown.
@@ -235,6 +238,19 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     let mut fleet = Fleet::load(&a.fleet)?;
     // A missing key or token file, named now rather than as a supervisor that never got ready.
     fleet.check_files(&a.fleet)?;
+    // Copies of the fleet file go into OUT (a seeded scenario, a fresh key): the files it names
+    // are made absolute so every copy still finds them.
+    for file in [
+        &mut fleet.swarm.key_file,
+        &mut fleet.mothership.admin_token_file,
+    ] {
+        if !file.trim().is_empty() {
+            *file = std::path::absolute(crate::relative_to(&a.fleet, file))
+                .context("absolute path")?
+                .display()
+                .to_string();
+        }
+    }
     let px4_cut = a.chaos.px4_cut(&fleet)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
     let _lock = OutLock::take(&a.out)?;
@@ -379,6 +395,9 @@ pub async fn run(a: DemoArgs) -> Result<()> {
                 admins.join(" ")
             );
         }
+        if let [primary, backup, ..] = s.admins().as_slice() {
+            eprintln!("fleet map: http://{primary}/?peer={backup}");
+        }
         Some(s)
     };
 
@@ -396,7 +415,19 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     // The operator's part: every UAV go, then one launch through the leading mothership's
     // admin API, exactly as `laei fleet launch` sends it.
     if let Some(admin) = supervisors.as_ref().and_then(|s| s.admin()) {
-        let client = crate::fleet_cmd::Client::new(admin, None);
+        // The fleet file's admin token, if it names one (relative to the file the user named).
+        let token = if fleet.mothership.admin_token_file.trim().is_empty() {
+            None
+        } else {
+            let p = crate::relative_to(&a.fleet, &fleet.mothership.admin_token_file);
+            Some(
+                std::fs::read_to_string(&p)
+                    .with_context(|| format!("read the admin token file {}", p.display()))?
+                    .trim()
+                    .to_string(),
+            )
+        };
+        let client = crate::fleet_cmd::Client::new(admin, token);
         let waited =
             crate::fleet_cmd::launch_when_go(&client, fleet.uavs.len(), Duration::from_secs(60))
                 .await
@@ -553,6 +584,14 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         }
     }
 
+    if let (Some(hold), Some(s)) = (a.hold_open, supervisors.as_ref())
+        && hold > 0.0
+    {
+        if let Some(admin) = s.admin() {
+            eprintln!("the fleet map stays up for {hold:.0} s: http://{admin}/");
+        }
+        tokio::time::sleep(Duration::from_secs_f64(hold)).await;
+    }
     let supervision = match supervisors.as_mut() {
         Some(s) => Some(s.stop(started_unix).await),
         None => None,
