@@ -960,6 +960,7 @@ mod tests {
             offboard: false,
             mode: "guided".into(),
             position: None,
+            velocity: None,
             goal: None,
             goal_id: None,
             distance: None,

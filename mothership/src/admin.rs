@@ -13,13 +13,22 @@
 //! | POST | `/params` | `{ "uav": 3 (or omitted: all), "eta": { "v_max": 0.25, … } }` | idem |
 //! | POST | `/command` | `{ "uav": 3 (or omitted), "command": "start" \| "hold" \| "land" \| "rtl" }` | idem |
 //! | POST | `/launch` | `{ "uavs": [1, 3] (or omitted: all), "force": false }` | `{ "ok": true, "sent": [ids], "seq": { id: n }, "held": { id: "why" } }` |
+//! | GET | `/` | | the fleet map page ([`crate::map`]) |
+//! | GET | `/map/arena` | | [`crate::map::Arena`] |
+//! | GET | `/events` | | server-sent events: `status` ([`FleetStatus`]) at 10 Hz, `supervisor` (a [`crate::daemon::TimedEvent`]) |
 //!
 //! Errors: 400 with `{ "error": "…" }` naming the bad field or value; 401 without the token;
 //! 409 from a supervisor in standby (it names the active one's term).
+//!
+//! The token goes in `Authorization: Bearer …`; the GET endpoints `/status`, `/map/arena` and
+//! `/events` also take it as `?token=…` (a browser's `EventSource` cannot send headers). `/` needs
+//! none: the page asks for the token itself. `/status` and `/events` answer other origins (CORS)
+//! so a map served by one supervisor can follow its peer: any origin when a token is set, only
+//! loopback origins when none is.
 
 use crate::status::FleetStatus;
 use axum::extract::State;
-use axum::http::{HeaderMap, StatusCode};
+use axum::http::{HeaderMap, StatusCode, Uri};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
@@ -32,13 +41,36 @@ use tokio::sync::{mpsc, oneshot};
 pub enum AdminRequest {
     Status,
     Goals,
-    Assign { uav: u8, x: f64, y: f64 },
-    SetGoals { goals: Vec<[f64; 2]> },
-    Fail { uav: u8 },
-    Reinstate { uav: u8 },
-    Params { uav: Option<u8>, eta: EtaPatch },
-    Command { uav: Option<u8>, command: String },
-    Launch { uavs: Option<Vec<u8>>, force: bool },
+    Assign {
+        uav: u8,
+        x: f64,
+        y: f64,
+    },
+    SetGoals {
+        goals: Vec<[f64; 2]>,
+    },
+    Fail {
+        uav: u8,
+    },
+    Reinstate {
+        uav: u8,
+    },
+    Params {
+        uav: Option<u8>,
+        eta: EtaPatch,
+    },
+    Command {
+        uav: Option<u8>,
+        command: String,
+    },
+    Launch {
+        uavs: Option<Vec<u8>>,
+        force: bool,
+    },
+    /// What the map draws once: [`crate::map::Arena`].
+    Arena,
+    /// A live feed for the map: answered with [`AdminReply::Watch`].
+    Watch,
 }
 
 /// Some or all η entries.
@@ -58,53 +90,107 @@ pub struct EtaPatch {
 pub enum AdminReply {
     Ok(serde_json::Value),
     Err(u16, String),
+    /// The answer to [`AdminRequest::Watch`].
+    Watch(Box<crate::map::Watch>),
 }
 
 type Tx = mpsc::Sender<(AdminRequest, oneshot::Sender<AdminReply>)>;
 
 #[derive(Debug)]
-struct App {
+pub(crate) struct App {
     tx: Tx,
-    token: Option<String>,
+    pub(crate) token: Option<String>,
 }
 
-fn error(code: StatusCode, msg: impl Into<String>) -> Response {
+pub(crate) fn error(code: StatusCode, msg: impl Into<String>) -> Response {
     (code, Json(serde_json::json!({ "error": msg.into() }))).into_response()
 }
 
-async fn ask(app: &App, headers: &HeaderMap, req: AdminRequest) -> Response {
-    if let Some(token) = &app.token {
-        let ok = headers
-            .get("authorization")
-            .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "))
-            .is_some_and(|t| constant_time_eq(t.as_bytes(), token.as_bytes()));
-        if !ok {
-            return error(StatusCode::UNAUTHORIZED, "missing or wrong bearer token");
-        }
-    }
+/// Whether the request carries the token (when one is set): as a bearer header, or as
+/// `?token=` in `uri` when that is allowed (`None`: not).
+pub(crate) fn authorized(app: &App, headers: &HeaderMap, uri: Option<&Uri>) -> bool {
+    let Some(token) = &app.token else {
+        return true;
+    };
+    let header = headers
+        .get("authorization")
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .is_some_and(|t| constant_time_eq(t.as_bytes(), token.as_bytes()));
+    header
+        || uri
+            .and_then(|u| query_param(u.query()?, "token"))
+            .is_some_and(|t| constant_time_eq(t.as_bytes(), token.as_bytes()))
+}
+
+pub(crate) fn unauthorized() -> Response {
+    error(StatusCode::UNAUTHORIZED, "missing or wrong bearer token")
+}
+
+/// Sends `req` to the daemon loop and waits for its answer.
+pub(crate) async fn forward(app: &App, req: AdminRequest) -> Result<AdminReply, Response> {
     let (tx, rx) = oneshot::channel();
     if app.tx.send((req, tx)).await.is_err() {
-        return error(
+        return Err(error(
             StatusCode::SERVICE_UNAVAILABLE,
             "the supervisor is shutting down",
-        );
+        ));
     }
-    match rx.await {
-        Ok(AdminReply::Ok(v)) => Json(v).into_response(),
-        Ok(AdminReply::Err(code, msg)) => error(
+    rx.await.map_err(|_| {
+        error(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "no answer from the supervisor",
+        )
+    })
+}
+
+/// The HTTP answer for a daemon's reply.
+pub(crate) fn reply(r: AdminReply) -> Response {
+    match r {
+        AdminReply::Ok(v) => Json(v).into_response(),
+        AdminReply::Err(code, msg) => error(
             StatusCode::from_u16(code).unwrap_or(StatusCode::BAD_REQUEST),
             msg,
         ),
-        Err(_) => error(
-            StatusCode::SERVICE_UNAVAILABLE,
-            "no answer from the supervisor",
-        ),
+        AdminReply::Watch(_) => error(StatusCode::INTERNAL_SERVER_ERROR, "unexpected answer"),
+    }
+}
+
+async fn ask(app: &App, headers: &HeaderMap, req: AdminRequest) -> Response {
+    if !authorized(app, headers, None) {
+        return unauthorized();
+    }
+    match forward(app, req).await {
+        Ok(r) => reply(r),
+        Err(r) => r,
     }
 }
 
 fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+/// The value of `name` in a query string, percent-decoded (`+` is a space).
+pub(crate) fn query_param(query: &str, name: &str) -> Option<String> {
+    let raw = query
+        .split('&')
+        .find_map(|kv| kv.strip_prefix(name)?.strip_prefix('='))?;
+    let b = raw.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        match b[i] {
+            b'+' => out.push(b' '),
+            b'%' if i + 2 < b.len() => {
+                let hex = std::str::from_utf8(&b[i + 1..i + 3]).ok()?;
+                out.push(u8::from_str_radix(hex, 16).ok()?);
+                i += 2;
+            }
+            c => out.push(c),
+        }
+        i += 1;
+    }
+    String::from_utf8(out).ok()
 }
 
 #[derive(Debug, Deserialize)]
@@ -159,9 +245,19 @@ pub fn router(tx: Tx, token: Option<String>) -> Router {
     Router::new()
         .route(
             "/status",
-            get(|State(a): State<Arc<App>>, h: HeaderMap| async move {
-                ask(&a, &h, AdminRequest::Status).await
-            }),
+            get(
+                |State(a): State<Arc<App>>, h: HeaderMap, uri: Uri| async move {
+                    let r = if authorized(&a, &h, Some(&uri)) {
+                        match forward(&a, AdminRequest::Status).await {
+                            Ok(r) => reply(r),
+                            Err(r) => r,
+                        }
+                    } else {
+                        unauthorized()
+                    };
+                    crate::map::cors(&a, &h, r)
+                },
+            ),
         )
         .route(
             "/goals",
@@ -284,6 +380,7 @@ pub fn router(tx: Tx, token: Option<String>) -> Router {
                 },
             ),
         )
+        .merge(crate::map::routes())
         .with_state(app)
 }
 

@@ -160,6 +160,8 @@ pub async fn run(
     let mut next_gcs_heartbeat = Duration::ZERO;
     let mut pending_reply = None;
     let mut timing = crate::timing::TimingStats::default();
+    // The fleet map's streams: recent events and the status at 10 Hz while one is open.
+    let mut live = crate::map::LiveFeed::new();
     let mut last_tick: Option<std::time::Instant> = None;
     tokio::pin!(stop);
     loop {
@@ -216,7 +218,13 @@ pub async fn run(
                 work = Work::Admin;
                 began = std::time::Instant::now();
                 let now = start.elapsed();
-                let (answer, o) = handle(&mut sup, now, req, codec.signing(), fingerprint.clone(), codec.stats());
+                let (answer, o) = match req {
+                    AdminRequest::Watch => {
+                        let s = fleet_status(&sup, now, codec.signing(), fingerprint.clone(), codec.stats());
+                        (AdminReply::Watch(Box::new(live.watch(&s))), Vec::new())
+                    }
+                    req => handle(&mut sup, now, req, codec.signing(), fingerprint.clone(), codec.stats()),
+                };
                 // Answered only once what it changed is journalled and sent (below).
                 pending_reply = Some((reply, answer));
                 o
@@ -267,6 +275,7 @@ pub async fn run(
                     if let Some(w) = &events_log {
                         w.write(&timed);
                     }
+                    live.event(&timed);
                     events.push(timed);
                 }
             }
@@ -311,6 +320,17 @@ pub async fn run(
                 compute_us: compute.as_secs_f64() * 1e6,
                 round_us: round.as_secs_f64() * 1e6,
             });
+        }
+        // After the round's timing: the map's status is not the supervisor's work.
+        if matches!(work, Work::Tick) && live.status_due(now) {
+            let s = fleet_status(
+                &sup,
+                now,
+                codec.signing(),
+                fingerprint.clone(),
+                codec.stats(),
+            );
+            live.status(now, &s);
         }
     }
     let stats = codec.stats();
@@ -366,6 +386,25 @@ fn gcs_heartbeat(active: bool) -> ld::MavMessage {
     })
 }
 
+/// The fleet's status as `GET /status` and the map's stream show it.
+fn fleet_status(
+    sup: &Supervisor,
+    now: Duration,
+    signed: bool,
+    fingerprint: Option<String>,
+    stats: &laei_proto::CodecStats,
+) -> FleetStatus {
+    let mut s = FleetStatus::of(sup, now);
+    s.signed = signed;
+    s.key_fingerprint = fingerprint;
+    s.refused = stats
+        .rejected
+        .iter()
+        .map(|(k, v)| (k.to_string(), *v))
+        .collect();
+    s
+}
+
 fn handle(
     sup: &mut Supervisor,
     now: Duration,
@@ -393,16 +432,17 @@ fn handle(
     };
     match req {
         AdminRequest::Status => {
-            let mut s = FleetStatus::of(sup, now);
-            s.signed = signed;
-            s.key_fingerprint = fingerprint;
-            s.refused = stats
-                .rejected
-                .iter()
-                .map(|(k, v)| (k.to_string(), *v))
-                .collect();
+            let s = fleet_status(sup, now, signed, fingerprint, stats);
             (AdminReply::Ok(admin::status_json(&s)), Vec::new())
         }
+        AdminRequest::Arena => (
+            AdminReply::Ok(crate::map::arena_json(sup.config())),
+            Vec::new(),
+        ),
+        AdminRequest::Watch => (
+            AdminReply::Err(500, "a watch is answered by the loop".into()),
+            Vec::new(),
+        ),
         AdminRequest::Goals => (
             AdminReply::Ok(serde_json::json!({ "goals": sup.goals() })),
             Vec::new(),

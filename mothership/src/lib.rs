@@ -29,6 +29,7 @@ pub mod eta;
 mod grid;
 pub mod journal;
 pub mod kmeans;
+pub mod map;
 pub mod recovery;
 pub mod report;
 pub mod scenario;

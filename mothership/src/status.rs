@@ -15,6 +15,9 @@ pub struct UavStatus {
     /// `guided`, `fallback`, `failed`, `holding` or `unknown`.
     pub mode: String,
     pub position: Option<[f64; 2]>,
+    /// Velocity (VMAS units per second), from its last state.
+    #[serde(default)]
+    pub velocity: Option<[f64; 2]>,
     pub goal: Option<[f64; 2]>,
     pub goal_id: Option<u8>,
     pub distance: Option<f64>,
@@ -140,6 +143,7 @@ impl FleetStatus {
                     offboard: has(LaeiUavFlags::LAEI_UAV_FLAGS_OFFBOARD),
                     mode: mode.into(),
                     position: pos,
+                    velocity: st.map(|x| [f64::from(x.vx), f64::from(x.vy)]),
                     goal: goal.map(|g| g.pos),
                     goal_id: goal.map(|g| g.id),
                     distance: match (pos, goal) {

@@ -202,6 +202,7 @@ async fn slow_clients_that_never_finish_their_headers_cannot_starve_the_admin_ap
         max_connections: 4,
         header_timeout: Duration::from_millis(300),
         connection_timeout: Duration::from_secs(2),
+        ..ServeLimits::default()
     };
     tokio::spawn(serve(listener, router(tx, None), limits));
     // Ten clients that start a request and never finish its head (no token needed to do it).

@@ -189,6 +189,14 @@ pub struct SupervisorConfig {
     pub fleet_hash: u32,
     /// `[swarm] clock_window_s` in signing-timestamp units.
     pub clock_window: u64,
+    /// `[mission] name`, shown by the fleet map.
+    pub mission_name: String,
+    /// `[mission] uav_radius` (VMAS units), the size of the map's markers.
+    pub uav_radius: f64,
+    /// The fleet file's obstacles, drawn by the map.
+    pub obstacles: Vec<laei_config::Obstacle>,
+    /// `[transform]`: the map's scale bar (`scale_m`) and north arrow (`heading_deg`).
+    pub frame: laei_transforms::FrameParams,
 }
 
 impl SupervisorConfig {
@@ -212,6 +220,10 @@ impl SupervisorConfig {
             seed: 2024,
             fleet_hash: fleet.mission_hash(),
             clock_window: fleet.swarm.clock_window_units(),
+            mission_name: fleet.mission.name.clone(),
+            uav_radius: fleet.mission.uav_radius,
+            obstacles: fleet.obstacles.clone(),
+            frame: fleet.transform,
         }
     }
 }
