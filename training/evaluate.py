@@ -2,6 +2,11 @@
 failures), deterministic policy (the actor's mean, clipped to [-1, 1]).
 
     training/.venv/bin/python training/evaluate.py training/checkpoints/laei.pt [--episodes 200]
+    training/.venv/bin/python training/evaluate.py models/laei     # an exported model dir:
+                                     # policy.onnx through onnxruntime, obs_mean/std from metadata
+
+The same --seed gives the same episodes for every model. mean_episode_reward is measured with
+the original reward (REWARD), whatever reward the model was trained with.
 """
 import argparse
 import json
@@ -73,20 +78,54 @@ def evaluate(actor, mean, std, episodes=200, seed=12345, edge_frac=0.5):
         "episodes_all_on_goal_ever": done.float().mean().item(),
         "mean_steps_until_all_on_goal": (all_on_step[done].float().mean().item()
                                          if done.any() else None),
+        # every episode, one that never had all agents on goal counted as EPISODE_STEPS (the way
+        # `laei eval` counts an incomplete run as --max-steps)
+        "mean_steps_all_on_goal_or_limit": torch.where(done, all_on_step,
+                                                       torch.full_like(all_on_step, EPISODE_STEPS)
+                                                       ).float().mean().item(),
         "mean_final_dist": dist.mean().item(),
         "mean_final_speed": speed.mean().item(),
         "mean_episode_reward": ep_ret.mean().item(),
     }
 
 
+class OnnxActor:
+    """policy.onnx of an exported model dir, callable like Actor (deterministic mean)."""
+
+    def __init__(self, model_dir):
+        import onnxruntime as ort
+        so = ort.SessionOptions()
+        so.intra_op_num_threads = 1
+        so.inter_op_num_threads = 1
+        self.sess = ort.InferenceSession(os.path.join(model_dir, "policy.onnx"), so,
+                                         providers=["CPUExecutionProvider"])
+
+    def __call__(self, x):
+        flat = x.reshape(-1, x.shape[-1]).numpy().astype("float32")
+        out = self.sess.run(["action"], {"obs": flat})[0]
+        return torch.from_numpy(out).reshape(*x.shape[:-1], out.shape[-1])
+
+
+def load_model_dir(model_dir):
+    with open(os.path.join(model_dir, "metadata.json")) as f:
+        meta = json.load(f)
+    mean = torch.tensor(meta["obs_mean"], dtype=torch.float64)
+    std = torch.tensor(meta["obs_std"], dtype=torch.float64)
+    return OnnxActor(model_dir), mean, std
+
+
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("checkpoint")
+    ap.add_argument("checkpoint", help="a .pt checkpoint or an exported model dir")
     ap.add_argument("--episodes", type=int, default=200)
     ap.add_argument("--seed", type=int, default=12345)
     args = ap.parse_args()
-    ckpt = torch.load(args.checkpoint, weights_only=False)
-    actor, mean, std = load_actor(ckpt)
+    torch.set_num_threads(1)
+    if os.path.isdir(args.checkpoint):
+        actor, mean, std = load_model_dir(args.checkpoint)
+    else:
+        ckpt = torch.load(args.checkpoint, weights_only=False)
+        actor, mean, std = load_actor(ckpt)
     res = {"mixed": evaluate(actor, mean, std, args.episodes, args.seed, 0.5),
            "edge": evaluate(actor, mean, std, args.episodes, args.seed + 1, 1.0)}
     print(json.dumps(res, indent=2))

@@ -244,14 +244,16 @@ def metadata(ckpt, mean, std, evals):
         "eta_ranges": ETA_RANGES,
         "eta_default": ETA_DEFAULT,
         "eta_sampled_per_episode": not ckpt["mode"]["fixed_eta"],
-        "reward": dict(REWARD, terms={
+        "reward": dict(ckpt.get("reward", REWARD), terms={
             "D": "previous distance - current distance to the assigned goal",
             "G": "goal_bonus once per assignment on arrival (dist < goal_radius) "
                  "+ hold_bonus every step with dist < goal_radius",
             "C": "-(number of agents and obstacles in contact: centre distance < sum of radii)",
             "S": "-(alpha_avoid * sum of shortfalls max(0, alpha_safe - d)/alpha_safe over the "
                  "other agents (centre-to-centre d) and obstacles (centre-to-surface d)) "
-                 "- max(0, |v| - v_max)/v_max - (outside arena ? 1 + distance outside : 0)"}),
+                 "- max(0, |v| - (1 + v_tol)*v_max)/v_max "
+                 "- (outside arena ? 1 + distance outside : 0)",
+            "T": "-1 every step with dist >= goal_radius (weight c_t)"}),
         "training": {
             "command": ckpt["command"],
             "seed": ckpt["seed"],
@@ -262,6 +264,8 @@ def metadata(ckpt, mean, std, evals):
             "final_reward": ckpt["final_reward"],
             "success_rate": ckpt["success_rate"],
             "mode": ckpt["mode"],
+            "recipe": ckpt.get("recipe", "v1"),
+            "scenario": ckpt.get("scenario", {}),
             "algorithm": "MAPPO: shared actor 50-128-128-2 tanh, state-independent log-std; "
                          "centralised critic on all 5 normalised observations + alive mask",
             "hyperparameters": ckpt["args"],

@@ -46,7 +46,14 @@ REWARD = dict(
     hold_bonus=0.1,
     goal_radius=GOAL_RADIUS,
     arena=ARENA,
+    c_t=0.0,            # T_i: -1 every step the agent is not within goal_radius (v2: 0.05)
+    v_tol=0.0,          # speed excess counted above (1 + v_tol) * v_max (v2: 0.1)
 )
+# The LAEI model's reward in recipe v2 (README "Recipe v2"): a time penalty, so that a UAV
+# stalled short of its goal keeps paying until it finds a way in, and a 10 % dead zone on the
+# speed excess, so that the exploration noise on the velocity (~0.06 per axis) no longer pushes
+# the deterministic cruise speed ~20 % below v_max (the vehicle caps setpoints at v_max anyway).
+REWARD_V2 = dict(REWARD, c_t=0.05, v_tol=0.1)
 
 
 def _rand_uniform(shape, lo, hi, device):
@@ -182,6 +189,26 @@ def sample_layouts(nb, radii, device, edge_frac=0.5, tries=256):
     return R(centres), R(starts), R(goals)
 
 
+def park_on_goals(starts, goals, p_episode):
+    """In a share p_episode of the layouts, 1 or 2 random agents start on their own goal (parked,
+    as a UAV that arrived early holds there), so that the others learn to slot in beside a
+    hovering neighbour. An agent is parked only if its goal keeps SPACING from every other start.
+    Returns (starts, parked [nb, 5] bool)."""
+    nb, n, _ = starts.shape
+    dev = starts.device
+    ep = torch.rand(nb, device=dev) < p_episode
+    k = torch.randint(1, 3, (nb,), device=dev)                        # 1 or 2 agents
+    rank = torch.argsort(torch.rand(nb, n, device=dev), dim=1).argsort(dim=1)
+    want = ep.unsqueeze(-1) & (rank < k.unsqueeze(-1))
+    d = torch.linalg.vector_norm(goals.unsqueeze(2) - starts.unsqueeze(1), dim=-1)  # [nb, i, j]
+    eye = torch.eye(n, dtype=torch.bool, device=dev).unsqueeze(0)
+    d = torch.where(eye, torch.full_like(d, float("inf")), d)
+    ok = (d > SPACING).all(-1)
+    parked = want & ok
+    starts = torch.where(parked.unsqueeze(-1), goals, starts)
+    return starts, parked
+
+
 def optimal_assignment(pos, goal_all, alive):
     """Travel-distance-optimal assignment of the alive agents among all goals (one env).
     pos [n,2], goal_all [n,2], alive [n] bool -> assign [n] long; failed agents get the left-over
@@ -213,6 +240,11 @@ class LaeiNavScenario(BaseScenario):
         self.p_failure = kwargs.pop("p_failure", 0.3)
         self.fail_window = kwargs.pop("fail_window", (10, 150))
         self.edge_frac = kwargs.pop("edge_frac", 0.5)
+        self.reward_cfg = dict(kwargs.pop("reward", REWARD))
+        # share of the episodes flown at eta = eta_default (the deployed guidance) when eta is
+        # otherwise sampled; share of the episodes where 1-2 agents start parked on their goals
+        self.p_default_eta = kwargs.pop("p_default_eta", 0.0)
+        self.p_parked = kwargs.pop("p_parked", 0.0)
         assert not kwargs, f"unknown scenario kwargs {kwargs}"
         world = World(batch_dim, device, dt=PHYSICS["dt"], substeps=PHYSICS["substeps"],
                       drag=PHYSICS["drag"], collision_force=PHYSICS["collision_force"],
@@ -237,7 +269,7 @@ class LaeiNavScenario(BaseScenario):
         self.prev_dist = z(B, N_AGENTS)
         self.arrived = torch.zeros(B, N_AGENTS, dtype=torch.bool, device=device)
         self.rew = z(B, N_AGENTS)
-        self.terms = {k: z(B, N_AGENTS) for k in ("D", "G", "C", "S")}
+        self.terms = {k: z(B, N_AGENTS) for k in ("D", "G", "C", "S", "T")}
         self.contacts = z(B, N_AGENTS)
         self.n_reassign = torch.zeros(B, dtype=torch.long, device=device)
         self.radii = torch.full((N_OBSTACLES,), 0.1, device=device)
@@ -294,6 +326,9 @@ class LaeiNavScenario(BaseScenario):
             idx = torch.tensor([env_index], device=dev)
         nb = idx.numel()
         centres, starts, goals = sample_layouts(nb, self.radii, dev, self.edge_frac)
+        parked = torch.zeros(nb, N_AGENTS, dtype=torch.bool, device=dev)
+        if self.p_parked > 0:
+            starts, parked = park_on_goals(starts, goals, self.p_parked)
         for i, a in enumerate(self.world.agents):
             pos = a.state.pos.clone()
             pos[idx] = starts[:, i]
@@ -312,7 +347,11 @@ class LaeiNavScenario(BaseScenario):
         else:
             lo = torch.tensor([ETA_RANGES[f][0] for f in ETA_FIELDS], device=dev)
             hi = torch.tensor([ETA_RANGES[f][1] for f in ETA_FIELDS], device=dev)
-            self.eta[idx] = lo + (hi - lo) * torch.rand(nb, 6, device=dev)
+            eta = lo + (hi - lo) * torch.rand(nb, 6, device=dev)
+            if self.p_default_eta > 0:
+                dflt = torch.rand(nb, device=dev) < self.p_default_eta
+                eta = torch.where(dflt.unsqueeze(-1), self.eta_default.expand(nb, 6), eta)
+            self.eta[idx] = eta
         self.alive[idx] = True
         if self.failures:
             fails = torch.rand(nb, device=dev) < self.p_failure
@@ -323,7 +362,7 @@ class LaeiNavScenario(BaseScenario):
             self.fail_step[idx] = -1
         self.t[idx] = 0
         self.prev_dist[idx] = torch.linalg.vector_norm(goals - starts, dim=-1)
-        self.arrived[idx] = False
+        self.arrived[idx] = parked          # a parked agent gets no arrival bonus for it
         self.rew[idx] = 0.0
         self.contacts[idx] = 0.0
         self.n_reassign[idx] = 0
@@ -386,6 +425,7 @@ class LaeiNavScenario(BaseScenario):
                 self.n_reassign += swap.long()
 
     def _compute_reward(self, pos, vel):
+        RW = self.reward_cfg
         a_safe, a_avoid, v_max = self.eta[:, 0:1], self.eta[:, 1:2], self.eta[:, 2:3]
         r_a = PHYSICS["agent_radius"]
         g = self.goals()
@@ -394,7 +434,7 @@ class LaeiNavScenario(BaseScenario):
         on = dist < GOAL_RADIUS
         first = on & ~self.arrived
         self.arrived |= on
-        G = REWARD["goal_bonus"] * first.float() + REWARD["hold_bonus"] * on.float()
+        G = RW["goal_bonus"] * first.float() + RW["hold_bonus"] * on.float()
         dd = torch.linalg.vector_norm(pos.unsqueeze(1) - pos.unsqueeze(2), dim=-1)
         eye = torch.eye(N_AGENTS, dtype=torch.bool, device=pos.device).unsqueeze(0)
         dd = torch.where(eye, torch.full_like(dd, 1e9), dd)
@@ -406,14 +446,15 @@ class LaeiNavScenario(BaseScenario):
         short = (torch.clamp(a_safe.unsqueeze(-1) - dd, min=0).sum(-1)
                  + torch.clamp(a_safe.unsqueeze(-1) - surf, min=0).sum(-1)) / a_safe
         speed = torch.linalg.vector_norm(vel, dim=-1)
-        excess = torch.clamp(speed - v_max, min=0) / v_max
+        excess = torch.clamp(speed - (1.0 + RW["v_tol"]) * v_max, min=0) / v_max
         outside = torch.clamp(pos.abs() - ARENA, min=0).amax(-1)
         out = (outside > 0).float() + outside
         S = -(a_avoid * short) - excess - out
-        rew = (REWARD["c_d"] * D + REWARD["c_g"] * G + REWARD["c_c"] * C + REWARD["c_s"] * S)
+        T = -(~on).float()
+        rew = (RW["c_d"] * D + RW["c_g"] * G + RW["c_c"] * C + RW["c_s"] * S + RW["c_t"] * T)
         alive = self.alive.float()
         self.rew = rew * alive
-        for k, v in (("D", D), ("G", G), ("C", C), ("S", S)):
+        for k, v in (("D", D), ("G", G), ("C", C), ("S", S), ("T", T)):
             self.terms[k] = v * alive
         self.contacts = contacts * alive
 

@@ -11,7 +11,7 @@ import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from laei_scenario import PHYSICS, LaeiNavScenario, compute_obs, make_env  # noqa: E402
+from laei_scenario import N_AGENTS, PHYSICS, LaeiNavScenario, compute_obs, make_env  # noqa: E402
 from obs_ref import observation_np, observations_np  # noqa: E402
 
 torch.set_num_threads(1)
@@ -130,7 +130,42 @@ def reference_step(pos, vel, u, obst):
     return pos, vel
 
 
+def test_recipe_v2_sampling_and_reward():
+    """Recipe v2: parked agents start on their goals (spaced from every other start, no arrival
+    bonus), a share of the episodes flies eta_default, the time penalty and the speed dead zone."""
+    from laei_scenario import REWARD_V2, SPACING
+    torch.manual_seed(0)
+    env = make_env(256, seed=3, fixed_eta=False, reward=REWARD_V2, p_default_eta=0.25,
+                   p_parked=0.25, edge_frac=0.65)
+    sc = env.scenario
+    env.reset()
+    pos, goals = sc.positions(), sc.goals()
+    parked = torch.linalg.vector_norm(goals - pos, dim=-1) < 1e-6
+    assert 0 < parked.any(1).float().mean() < 0.5 and parked.sum(1).max() <= 2
+    assert torch.equal(sc.arrived, parked)
+    d = torch.cdist(pos, pos) + torch.eye(N_AGENTS) * 9
+    assert d.min() > SPACING - 1e-5
+    dflt = (sc.eta == sc.eta_default).all(1).float().mean()
+    assert 0.1 < dflt < 0.4
+    # one step with zero action: parked agents get only the hold bonus, the others pay c_t
+    env.step([torch.zeros(256, 2) for _ in range(N_AGENTS)])
+    T = sc.terms["T"]
+    away = torch.linalg.vector_norm(sc.goals() - sc.positions(), dim=-1) >= 0.05
+    assert torch.all(T[parked] == 0) and torch.all(T[away] == -1) and torch.all(T[~away] == 0)
+    assert torch.all(sc.terms["G"][parked] == REWARD_V2["hold_bonus"])
+    # the speed excess counts only above (1 + v_tol) * v_max
+    vel = torch.zeros(256, N_AGENTS, 2)
+    vmax = sc.eta[:, 2:3]
+    vel[..., 0] = 1.05 * vmax
+    sc._compute_reward(sc.positions(), vel)
+    S_in = sc.terms["S"].clone()
+    vel[..., 0] = 1.3 * vmax
+    sc._compute_reward(sc.positions(), vel)
+    assert torch.allclose(S_in - sc.terms["S"], torch.full_like(S_in, 0.2), atol=1e-4)
+
+
 if __name__ == "__main__":
+    test_recipe_v2_sampling_and_reward()
     test_obs_matches_reference_along_rollouts()
     test_obs_special_cases()
     test_physics_is_vmas()

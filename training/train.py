@@ -17,12 +17,20 @@ import torch
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
-from laei_scenario import EPISODE_STEPS, N_AGENTS, make_env  # noqa: E402
+from laei_scenario import EPISODE_STEPS, N_AGENTS, REWARD, REWARD_V2, make_env  # noqa: E402
 from mappo import Actor, Critic, RunningNorm  # noqa: E402
 
 MODES = {
     "laei": dict(fixed_eta=False, reassign=True, failures=True),
     "ppo": dict(fixed_eta=True, reassign=False, failures=False),
+}
+# Scenario options and reward by recipe (README "Recipe v2"). v1 is what models/laei and
+# models/ppo were trained with (their recorded commands reproduce them); v2 changes the LAEI
+# model's reward and sampling only.
+RECIPES = {
+    "v1": {"laei": dict(reward=REWARD), "ppo": dict(reward=REWARD)},
+    "v2": {"laei": dict(reward=REWARD_V2, p_default_eta=0.25, p_parked=0.25, edge_frac=0.65),
+           "ppo": dict(reward=REWARD)},
 }
 
 
@@ -30,6 +38,9 @@ def parse(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("name", choices=sorted(MODES))
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--recipe", choices=sorted(RECIPES), default="v1",
+                    help="reward and scenario sampling (README: v1 = the shipped models, "
+                         "v2 = time penalty, speed dead zone, default-eta/parked/edge episodes)")
     ap.add_argument("--minutes", type=float, default=28.0, help="wall-time budget of training")
     ap.add_argument("--num-envs", type=int, default=512)
     ap.add_argument("--horizon", type=int, default=100, help="steps per rollout (divides 200)")
@@ -43,6 +54,8 @@ def parse(argv=None):
     ap.add_argument("--out", default=None, help="model dir (default <repo>/models/<name>)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--no-export", action="store_true")
+    ap.add_argument("--ckpt", default=None,
+                    help="checkpoint path (default training/checkpoints/<name>.pt)")
     return ap.parse_args(argv)
 
 
@@ -65,7 +78,8 @@ def main(argv=None):
 
     B, T = args.num_envs, args.horizon
     assert EPISODE_STEPS % T == 0
-    env = make_env(B, seed=args.seed, **MODES[args.name])
+    scenario = RECIPES[args.recipe][args.name]
+    env = make_env(B, seed=args.seed, **MODES[args.name], **scenario)
     sc = env.scenario
     actor, critic = Actor(), Critic()
     opt_a = torch.optim.Adam(actor.parameters(), lr=args.lr, eps=1e-5)
@@ -80,8 +94,8 @@ def main(argv=None):
     t_start = time.time()
     budget = args.minutes * 60.0
     env_steps, it = 0, 0
-    print(f"[train] {args.name} seed={args.seed} envs={B} horizon={T} budget={args.minutes} min",
-          flush=True)
+    print(f"[train] {args.name} recipe={args.recipe} seed={args.seed} envs={B} horizon={T} "
+          f"budget={args.minutes} min", flush=True)
     while True:
         elapsed = time.time() - t_start
         if elapsed > budget:
@@ -197,6 +211,9 @@ def main(argv=None):
         # the policy was trained on inputs normalised with (mean, std): that is what we export
         ckpt = {
             "name": args.name, "seed": args.seed, "command": command, "mode": MODES[args.name],
+            "recipe": args.recipe,
+            "scenario": {k: v for k, v in scenario.items() if k != "reward"},
+            "reward": dict(scenario["reward"]),
             "actor": actor.state_dict(), "critic": critic.state_dict(),
             "obs_mean": mean, "obs_std": std, "norm": norm.state_dict(),
             "curve": curve, "env_steps": env_steps, "iterations": it,
@@ -205,7 +222,8 @@ def main(argv=None):
             "success_rate": float(np.mean([c[3] for c in curve[-5:]])) if curve else None,
             "args": vars(args),
         }
-    ckpt_path = os.path.join(ckpt_dir, f"{args.name}.pt")
+    ckpt_path = args.ckpt or os.path.join(ckpt_dir, f"{args.name}.pt")
+    os.makedirs(os.path.dirname(os.path.abspath(ckpt_path)), exist_ok=True)
     torch.save(ckpt, ckpt_path)
     print(f"[train] done: {it} iterations, {env_steps} env steps, "
           f"{ckpt['wall_seconds']:.0f} s, final reward {ckpt['final_reward']}, "
