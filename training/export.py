@@ -253,7 +253,11 @@ def metadata(ckpt, mean, std, evals):
                  "other agents (centre-to-centre d) and obstacles (centre-to-surface d)) "
                  "- max(0, |v| - (1 + v_tol)*v_max)/v_max "
                  "- (outside arena ? 1 + distance outside : 0)",
-            "T": "-1 every step with dist >= goal_radius (weight c_t)"}),
+            "T": "-1 every step with dist >= goal_radius (weight c_t)",
+            **({"V": "-(c_sep * sum of shortfalls max(0, alpha_safe + sep_margin - d)/alpha_safe "
+                     "+ c_viol * number with d < alpha_safe), over the other agents (centre-to-"
+                     "centre d) and obstacles (centre-to-surface d); 0 with dist < goal_radius "
+                     "(weight 1)"} if "c_sep" in ckpt.get("reward", {}) else {})}),
         "training": {
             "command": ckpt["command"],
             "seed": ckpt["seed"],

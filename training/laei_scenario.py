@@ -54,6 +54,18 @@ REWARD = dict(
 # speed excess, so that the exploration noise on the velocity (~0.06 per axis) no longer pushes
 # the deterministic cruise speed ~20 % below v_max (the vehicle caps setpoints at v_max anyway).
 REWARD_V2 = dict(REWARD, c_t=0.05, v_tol=0.1)
+# The safety filter's margin (bridge/src/safety.rs `filter`): toward a neighbour (centre to
+# centre) or an obstacle surface at clearance c it lets the vehicle close at most at
+# brakeable_speed(c - alpha_safe): with fleet.toml's brake 1.5 m/s^2, reaction 0.3 s and 10 m per
+# unit, v*0.3 + v^2/0.3 = c - alpha_safe, so 0.05 units beyond alpha_safe still lets it close at
+# ~0.09 units/s (~30 % of v_max) and at alpha_safe nothing closes. Passing between two discs needs
+# alpha_safe from both, i.e. a gap (centre of one to the surface of the other) >= 2 alpha_safe.
+SEP_MARGIN = 0.05
+# Recipe v3 (README "Recipe v3"): v2 with a smaller time penalty and the separation kept by the
+# policy itself: V_i = -(c_sep * sum max(0, alpha_safe + SEP_MARGIN - d)/alpha_safe
+#                        + c_viol * #{d < alpha_safe}) over neighbours (centre distance) and
+# obstacle surfaces, not paid by an agent within goal_radius of its goal (where it has to be).
+REWARD_V3 = dict(REWARD_V2, c_t=0.03, c_sep=1.0, c_viol=2.0, sep_margin=SEP_MARGIN)
 
 
 def _rand_uniform(shape, lo, hi, device):
@@ -209,6 +221,68 @@ def park_on_goals(starts, goals, p_episode):
     return starts, parked
 
 
+def place_gap(centres, radii, starts, goals, alpha_safe, p_episode, tries=12):
+    """In a share p_episode of the layouts, a failed agent f sits in a narrow gap between an
+    obstacle and the straight line of another agent j from its start to its goal (the lost-UAV
+    case that v2 pushed into): f at P + delta*n, P at a fraction u in [0.35, 0.65] of j's line, n
+    the unit normal toward the obstacle, |delta| <= 0.03; the obstacle nearest to P is moved so
+    that its surface is w from f, w = alpha_safe * U[1.0, 1.9] (narrower than the 2 alpha_safe the
+    filter needs: j has to go round f's other side) in 80 % of the gap episodes, else
+    alpha_safe * U[2.4, 3.2] (passable with margin). A candidate is kept only if the moved obstacle
+    keeps OBST_GAP from the others and KEEP from every start and goal, f keeps SPACING from every
+    other start and every goal and 0.45 from every other obstacle surface (a way round), and both
+    stay 0.3 inside the arena; `tries` candidates per layout (the first that fits), else no gap.
+    alpha_safe [nb]. Returns (centres, starts, failed [nb] long (-1: none), victim [nb] long)."""
+    nb, n, _ = starts.shape
+    m = centres.shape[1]
+    dev = starts.device
+    ar = torch.arange(nb, device=dev)
+    want = torch.rand(nb, device=dev) < p_episode
+    done = torch.zeros(nb, dtype=torch.bool, device=dev)
+    out_c, out_s = centres.clone(), starts.clone()
+    failed = torch.full((nb,), -1, dtype=torch.long, device=dev)
+    victim = torch.full((nb,), -1, dtype=torch.long, device=dev)
+    for _ in range(tries):
+        j = torch.randint(0, n, (nb,), device=dev)
+        f = (j + torch.randint(1, n, (nb,), device=dev)) % n
+        s, g = starts[ar, j], goals[ar, j]
+        e = g - s
+        e = e / torch.linalg.vector_norm(e, dim=-1, keepdim=True).clamp(min=1e-6)
+        side = torch.where(torch.rand(nb, device=dev) < 0.5, 1.0, -1.0).unsqueeze(-1)
+        nrm = torch.stack([-e[:, 1], e[:, 0]], -1) * side
+        u = _rand_uniform((nb, 1), 0.35, 0.65, dev)
+        P = s + u * (g - s)
+        F = P + nrm * _rand_uniform((nb, 1), -0.03, 0.03, dev)
+        narrow = torch.rand(nb, device=dev) < 0.8
+        w = alpha_safe * torch.where(narrow, _rand_uniform((nb,), 1.0, 1.9, dev),
+                                     _rand_uniform((nb,), 2.4, 3.2, dev))
+        k = torch.argmin(torch.linalg.vector_norm(centres - P.unsqueeze(1), dim=-1), dim=1)
+        rk = radii[k]
+        O = F + nrm * (w + rk).unsqueeze(-1)
+        other = torch.ones(nb, m, dtype=torch.bool, device=dev)
+        other[ar, k] = False
+        do = torch.linalg.vector_norm(centres - O.unsqueeze(1), dim=-1) - radii - rk.unsqueeze(-1)
+        ok = torch.where(other, do >= OBST_GAP, True).all(1)
+        pts = torch.cat([starts, goals], 1)                              # [nb, 2n, 2]
+        keep_pts = torch.ones(nb, 2 * n, dtype=torch.bool, device=dev)
+        keep_pts[ar, f] = False                                          # f's start moves to F
+        dp = torch.linalg.vector_norm(pts - O.unsqueeze(1), dim=-1) - rk.unsqueeze(-1)
+        ok &= torch.where(keep_pts, dp >= KEEP, True).all(1)
+        df = torch.linalg.vector_norm(pts - F.unsqueeze(1), dim=-1)
+        ok &= torch.where(keep_pts, df >= SPACING, True).all(1)
+        dfo = torch.linalg.vector_norm(centres - F.unsqueeze(1), dim=-1) - radii
+        ok &= torch.where(other, dfo >= 0.45, True).all(1)
+        ok &= (F.abs().amax(-1) <= ARENA - 0.3) & ((O.abs() + rk.unsqueeze(-1)).amax(-1) <= ARENA)
+        take = want & ~done & ok
+        if take.any():
+            b = torch.nonzero(take).flatten()
+            out_c[b, k[b]] = O[b]
+            out_s[b, f[b]] = F[b]
+            failed[b], victim[b] = f[b], j[b]
+            done |= take
+    return out_c, out_s, failed, victim
+
+
 def optimal_assignment(pos, goal_all, alive):
     """Travel-distance-optimal assignment of the alive agents among all goals (one env).
     pos [n,2], goal_all [n,2], alive [n] bool -> assign [n] long; failed agents get the left-over
@@ -245,6 +319,8 @@ class LaeiNavScenario(BaseScenario):
         # otherwise sampled; share of the episodes where 1-2 agents start parked on their goals
         self.p_default_eta = kwargs.pop("p_default_eta", 0.0)
         self.p_parked = kwargs.pop("p_parked", 0.0)
+        # share of the episodes with a failed agent in a narrow obstacle gap (place_gap)
+        self.p_gap = kwargs.pop("p_gap", 0.0)
         assert not kwargs, f"unknown scenario kwargs {kwargs}"
         world = World(batch_dim, device, dt=PHYSICS["dt"], substeps=PHYSICS["substeps"],
                       drag=PHYSICS["drag"], collision_force=PHYSICS["collision_force"],
@@ -269,9 +345,11 @@ class LaeiNavScenario(BaseScenario):
         self.prev_dist = z(B, N_AGENTS)
         self.arrived = torch.zeros(B, N_AGENTS, dtype=torch.bool, device=device)
         self.rew = z(B, N_AGENTS)
-        self.terms = {k: z(B, N_AGENTS) for k in ("D", "G", "C", "S", "T")}
+        self.terms = {k: z(B, N_AGENTS) for k in ("D", "G", "C", "S", "T", "V")}
         self.contacts = z(B, N_AGENTS)
         self.n_reassign = torch.zeros(B, dtype=torch.long, device=device)
+        self.gap_failed = torch.full((B,), -1, dtype=torch.long, device=device)
+        self.gap_victim = torch.full((B,), -1, dtype=torch.long, device=device)
         self.radii = torch.full((N_OBSTACLES,), 0.1, device=device)
         self._obs = None
         return world
@@ -329,17 +407,6 @@ class LaeiNavScenario(BaseScenario):
         parked = torch.zeros(nb, N_AGENTS, dtype=torch.bool, device=dev)
         if self.p_parked > 0:
             starts, parked = park_on_goals(starts, goals, self.p_parked)
-        for i, a in enumerate(self.world.agents):
-            pos = a.state.pos.clone()
-            pos[idx] = starts[:, i]
-            a.state.pos = pos
-            vel = a.state.vel.clone()
-            vel[idx] = 0.0
-            a.state.vel = vel
-        for k, l in enumerate(self.world.landmarks):
-            pos = l.state.pos.clone()
-            pos[idx] = centres[:, k]
-            l.state.pos = pos
         self.goal_all[idx] = goals
         self.assign[idx] = torch.arange(N_AGENTS, device=dev)
         if self.fixed_eta:
@@ -352,6 +419,23 @@ class LaeiNavScenario(BaseScenario):
                 dflt = torch.rand(nb, device=dev) < self.p_default_eta
                 eta = torch.where(dflt.unsqueeze(-1), self.eta_default.expand(nb, 6), eta)
             self.eta[idx] = eta
+        # (the state is written after eta is drawn: same random draws as before for v1/v2)
+        gap_f = torch.full((nb,), -1, dtype=torch.long, device=dev)
+        gap_v = gap_f.clone()
+        if self.p_gap > 0:
+            centres, starts, gap_f, gap_v = place_gap(centres, self.radii, starts, goals,
+                                                      self.eta[idx, 0], self.p_gap)
+        for i, a in enumerate(self.world.agents):
+            pos = a.state.pos.clone()
+            pos[idx] = starts[:, i]
+            a.state.pos = pos
+            vel = a.state.vel.clone()
+            vel[idx] = 0.0
+            a.state.vel = vel
+        for k, l in enumerate(self.world.landmarks):
+            pos = l.state.pos.clone()
+            pos[idx] = centres[:, k]
+            l.state.pos = pos
         self.alive[idx] = True
         if self.failures:
             fails = torch.rand(nb, device=dev) < self.p_failure
@@ -360,6 +444,15 @@ class LaeiNavScenario(BaseScenario):
             self.fail_agent[idx] = torch.randint(0, N_AGENTS, (nb,), device=dev)
         else:
             self.fail_step[idx] = -1
+        # gap episodes: f has failed before the start (frozen, non-acting, keeps its own unused
+        # goal, so the others keep theirs and j's line stays through the gap); no further failure
+        self.gap_failed[idx], self.gap_victim[idx] = gap_f, gap_v
+        g_on = gap_f >= 0
+        if g_on.any():
+            b, fb = idx[g_on], gap_f[g_on]
+            self.alive[b, fb] = False
+            self.pin[b, fb] = starts[g_on, fb]
+            self.fail_step[b] = -1
         self.t[idx] = 0
         self.prev_dist[idx] = torch.linalg.vector_norm(goals - starts, dim=-1)
         self.arrived[idx] = parked          # a parked agent gets no arrival bonus for it
@@ -452,9 +545,18 @@ class LaeiNavScenario(BaseScenario):
         S = -(a_avoid * short) - excess - out
         T = -(~on).float()
         rew = (RW["c_d"] * D + RW["c_g"] * G + RW["c_c"] * C + RW["c_s"] * S + RW["c_t"] * T)
+        V = torch.zeros_like(rew)
+        if RW.get("c_sep", 0.0) > 0 or RW.get("c_viol", 0.0) > 0:
+            keep = a_safe.unsqueeze(-1) + RW["sep_margin"]
+            short_m = (torch.clamp(keep - dd, min=0).sum(-1)
+                       + torch.clamp(keep - surf, min=0).sum(-1)) / a_safe
+            viol = ((dd < a_safe.unsqueeze(-1)).float().sum(-1)
+                    + (surf < a_safe.unsqueeze(-1)).float().sum(-1))
+            V = -(RW["c_sep"] * short_m + RW["c_viol"] * viol) * (~on).float()
+            rew = rew + V
         alive = self.alive.float()
         self.rew = rew * alive
-        for k, v in (("D", D), ("G", G), ("C", C), ("S", S), ("T", T)):
+        for k, v in (("D", D), ("G", G), ("C", C), ("S", S), ("T", T), ("V", V)):
             self.terms[k] = v * alive
         self.contacts = contacts * alive
 

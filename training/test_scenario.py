@@ -164,7 +164,71 @@ def test_recipe_v2_sampling_and_reward():
     assert torch.allclose(S_in - sc.terms["S"], torch.full_like(S_in, 0.2), atol=1e-4)
 
 
+def test_recipe_v3_gap_sampling_and_separation_reward():
+    """Recipe v3: gap episodes put a failed, frozen agent f on another agent j's straight line
+    with an obstacle surface 1.0-1.9 alpha_safe (or 2.4-3.2) beside it, and f stays there; the
+    separation term V counts from alpha_safe + SEP_MARGIN, adds c_viol per neighbour or surface
+    within alpha_safe, and is not paid on the goal."""
+    from laei_scenario import KEEP, REWARD_V3, SEP_MARGIN, SPACING
+    torch.manual_seed(0)
+    nb = 256
+    env = make_env(nb, seed=5, fixed_eta=False, reassign=True, failures=True, reward=REWARD_V3,
+                   p_default_eta=0.25, p_parked=0.25, edge_frac=0.65, p_gap=0.5)
+    sc = env.scenario
+    env.reset()
+    gap = sc.gap_failed >= 0
+    assert 0.25 < gap.float().mean() <= 0.5, gap.float().mean()
+    assert torch.all((~sc.alive).sum(1) == gap.long())
+    b = torch.nonzero(gap).flatten()
+    f, j = sc.gap_failed[b], sc.gap_victim[b]
+    pos, goals, obst = sc.positions(), sc.goals(), sc.obstacles()
+    F, s, g = pos[b, f], pos[b, j], goals[b, j]
+    e = (g - s) / torch.linalg.vector_norm(g - s, dim=-1, keepdim=True)
+    rel = F - s
+    off = (rel[:, 0] * e[:, 1] - rel[:, 1] * e[:, 0]).abs()           # distance to j's line
+    along = (rel * e).sum(-1) / torch.linalg.vector_norm(g - s, dim=-1)
+    assert off.max() <= 0.03 + 1e-5 and along.min() > 0.3 and along.max() < 0.7
+    surf = (torch.linalg.vector_norm(obst[b, :, :2] - F.unsqueeze(1), dim=-1)
+            - obst[b, :, 2]).min(1).values / sc.eta[b, 0]
+    assert surf.min() > 1.0 - 1e-4 and surf.max() < 3.2 + 1e-4
+    assert ((surf < 1.9 + 1e-4).float().mean()) > 0.6                 # mostly impassable
+    others = torch.ones(len(b), N_AGENTS, dtype=torch.bool)
+    others[torch.arange(len(b)), f] = False
+    dF = torch.linalg.vector_norm(pos[b] - F.unsqueeze(1), dim=-1)
+    assert dF[others].min() > SPACING - 1e-5
+    # f never moves, even when pushed
+    for _ in range(20):
+        env.step([torch.rand(nb, 2) * 2 - 1 for _ in range(N_AGENTS)])
+    assert torch.equal(sc.positions()[b, f], F) and torch.all(sc.velocities()[b, f] == 0)
+    assert torch.all(sc.gap_failed[~gap] == -1)
+    # V: agent 0 beside agent 1 at alpha_safe + margin/2, then inside alpha_safe, then on goal
+    env1 = make_env(1, seed=0, reward=REWARD_V3)
+    sc1 = env1.scenario
+    env1.reset()
+    a = 0.15
+    eta = np.array([a, 1.0, 0.3, 2.0, 0.05, 0.0])
+    far = np.array([[-1.0, -1.0], [1.0, 1.0], [-1.0, 1.0], [1.0, -1.0], [0.0, 1.2]])
+    obst1 = np.array([[5.0 + k, 5.0, 0.1] for k in range(8)])
+    goals1 = far + 0.5
+    for d, want in ((a + SEP_MARGIN / 2, -(SEP_MARGIN / 2) / a),
+                    (a - 0.02, -(SEP_MARGIN + 0.02) / a - REWARD_V3["c_viol"])):
+        p = far.copy()
+        p[1] = p[0] + [d, 0.0]
+        sc1.set_state(p, np.zeros((5, 2)), goals1, obst1, eta)
+        sc1._compute_reward(sc1.positions(), sc1.velocities())
+        V = sc1.terms["V"][0]
+        assert abs(float(V[0]) - want) < 1e-4 and abs(float(V[1]) - want) < 1e-4, (d, V, want)
+        assert torch.all(V[2:] == 0)
+    g2 = goals1.copy()
+    g2[0] = p[0]
+    sc1.set_state(p, np.zeros((5, 2)), g2, obst1, eta)
+    sc1._compute_reward(sc1.positions(), sc1.velocities())
+    assert float(sc1.terms["V"][0, 0]) == 0 and float(sc1.terms["V"][0, 1]) < 0
+    assert KEEP > 0
+
+
 if __name__ == "__main__":
+    test_recipe_v3_gap_sampling_and_separation_reward()
     test_recipe_v2_sampling_and_reward()
     test_obs_matches_reference_along_rollouts()
     test_obs_special_cases()

@@ -17,7 +17,8 @@ import torch
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
-from laei_scenario import EPISODE_STEPS, N_AGENTS, REWARD, REWARD_V2, make_env  # noqa: E402
+from laei_scenario import (EPISODE_STEPS, N_AGENTS, REWARD, REWARD_V2, REWARD_V3,  # noqa: E402
+                           make_env)
 from mappo import Actor, Critic, RunningNorm  # noqa: E402
 
 MODES = {
@@ -31,6 +32,12 @@ RECIPES = {
     "v1": {"laei": dict(reward=REWARD), "ppo": dict(reward=REWARD)},
     "v2": {"laei": dict(reward=REWARD_V2, p_default_eta=0.25, p_parked=0.25, edge_frac=0.65),
            "ppo": dict(reward=REWARD)},
+    # v3 (README "Recipe v3"): v2 + separation kept by the policy (alpha_safe + the filter's
+    # margin, REWARD_V3) + a failed agent in an obstacle gap on another's line (drawn in 45 %
+    # of the episodes, ~29 % fit: place_gap), c_t = 0.03
+    "v3": {"laei": dict(reward=REWARD_V3, p_default_eta=0.25, p_parked=0.25, edge_frac=0.65,
+                        p_gap=0.45),
+           "ppo": dict(reward=REWARD)},
 }
 
 
@@ -40,7 +47,8 @@ def parse(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--recipe", choices=sorted(RECIPES), default="v1",
                     help="reward and scenario sampling (README: v1 = the shipped models, "
-                         "v2 = time penalty, speed dead zone, default-eta/parked/edge episodes)")
+                         "v2 = time penalty, speed dead zone, default-eta/parked/edge episodes, "
+                         "v3 = v2 + separation from alpha_safe + margin, failed-UAV gaps)")
     ap.add_argument("--minutes", type=float, default=28.0, help="wall-time budget of training")
     ap.add_argument("--num-envs", type=int, default=512)
     ap.add_argument("--horizon", type=int, default=100, help="steps per rollout (divides 200)")
@@ -54,6 +62,9 @@ def parse(argv=None):
     ap.add_argument("--out", default=None, help="model dir (default <repo>/models/<name>)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--no-export", action="store_true")
+    ap.add_argument("--init", default=None,
+                    help="warm start: actor, critic and observation statistics from this "
+                         "checkpoint (fresh optimiser; lr schedule over --minutes as usual)")
     ap.add_argument("--ckpt", default=None,
                     help="checkpoint path (default training/checkpoints/<name>.pt)")
     return ap.parse_args(argv)
@@ -85,6 +96,13 @@ def main(argv=None):
     opt_a = torch.optim.Adam(actor.parameters(), lr=args.lr, eps=1e-5)
     opt_c = torch.optim.Adam(critic.parameters(), lr=args.lr, eps=1e-5)
     norm = RunningNorm()
+    if args.init:
+        init = torch.load(args.init, weights_only=False)
+        actor.load_state_dict(init["actor"])
+        critic.load_state_dict(init["critic"])
+        norm.load_state_dict(init["norm"])
+        print(f"[train] warm start from {args.init} ({init.get('recipe')}, "
+              f"{init.get('env_steps')} env steps)", flush=True)
 
     env.reset()
     obs = sc.all_obs().clone()                      # [B, 5, 50]
