@@ -49,7 +49,7 @@ resume after its offboard-loss RTL put it back in OFFBOARD by itself, as real PX
                  AUTO.RTL. After SIGCONT the bridge must send no setpoint and no command: PX4 would
                  take setpoints as a return to OFFBOARD.
 """
-import argparse, json, math, os, random, select, signal, socket, sys, time  # noqa: E401
+import argparse, json, math, os, random, select, signal, socket, struct, sys, time  # noqa: E401
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import common as A  # noqa: E402
@@ -85,9 +85,29 @@ class _Out:
             self.sock.sendto(bytes(buf), self.peer)
 
 
+# The kernel's receive time of each datagram (SCM_TIMESTAMPNS): a stub starved of CPU for a moment
+# still times the bridge's setpoints by when they arrived, not by when it got round to reading them.
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+
+
+def recv_stamped(sock, now):
+    """One datagram, its sender and its arrival on the stub's clock (`now()` if unstamped)."""
+    data, anc, _flags, addr = sock.recvmsg(65535, socket.CMSG_SPACE(16))
+    t = now()
+    for level, kind, cdata in anc:
+        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(cdata) >= 16:
+            sec, nsec = struct.unpack("qq", cdata[:16])
+            t -= max(0.0, time.time() - (sec + nsec * 1e-9))
+    return data, addr, t
+
+
 class Stub:
     def __init__(self, args, sock):
         self.args, self.sock = args, sock
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+        except OSError:
+            pass  # no kernel timestamps: arrival is when the datagram is read
         self.out = _Out(sock)
         self.mav = A.MAVLink(self.out, srcSystem=1, srcComponent=1)
         self.rx = A.MAVLink(None, srcSystem=1, srcComponent=1)
@@ -628,11 +648,14 @@ class Stub:
             for sock in readable:
                 while True:
                     try:
-                        data, addr = sock.recvfrom(65535)
+                        if sock is self.sock:
+                            data, addr, arrived = recv_stamped(sock, self.now)
+                        else:
+                            data, addr = sock.recvfrom(65535)
                     except BlockingIOError:
                         break
                     if sock is self.sock:
-                        self.on_datagram(data, addr, t)
+                        self.on_datagram(data, addr, min(arrived, t))
                     else:
                         self.op.on_datagram(data, addr, t)
             dt, last = t - last, t
