@@ -7,6 +7,12 @@ use std::time::Duration;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
+mod answers;
+use answers::{
+    COMMAND_WAIT_S, Guidance, addressed, command_answers, guidance_answers, guided_uavs,
+    launch_answers, print_answers,
+};
+
 #[derive(clap::Args, Debug)]
 pub struct FleetArgs {
     /// A supervisor's admin API, IP:PORT (repeatable; default: the fleet file's [mothership]
@@ -121,6 +127,11 @@ pub(crate) struct Client {
 impl Client {
     pub(crate) fn new(addr: String, token: Option<String>) -> Self {
         Self { addr, token }
+    }
+
+    /// The supervisor's `GET /status`, parsed.
+    pub(crate) async fn status(&self) -> Result<FleetStatus> {
+        serde_json::from_value(self.call("GET", "/status", None).await?).context("status answer")
     }
 
     pub(crate) async fn call(
@@ -294,14 +305,7 @@ async fn run_inner(a: FleetArgs) -> Result<()> {
                 .call("POST", "/reinstate", Some(serde_json::json!({"uav": uav})))
                 .await?;
             // Every UAV not failed flies a new assignment: each one's answer.
-            let status: FleetStatus =
-                serde_json::from_value(c.call("GET", "/status", None).await?).context("status")?;
-            let ids: Vec<u8> = status
-                .uavs
-                .iter()
-                .filter(|u| !u.failed && u.goal.is_some())
-                .map(|u| u.id)
-                .collect();
+            let ids = guided_uavs(c).await?;
             let report = guidance_answers(c, &answer, &ids, Guidance::Goal).await?;
             return print_answers("reinstate", &answer, &report, a.json);
         }
@@ -357,14 +361,7 @@ async fn run_inner(a: FleetArgs) -> Result<()> {
                 )
                 .await?;
             // Every operational UAV got one of the goals.
-            let status: FleetStatus =
-                serde_json::from_value(c.call("GET", "/status", None).await?).context("status")?;
-            let ids: Vec<u8> = status
-                .uavs
-                .iter()
-                .filter(|u| !u.failed && u.goal.is_some())
-                .map(|u| u.id)
-                .collect();
+            let ids = guided_uavs(c).await?;
             let report = guidance_answers(c, &answer, &ids, Guidance::Goal).await?;
             return print_answers("goals", &answer, &report, a.json);
         }
@@ -555,274 +552,13 @@ impl SwarmView {
     }
 }
 
-/// Which guidance a UAV's answer is awaited for.
-#[derive(Debug, Clone, Copy)]
-enum Guidance {
-    Goal,
-    Eta,
-}
-
-/// The UAVs a request for `uav` (all with `None`) addresses.
-async fn addressed(c: &Client, uav: Option<u8>) -> Result<Vec<u8>> {
-    if let Some(id) = uav {
-        return Ok(vec![id]);
-    }
-    let status: FleetStatus =
-        serde_json::from_value(c.call("GET", "/status", None).await?).context("status")?;
-    Ok(status.uavs.iter().map(|u| u.id).collect())
-}
-
-/// Each UAV's own LAEI_ACK for the guidance of the answer's (term, epoch), or none in time. A
-/// failed UAV is not sent guidance: it is reported as such, not waited for.
-async fn guidance_answers(
-    c: &Client,
-    answer: &serde_json::Value,
-    ids: &[u8],
-    what: Guidance,
-) -> Result<std::collections::BTreeMap<u64, serde_json::Value>> {
-    use serde_json::json;
-    let (Some(term), Some(epoch)) = (answer["term"].as_u64(), answer["epoch"].as_u64()) else {
-        bail!("the mothership's answer has no term and epoch: {answer}");
-    };
-    let mut waiting: std::collections::BTreeSet<u64> = ids.iter().map(|i| u64::from(*i)).collect();
-    let mut report = std::collections::BTreeMap::new();
-    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(COMMAND_WAIT_S);
-    while !waiting.is_empty() && tokio::time::Instant::now() < deadline {
-        tokio::time::sleep(Duration::from_millis(150)).await;
-        let status: FleetStatus =
-            serde_json::from_value(c.call("GET", "/status", None).await?).context("status")?;
-        for u in &status.uavs {
-            let id = u64::from(u.id);
-            if !waiting.contains(&id) {
-                continue;
-            }
-            if u.failed {
-                waiting.remove(&id);
-                report.insert(id, json!({ "accepted": true, "answer": "failed: not sent guidance", "result": null }));
-                continue;
-            }
-            let ack = match what {
-                Guidance::Goal => u.assignment_ack.as_ref(),
-                Guidance::Eta => u.eta_ack.as_ref(),
-            };
-            // Its answer to this (term, epoch) or a later one (a later epoch supersedes it).
-            let Some(ack) = ack.filter(|a| (u64::from(a.term), u64::from(a.seq)) >= (term, epoch))
-            else {
-                continue;
-            };
-            waiting.remove(&id);
-            let accepted = ack.result == "accepted";
-            let answer = if accepted {
-                format!("accepted (term {}, epoch {})", ack.term, ack.seq)
-            } else {
-                format!("refused by the UAV: {}", ack.result)
-            };
-            report.insert(
-                id,
-                json!({ "accepted": accepted, "answer": answer, "result": ack.result }),
-            );
-        }
-    }
-    for id in waiting {
-        report.insert(
-            id,
-            json!({ "accepted": false, "answer": format!("no answer within {COMMAND_WAIT_S} s"), "result": null }),
-        );
-    }
-    Ok(report)
-}
-
-/// Seconds the console waits for each UAV's own answer to a command.
-const COMMAND_WAIT_S: f64 = 3.0;
-
-/// Prints each UAV's answer (`UAV 3: accepted`, or the JSON of the request and the answers) and
-/// fails unless every addressed UAV accepted.
-fn print_answers(
-    what: &str,
-    request: &serde_json::Value,
-    report: &std::collections::BTreeMap<u64, serde_json::Value>,
-    json: bool,
-) -> Result<()> {
-    if json {
-        println!(
-            "{}",
-            serde_json::json!({ "request": request, "uavs": report })
-        );
-    } else {
-        for (id, line) in report {
-            println!("UAV {id}: {}", line["answer"].as_str().unwrap_or("?"));
-        }
-    }
-    let accepted = report.values().filter(|r| r["accepted"] == true).count();
-    if accepted < report.len() {
-        bail!("{what}: {accepted} of {} UAVs accepted", report.len());
-    }
-    Ok(())
-}
-
-/// Each addressed UAV's own answer to a START/HOLD/LAND/RTL: its LAEI_ACK for the command's
-/// (term, sequence), read from the supervisor's status, or none within `wait` seconds.
-async fn command_answers(
-    c: &Client,
-    answer: &serde_json::Value,
-    wait: f64,
-) -> Result<std::collections::BTreeMap<u64, serde_json::Value>> {
-    use serde_json::json;
-    let term = answer["term"].as_u64();
-    let mut waiting: std::collections::BTreeMap<u64, u64> = answer["seq"]
-        .as_object()
-        .map(|m| {
-            m.iter()
-                .filter_map(|(id, seq)| Some((id.parse().ok()?, seq.as_u64()?)))
-                .collect()
-        })
-        .unwrap_or_default();
-    let mut report = std::collections::BTreeMap::new();
-    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(wait.max(0.1));
-    while !waiting.is_empty() && tokio::time::Instant::now() < deadline {
-        tokio::time::sleep(Duration::from_millis(150)).await;
-        let status: FleetStatus =
-            serde_json::from_value(c.call("GET", "/status", None).await?).context("status")?;
-        for u in &status.uavs {
-            let id = u64::from(u.id);
-            let Some(seq) = waiting.get(&id).copied() else {
-                continue;
-            };
-            let Some(ack) = u
-                .command_ack
-                .as_ref()
-                .filter(|a| u64::from(a.seq) == seq && term.is_none_or(|t| u64::from(a.term) == t))
-            else {
-                continue;
-            };
-            waiting.remove(&id);
-            let accepted = ack.result == "accepted";
-            let answer = if accepted {
-                format!("accepted ({})", u.phase)
-            } else {
-                format!(
-                    "refused by the UAV: {} (not possible in phase {}{})",
-                    ack.result,
-                    u.phase,
-                    u.px4_mode
-                        .as_ref()
-                        .map(|m| format!(", PX4 {m}"))
-                        .unwrap_or_default()
-                )
-            };
-            report.insert(
-                id,
-                json!({ "accepted": accepted, "answer": answer, "result": ack.result }),
-            );
-        }
-    }
-    for id in waiting.keys() {
-        report.insert(
-            *id,
-            json!({ "accepted": false, "answer": format!("no answer within {wait} s"), "result": null }),
-        );
-    }
-    Ok(report)
-}
-
-/// Phases a UAV is in only after it accepted a launch.
-const LAUNCHED: [&str; 5] = [
-    "priming",
-    "arming",
-    "entering_offboard",
-    "climbing",
-    "mission",
-];
-
-/// Each addressed UAV's own answer to a launch: held back by the mothership (and why), its
-/// LAEI_ACK (accepted, or refused with its no-go checks), or none within `wait` seconds.
-async fn launch_answers(
-    c: &Client,
-    answer: &serde_json::Value,
-    wait: f64,
-) -> Result<std::collections::BTreeMap<u64, serde_json::Value>> {
-    use serde_json::json;
-    let mut report = std::collections::BTreeMap::new();
-    if let Some(held) = answer["held"].as_object() {
-        for (id, why) in held {
-            let id: u64 = id.parse().unwrap_or(0);
-            report.insert(
-                id,
-                json!({ "launched": false, "answer": format!("not sent: {}", why.as_str().unwrap_or("?")) }),
-            );
-        }
-    }
-    let term = answer["term"].as_u64();
-    let mut waiting: std::collections::BTreeMap<u64, u64> = answer["seq"]
-        .as_object()
-        .map(|m| {
-            m.iter()
-                .filter_map(|(id, seq)| Some((id.parse().ok()?, seq.as_u64()?)))
-                .collect()
-        })
-        .unwrap_or_default();
-    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(wait.max(0.1));
-    while !waiting.is_empty() && tokio::time::Instant::now() < deadline {
-        tokio::time::sleep(Duration::from_millis(200)).await;
-        let status: FleetStatus =
-            serde_json::from_value(c.call("GET", "/status", None).await?).context("status")?;
-        for u in &status.uavs {
-            let id = u64::from(u.id);
-            let Some(seq) = waiting.get(&id).copied() else {
-                continue;
-            };
-            let Some(ack) = u
-                .command_ack
-                .as_ref()
-                .filter(|a| u64::from(a.seq) == seq && term.is_none_or(|t| u64::from(a.term) == t))
-            else {
-                // Every answer lost: the UAV's own state still says whether it launched.
-                if LAUNCHED.contains(&u.phase.as_str()) {
-                    waiting.remove(&id);
-                    report.insert(
-                        id,
-                        json!({ "launched": true, "answer": format!("launched ({}; its answer was lost)", u.phase) }),
-                    );
-                }
-                continue;
-            };
-            waiting.remove(&id);
-            let launched = ack.result == "accepted";
-            let detail = if launched {
-                "launched: priming, then ARM once PX4's pre-arm checks pass".to_string()
-            } else {
-                let failing: Vec<&str> = u
-                    .checks
-                    .iter()
-                    .filter(|(_, v)| *v == "no-go")
-                    .map(|(k, _)| k.as_str())
-                    .collect();
-                format!(
-                    "refused by the UAV: {} ({})",
-                    ack.result,
-                    failing.join(", ")
-                )
-            };
-            report.insert(id, json!({ "launched": launched, "answer": detail }));
-        }
-    }
-    for id in waiting.keys() {
-        report.insert(
-            *id,
-            json!({ "launched": false, "answer": format!("no answer within {wait} s") }),
-        );
-    }
-    Ok(report)
-}
-
 /// What a harness does in the operator's place: waits until every UAV of the fleet reports go
 /// (within `within`), then launches them all through the admin API, as `laei fleet launch`
 /// does, and checks that each UAV accepted. Returns the seconds it waited for go.
 pub(crate) async fn launch_when_go(c: &Client, n: usize, within: Duration) -> Result<f64> {
     let started = tokio::time::Instant::now();
     loop {
-        let status: FleetStatus =
-            serde_json::from_value(c.call("GET", "/status", None).await?).context("status")?;
+        let status = c.status().await?;
         let go = status.uavs.iter().filter(|u| u.go).count();
         if go >= n && n > 0 {
             break;

@@ -331,26 +331,7 @@ mod mock {
         let report_path = a.report.clone();
         // Ctrl-C or SIGTERM ends the world like a `shutdown` request: the report is written and
         // the exit is clean.
-        let stop = async {
-            #[cfg(unix)]
-            {
-                let mut term =
-                    tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
-                tokio::select! {
-                    _ = tokio::signal::ctrl_c() => {}
-                    _ = async {
-                        match term.as_mut() {
-                            Some(t) => { t.recv().await; }
-                            None => std::future::pending::<()>().await,
-                        }
-                    } => {}
-                }
-            }
-            #[cfg(not(unix))]
-            {
-                let _ = tokio::signal::ctrl_c().await;
-            }
-        };
+        let stop = super::shutdown_signal();
         let task = tokio::spawn(laei_mock_px4::run_until(opts, tx, stop));
         if let Ok(ready) = rx.await {
             // One machine-readable line for whoever started us (the demo reads it).
@@ -391,6 +372,29 @@ pub fn swarm_key(fleet_path: &Path, fleet: &Fleet) -> Result<Option<laei_proto::
 }
 
 pub use laei_config::relative_to;
+
+/// Ctrl-C or SIGTERM (systemd's stop), whichever comes first: the daemons end on it as on a
+/// `shutdown` request, writing their summaries and reports.
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        let mut term =
+            tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => {}
+            _ = async {
+                match term.as_mut() {
+                    Some(t) => { t.recv().await; }
+                    None => std::future::pending::<()>().await,
+                }
+            } => {}
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
 
 /// `laei fleet status | head -1`: once the reader has closed the pipe, printing to stdout fails
 /// and `println!` panics. The reader had what it wanted: exit quietly, as a Unix tool killed by

@@ -180,19 +180,7 @@ pub async fn run(a: MothershipArgs) -> Result<()> {
         admin_token,
         events_log: a.events.clone(),
     };
-    let stop = async {
-        #[cfg(unix)]
-        {
-            let mut term =
-                tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
-            tokio::select! {
-                _ = tokio::signal::ctrl_c() => {},
-                _ = async { match term.as_mut() { Some(t) => { t.recv().await; } None => std::future::pending::<()>().await } } => {},
-            }
-        }
-        #[cfg(not(unix))]
-        let _ = tokio::signal::ctrl_c().await;
-    };
+    let stop = crate::shutdown_signal();
     let summary = daemon::run(opts, stop).await?;
     tracing::info!(
         "mothership exiting: term {}, epoch {}, {} detection(s), {} recovery(ies), {} takeover(s)",
