@@ -16,7 +16,7 @@ out=${3:-out/edge}
 # scripts/test.sh sets up).
 if [ ! -x "$board" ] && [ -z "${1:-}" ]; then
   echo "== building $board ==" >&2
-  cargo build --profile cross --target aarch64-unknown-linux-gnu --bin laei
+  cargo build --profile cross --target aarch64-unknown-linux-gnu --no-default-features --bin laei
 fi
 if [ ! -x "$host" ] && [ -z "${2:-}" ]; then
   echo "== building $host ==" >&2

@@ -49,8 +49,10 @@ cargo clippy --workspace --all-targets --quiet -- -D warnings
 echo "== cargo test =="
 mkdir -p target
 cargo test --workspace --no-fail-fast 2>&1 | tee target/test-output.txt
-echo "== aarch64: the laei binary cross-builds; the policy tests run under qemu-aarch64 =="
-cargo build --profile cross --target "$aarch64" -p laei --quiet
+echo "== the vehicle build's crate tree holds no lab crate =="
+./scripts/deploy-size.sh --tree
+echo "== aarch64: the vehicle binary (no lab) cross-builds; the policy tests run under qemu-aarch64 =="
+cargo build --profile cross --target "$aarch64" -p laei --no-default-features --bin laei --quiet
 cargo test --profile cross --target "$aarch64" -p laei-policy --no-fail-fast 2>&1 | tee target/test-output-aarch64.txt
 echo "== aarch64: the edge device in the loop (policy-serve under qemu-aarch64, laei eval --remote-policy) =="
 # target/debug/laei is the binary cargo test built (building `-p laei` alone would unify other

@@ -1,17 +1,15 @@
 //! `laei fleet …`: the operator's console, a client of the mothership's admin API.
 
 use anyhow::{Context, Result, bail};
+use laei_fleet::Client;
+use laei_fleet::answers::{
+    Answers, COMMAND_WAIT_S, Guidance, addressed, command_answers, guidance_answers, guided_uavs,
+    launch_answers,
+};
+use laei_fleet::go_column;
 use laei_mothership::status::FleetStatus;
 use std::path::PathBuf;
 use std::time::Duration;
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
-use tokio::net::TcpStream;
-
-mod answers;
-use answers::{
-    COMMAND_WAIT_S, Guidance, addressed, command_answers, guidance_answers, guided_uavs,
-    launch_answers, print_answers,
-};
 
 #[derive(clap::Args, Debug)]
 pub struct FleetArgs {
@@ -119,77 +117,6 @@ pub enum FleetCmd {
     Rtl { uav: Option<u8> },
 }
 
-pub(crate) struct Client {
-    addr: String,
-    token: Option<String>,
-}
-
-impl Client {
-    pub(crate) fn new(addr: String, token: Option<String>) -> Self {
-        Self { addr, token }
-    }
-
-    /// The supervisor's `GET /status`, parsed.
-    pub(crate) async fn status(&self) -> Result<FleetStatus> {
-        serde_json::from_value(self.call("GET", "/status", None).await?).context("status answer")
-    }
-
-    pub(crate) async fn call(
-        &self,
-        method: &str,
-        path: &str,
-        body: Option<serde_json::Value>,
-    ) -> Result<serde_json::Value> {
-        let connect =
-            tokio::time::timeout(Duration::from_secs(3), TcpStream::connect(&self.addr)).await;
-        let mut s = match connect {
-            Ok(Ok(s)) => s,
-            Ok(Err(e)) => bail!(
-                "the mothership is unreachable at {} ({e}); is `laei mothership` running, and is --admin right?",
-                self.addr
-            ),
-            Err(_) => bail!("the mothership at {} did not answer within 3 s", self.addr),
-        };
-        let body = body.map(|b| b.to_string()).unwrap_or_default();
-        let auth = self
-            .token
-            .as_ref()
-            .map(|t| format!("Authorization: Bearer {t}\r\n"))
-            .unwrap_or_default();
-        let req = format!(
-            "{method} {path} HTTP/1.1\r\nHost: {}\r\n{auth}Content-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
-            self.addr,
-            body.len()
-        );
-        s.write_all(req.as_bytes()).await?;
-        let mut resp = Vec::new();
-        tokio::time::timeout(Duration::from_secs(5), s.read_to_end(&mut resp))
-            .await
-            .context("no answer from the mothership in 5 s")??;
-        let text = String::from_utf8_lossy(&resp);
-        let (head, body) = text
-            .split_once("\r\n\r\n")
-            .context("malformed HTTP answer")?;
-        let code: u16 = head
-            .split_whitespace()
-            .nth(1)
-            .and_then(|c| c.parse().ok())
-            .context("malformed HTTP status line")?;
-        let value: serde_json::Value =
-            serde_json::from_str(body.trim()).unwrap_or(serde_json::Value::Null);
-        match code {
-            200 => Ok(value),
-            401 => bail!(
-                "the mothership refused the token (401): check --token-file / [mothership] admin_token_file"
-            ),
-            _ => bail!(
-                "the mothership refused ({code}): {}",
-                value["error"].as_str().unwrap_or(body.trim())
-            ),
-        }
-    }
-}
-
 /// An error already printed on stdout as `{"ok": false, "error": …}` (with `--json`), so a
 /// script reading the JSON sees it; the process still exits 1.
 #[derive(Debug, thiserror::Error)]
@@ -225,7 +152,7 @@ async fn run_inner(a: FleetArgs) -> Result<()> {
     let token_file = a.token_file.clone().or_else(|| {
         fleet.as_ref().and_then(|f| {
             (!f.mothership.admin_token_file.trim().is_empty())
-                .then(|| crate::relative_to(&a.fleet, &f.mothership.admin_token_file))
+                .then(|| laei_config::relative_to(&a.fleet, &f.mothership.admin_token_file))
         })
     });
     let token = match token_file {
@@ -239,10 +166,7 @@ async fn run_inner(a: FleetArgs) -> Result<()> {
     };
     let clients: Vec<Client> = addrs
         .into_iter()
-        .map(|addr| Client {
-            addr,
-            token: token.clone(),
-        })
+        .map(|addr| Client::new(addr, token.clone()))
         .collect();
     let cmd =
         |uav: Option<u8>, command: &str| serde_json::json!({ "uav": uav, "command": command });
@@ -427,7 +351,7 @@ impl SwarmView {
                 .call("GET", "/status", None)
                 .await
                 .map_err(|e| format!("{e:#}"));
-            answers.push((c.addr.clone(), r));
+            answers.push((c.addr().to_string(), r));
         }
         Self { answers }
     }
@@ -552,75 +476,6 @@ impl SwarmView {
     }
 }
 
-/// What a harness does in the operator's place: waits until every UAV of the fleet reports go
-/// (within `within`), then launches them all through the admin API, as `laei fleet launch`
-/// does, and checks that each UAV accepted. Returns the seconds it waited for go.
-pub(crate) async fn launch_when_go(c: &Client, n: usize, within: Duration) -> Result<f64> {
-    let started = tokio::time::Instant::now();
-    loop {
-        let status = c.status().await?;
-        let go = status.uavs.iter().filter(|u| u.go).count();
-        if go >= n && n > 0 {
-            break;
-        }
-        if started.elapsed() > within {
-            let no_go: Vec<String> = status
-                .uavs
-                .iter()
-                .filter(|u| !u.go)
-                .map(|u| format!("UAV {} {} ({})", u.id, go_column(u), u.phase))
-                .collect();
-            bail!(
-                "only {go} of {n} UAVs reported go within {:.0} s: {}",
-                within.as_secs_f64(),
-                no_go.join("; ")
-            );
-        }
-        tokio::time::sleep(Duration::from_millis(200)).await;
-    }
-    let waited = started.elapsed().as_secs_f64();
-    let answer = c
-        .call("POST", "/launch", Some(serde_json::json!({})))
-        .await?;
-    let report = launch_answers(c, &answer, 3.0).await?;
-    let refused: Vec<String> = report
-        .iter()
-        .filter(|(_, r)| r["launched"] != true)
-        .map(|(id, r)| format!("UAV {id}: {}", r["answer"].as_str().unwrap_or("?")))
-        .collect();
-    if !refused.is_empty() {
-        bail!("launch: {}", refused.join("; "));
-    }
-    Ok(waited)
-}
-
-/// `go`, or `no-go: check, check` from the UAV's checklist while it waits on the ground; once
-/// launched the checklist no longer applies (it is never on the ground and ready in flight), so the
-/// column says where the launch went instead.
-fn go_column(u: &laei_mothership::status::UavStatus) -> String {
-    match u.phase.as_str() {
-        "priming" | "arming" | "entering_offboard" | "climbing" | "mission" | "landing"
-        | "returning" => return "launched".into(),
-        "landed" => return "landed".into(),
-        "yielded" => return "yielded".into(),
-        _ => {}
-    }
-    if u.go {
-        return "go".into();
-    }
-    let failing: Vec<&str> = u
-        .checks
-        .iter()
-        .filter(|(_, v)| *v == "no-go")
-        .map(|(k, _)| k.as_str())
-        .collect();
-    if failing.is_empty() {
-        "-".into()
-    } else {
-        format!("no-go: {}", failing.join(", "))
-    }
-}
-
 fn print_status(v: &serde_json::Value) -> Result<()> {
     let s: FleetStatus = serde_json::from_value(v.clone()).context("status answer")?;
     println!(
@@ -683,62 +538,27 @@ fn print_status(v: &serde_json::Value) -> Result<()> {
     Ok(())
 }
 
-#[cfg(test)]
-mod tests {
-    use super::go_column;
-    use laei_mothership::status::UavStatus;
-
-    fn uav(phase: &str, go: bool, failing: &[&str]) -> UavStatus {
-        UavStatus {
-            id: 1,
-            phase: phase.into(),
-            armed: false,
-            offboard: false,
-            mode: "guided".into(),
-            position: None,
-            velocity: None,
-            goal: None,
-            goal_id: None,
-            distance: None,
-            link_age_s: None,
-            battery_pct: None,
-            link_quality_pct: None,
-            at_goal: false,
-            failed: false,
-            acked: None,
-            flying: None,
-            go,
-            checks: failing
-                .iter()
-                .map(|c| (c.to_string(), "no-go".to_string()))
-                .collect(),
-            px4_mode: None,
-            yield_reason: None,
-            command_ack: None,
-            assignment_ack: None,
-            eta_ack: None,
-            last_text: None,
+/// Prints each UAV's answer (`UAV 3: accepted`, or the JSON of the request and the answers) and
+/// fails unless every addressed UAV accepted.
+fn print_answers(
+    what: &str,
+    request: &serde_json::Value,
+    report: &Answers,
+    json: bool,
+) -> Result<()> {
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({ "request": request, "uavs": report })
+        );
+    } else {
+        for (id, line) in report {
+            println!("UAV {id}: {}", line["answer"].as_str().unwrap_or("?"));
         }
     }
-
-    #[test]
-    fn the_launch_column_shows_the_checklist_on_the_ground_and_the_launch_after_it() {
-        assert_eq!(go_column(&uav("ready", true, &[])), "go");
-        assert_eq!(
-            go_column(&uav("ready", false, &["px4_prearm", "neighbors"])),
-            "no-go: neighbors, px4_prearm"
-        );
-        // In flight the on_ground check fails by design: the column must not call that no-go.
-        assert_eq!(
-            go_column(&uav("climbing", false, &["on_ground"])),
-            "launched"
-        );
-        assert_eq!(
-            go_column(&uav("mission", false, &["on_ground"])),
-            "launched"
-        );
-        assert_eq!(go_column(&uav("yielded", false, &[])), "yielded");
-        assert_eq!(go_column(&uav("landed", false, &[])), "landed");
-        assert_eq!(go_column(&uav("unknown", false, &[])), "-");
+    let accepted = report.values().filter(|r| r["accepted"] == true).count();
+    if accepted < report.len() {
+        bail!("{what}: {accepted} of {} UAVs accepted", report.len());
     }
+    Ok(())
 }

@@ -128,7 +128,8 @@ pub async fn run(a: MothershipArgs) -> Result<()> {
             "no swarm endpoints: guidance goes nowhere (set [swarm] endpoints or --endpoint)"
         );
     }
-    let key = crate::swarm_key(&a.fleet, &fleet)?;
+    let key = laei_proto::SigningKey::load_swarm_key(fleet.swarm_key_path(&a.fleet)?.as_deref())
+        .with_context(|| format!("[swarm] key_file in {}", a.fleet.display()))?;
     let admin_addr = a.admin.clone().unwrap_or_else(|| match role {
         Role::Primary => fleet.mothership.admin.clone(),
         Role::Backup => fleet.mothership.backup_admin.clone(),
@@ -144,13 +145,13 @@ pub async fn run(a: MothershipArgs) -> Result<()> {
     let admin_token = if fleet.mothership.admin_token_file.trim().is_empty() {
         None
     } else {
-        let p = crate::relative_to(&a.fleet, &fleet.mothership.admin_token_file);
+        let p = laei_config::relative_to(&a.fleet, &fleet.mothership.admin_token_file);
         let t = std::fs::read_to_string(&p)
             .with_context(|| format!("read the admin token file {}", p.display()))?;
         Some(t.trim().to_string())
     };
     let journal = a.journal.clone().unwrap_or_else(|| {
-        crate::relative_to(
+        laei_config::relative_to(
             &a.fleet,
             &format!(
                 "laei-{}.journal.json",
@@ -180,7 +181,7 @@ pub async fn run(a: MothershipArgs) -> Result<()> {
         admin_token,
         events_log: a.events.clone(),
     };
-    let stop = crate::shutdown_signal();
+    let stop = laei_link::signal::shutdown_signal();
     let summary = daemon::run(opts, stop).await?;
     tracing::info!(
         "mothership exiting: term {}, epoch {}, {} detection(s), {} recovery(ies), {} takeover(s)",
@@ -204,20 +205,10 @@ pub struct KeygenArgs {
 }
 
 pub fn keygen(a: KeygenArgs) -> Result<()> {
-    use rand::RngCore;
-    let mut k = [0u8; 32];
-    rand::rngs::OsRng.fill_bytes(&mut k);
-    let key = laei_proto::SigningKey::from_bytes(k);
     if a.out.exists() {
         anyhow::bail!("{} exists; not overwriting a key", a.out.display());
     }
-    std::fs::write(&a.out, format!("{}\n", key.to_hex()))
-        .with_context(|| format!("write {}", a.out.display()))?;
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        std::fs::set_permissions(&a.out, std::fs::Permissions::from_mode(0o600))?;
-    }
+    let key = laei_proto::SigningKey::write_new(&a.out)?;
     println!(
         "wrote {} (fingerprint {})",
         a.out.display(),

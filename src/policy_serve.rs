@@ -25,7 +25,7 @@ pub async fn run(a: PolicyServeArgs) -> Result<()> {
         Some(d) => d.clone(),
         None => {
             let fleet = Fleet::load(&a.fleet)?;
-            crate::model_dir(&a.fleet, &fleet, None)
+            fleet.model_dir(&a.fleet, None)
         }
     };
     let policy = crate::load_policy(&dir)?;

@@ -170,7 +170,7 @@ fn silent_px4_and_garbage_bytes() {
             "--summary",
         ])
         .arg(&summary)
-        .stdout(Stdio::null())
+        .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawn");
@@ -189,31 +189,34 @@ fn silent_px4_and_garbage_bytes() {
         sink.send_to(&[0xFD, 0x09, 0x00], bridge_addr)
             .expect("send truncated");
     }
-    // Garbage on the swarm socket too: the bridge logs where it listens.
+    // Garbage on the swarm socket too.
     let stderr = child.0.stderr.take().expect("stderr");
-    let (tx, rx) = std::sync::mpsc::channel::<String>();
     let reader = std::thread::spawn(move || {
         let mut all = String::new();
         for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            let _ = tx.send(line.clone());
             all.push_str(&line);
             all.push('\n');
         }
         all
     });
-    let swarm_port: u16 = loop {
-        let line = rx
-            .recv_timeout(Duration::from_secs(5))
-            .expect("the bridge logs its sockets");
-        if let Some(rest) = line.split("swarm=Some(").nth(1) {
-            let addr = rest.split(')').next().expect("address");
-            break addr
-                .rsplit(':')
-                .next()
-                .and_then(|p| p.parse().ok())
-                .expect("port");
+    // Where its swarm socket is: its machine-readable READY line on stdout.
+    let stdout = child.0.stdout.take().expect("stdout");
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<String>();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            let _ = ready_tx.send(line);
         }
-    };
+    });
+    let ready = ready_rx
+        .recv_timeout(Duration::from_secs(5))
+        .expect("the bridge prints its READY line");
+    let ready: serde_json::Value =
+        serde_json::from_str(ready.strip_prefix("READY ").expect("READY line")).expect("json");
+    let swarm_port: u16 = ready["swarm"]
+        .as_str()
+        .and_then(|a| a.rsplit(':').next()?.parse().ok())
+        .expect("swarm port");
+    assert_eq!(ready["uav"], 1, "{ready}");
     for junk in [
         &b"not json"[..],
         b"{\"v\":1}",

@@ -42,13 +42,8 @@ fn wait_for(what: &str, within: Duration, mut f: impl FnMut() -> bool) {
     }
 }
 
-struct Kill(std::process::Child);
-impl Drop for Kill {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+mod common;
+use common::Kill;
 
 #[test]
 fn the_console_reports_every_uavs_answer_through_a_reinstatement_and_a_failover() {
@@ -79,22 +74,22 @@ fn the_console_reports_every_uavs_answer_through_a_reinstatement_and_a_failover(
             let _ = tx.send(line);
         }
     });
-    // The demo names both supervisors' admin APIs.
-    let mut log = Vec::new();
-    let admins: Vec<String> = loop {
-        let line = rx
-            .recv_timeout(Duration::from_secs(60))
-            .unwrap_or_else(|_| panic!("no `motherships up` line:\n{}", log.join("\n")));
-        if line.contains("motherships up") {
-            let words: Vec<&str> = line.split_whitespace().collect();
-            break words
-                .windows(2)
-                .filter(|w| w[0] == "--admin")
-                .map(|w| w[1].trim_matches('`').to_string())
-                .collect();
+    // The demo names both supervisors' admin APIs in its readiness file.
+    let log = std::sync::Mutex::new(Vec::<String>::new());
+    let ready = common::demo_ready(dir.path(), &mut demo.0, Duration::from_secs(60), || {
+        while let Ok(l) = rx.try_recv() {
+            log.lock().unwrap_or_else(|e| e.into_inner()).push(l);
         }
-        log.push(line);
-    };
+        log.lock().unwrap_or_else(|e| e.into_inner()).join("\n")
+    });
+    let admins: Vec<String> = ready["admins"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|s| s.as_str().map(String::from))
+                .collect()
+        })
+        .unwrap_or_default();
     assert_eq!(admins.len(), 2, "{admins:?}");
 
     // Flying: the primary leads with term 1, every UAV in its mission.

@@ -132,6 +132,53 @@ fn demo_flies_every_uav_to_its_goal_without_collisions() {
         text.contains("SET_POSITION_TARGET_LOCAL_NED"),
         "the bridge's setpoints in the dump"
     );
+    same_decisions_in_process(&summary);
+}
+
+/// One control pipeline (issue 18): the canonical mission flown in process (`laei_sim::fly`: the
+/// same bridge, mock and supervisor cores on a virtual clock, every output delivered) makes the
+/// same decisions as the five processes of `laei demo`: the same goal for every UAV at the end,
+/// every UAV there, no collision, and paths of the same length up to the processes' timing.
+fn same_decisions_in_process(summary: &serde_json::Value) {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let fleet = laei_config::Fleet::load(std::path::Path::new(&format!("{root}/fleet.toml")))
+        .expect("fleet.toml");
+    let model = laei_policy::Policy::load_dir(std::path::Path::new(&format!("{root}/models/laei")))
+        .expect("the shipped model")
+        .model();
+    let opts = laei_sim::SimOptions {
+        policy: Some(model),
+        supervisor: true,
+        ..Default::default()
+    };
+    let flown = laei_sim::fly(&fleet, &opts).expect("in-process mission");
+    assert!(flown.finished, "in process: {:?}", flown.phases);
+    let metrics = laei_sim::evaluate_against(&fleet, &flown.report, &flown.final_goals);
+    let demo_goals = summary["final_goals"].as_array().expect("final_goals");
+    let demo_uavs = summary["uavs"].as_array().expect("uavs");
+    for (i, m) in metrics.iter().enumerate() {
+        let g = flown.final_goals[i];
+        let d = &demo_goals[i];
+        let (dx, dy) = (d[0].as_f64().expect("x"), d[1].as_f64().expect("y"));
+        assert!(
+            (g.x - dx).abs() < 1e-6 && (g.y - dy).abs() < 1e-6,
+            "UAV {}: in process it ends at goal ({}, {}), in the demo at ({dx}, {dy})",
+            m.id,
+            g.x,
+            g.y
+        );
+        assert!(m.reached && m.collisions == 0, "in process: {m:?}");
+        let demo_path = demo_uavs[i]["path_length_m"]
+            .as_f64()
+            .expect("path_length_m");
+        let ratio = m.path_length_m / demo_path;
+        assert!(
+            (0.8..1.25).contains(&ratio),
+            "UAV {}: path {:.1} m in process, {demo_path:.1} m in the demo",
+            m.id,
+            m.path_length_m
+        );
+    }
 }
 
 fn assert_ok(out: &std::process::Output) {

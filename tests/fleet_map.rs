@@ -5,13 +5,8 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-struct Kill(std::process::Child);
-impl Drop for Kill {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+mod common;
+use common::Kill;
 
 #[test]
 fn the_map_shows_the_swarm_live_a_kill_and_a_hold_in_headless_chromium() {
@@ -55,16 +50,13 @@ fn the_map_shows_the_swarm_live_a_kill_and_a_hold_in_headless_chromium() {
             let _ = tx.send(line);
         }
     });
-    let mut seen = Vec::new();
-    let url = loop {
-        let line = rx
-            .recv_timeout(Duration::from_secs(60))
-            .unwrap_or_else(|_| panic!("no fleet map URL:\n{}", seen.join("\n")));
-        if let Some(u) = line.strip_prefix("fleet map: ") {
-            break u.trim().to_string();
-        }
-        seen.push(line);
-    };
+    let ready = common::demo_ready(&out, &mut demo.0, Duration::from_secs(60), || {
+        rx.try_iter().collect::<Vec<_>>().join("\n")
+    });
+    let url = ready["fleet_map"]
+        .as_str()
+        .expect("the demo's ready.json names the fleet map")
+        .to_string();
     assert!(
         url.starts_with("http://127.0.0.1:") && url.contains("?peer="),
         "{url}"

@@ -132,7 +132,7 @@ def compute_obs(pos, vel, goals, obst, eta):
 def sample_layouts(nb, radii, device, edge_frac=0.5, tries=256):
     """nb layouts: obstacle centres [nb, 8, 2] for the given radii [8], starts and goals [nb, 5, 2].
 
-    Half of them (edge_frac) like sim::scenario::random_fleet (obstacles in the middle 60 % of the
+    Half of them (edge_frac) like sim::random_fleet::random_fleet (obstacles in the middle 60 % of the
     width, starts on the west edge, goals on the east edge) rotated by k*90 deg; the rest uniform in
     [-1.3, 1.3]^2. Rejection sampling with `tries` candidates per item; if no candidate of an
     environment satisfies the constraints the one with the largest clearance is taken.

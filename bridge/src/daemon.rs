@@ -28,6 +28,40 @@ pub struct DaemonOptions {
     pub swarm_key: Option<SigningKey>,
     /// Where the signed streams' last timestamps are kept across restarts (`--swarm-state`).
     pub swarm_state: Option<std::path::PathBuf>,
+    /// Told once, when the sockets are open, where they are (`laei bridge` prints it as its
+    /// `READY {json}` line on stdout, for whoever started it).
+    pub ready: Option<tokio::sync::mpsc::UnboundedSender<BridgeReady>>,
+    /// Each [`STATS_PERIOD`]'s loop figures, as they are logged, go here too ([`LoopStats`]);
+    /// `laei bridge --stats FILE` writes them as JSON lines.
+    pub stats: Option<tokio::sync::mpsc::UnboundedSender<LoopStats>>,
+}
+
+/// One [`STATS_PERIOD`] of the loop: setpoint latency quantiles and what came and went.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct LoopStats {
+    pub uav: u32,
+    /// Seconds since the daemon started, at the end of the period.
+    pub t_s: u64,
+    pub ticks: u64,
+    pub p50_us: u64,
+    pub p99_us: u64,
+    pub max_us: u64,
+    pub setpoints: u64,
+    pub px4_frames_in: u64,
+    pub px4_bad_frames: u64,
+    pub swarm_rejected: u64,
+}
+
+/// Where a bridge's sockets are, once they are open.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct BridgeReady {
+    pub uav: u32,
+    /// The PX4 link as configured (`udpin:0.0.0.0:14540`, `serial:…`).
+    pub px4: String,
+    /// The PX4 link's local socket, for UDP and TCP links.
+    pub px4_local: Option<SocketAddr>,
+    /// Where it receives the swarm link.
+    pub swarm: Option<SocketAddr>,
 }
 
 /// What the daemon did, returned when it exits.
@@ -128,6 +162,14 @@ pub async fn run(
             "on the ground until the leading mothership sends a launch (laei fleet launch)"
         }
     );
+    if let Some(tx) = &opts.ready {
+        let _ = tx.send(BridgeReady {
+            uav: id,
+            px4: opts.px4.to_string(),
+            px4_local: link.local_addr(),
+            swarm: swarm.local_addr().ok(),
+        });
+    }
     let mut enc = Encoder::new(bridge.config().px4_sysid, ONBOARD_COMPONENT);
     let signing = opts.swarm_key.is_some();
     let mut codec = Codec::new(
@@ -260,18 +302,33 @@ pub async fn run(
                         + codec.stats().rejected_total(),
                 );
                 let p = LatencySummary::from(&period_hist);
+                let ls = LoopStats {
+                    uav: id,
+                    t_s: start.elapsed().as_secs(),
+                    ticks: p.samples,
+                    p50_us: p.p50_us,
+                    p99_us: p.p99_us,
+                    max_us: p.max_us,
+                    setpoints: counters.0 - period_base.0,
+                    px4_frames_in: counters.1 - period_base.1,
+                    px4_bad_frames: counters.2 - period_base.2,
+                    swarm_rejected: counters.3 - period_base.3,
+                };
                 tracing::info!(
                     uav = id,
-                    ticks = p.samples,
-                    p50_us = p.p50_us,
-                    p99_us = p.p99_us,
-                    max_us = p.max_us,
-                    setpoints = counters.0 - period_base.0,
-                    px4_frames_in = counters.1 - period_base.1,
-                    px4_bad_frames = counters.2 - period_base.2,
-                    swarm_rejected = counters.3 - period_base.3,
+                    ticks = ls.ticks,
+                    p50_us = ls.p50_us,
+                    p99_us = ls.p99_us,
+                    max_us = ls.max_us,
+                    setpoints = ls.setpoints,
+                    px4_frames_in = ls.px4_frames_in,
+                    px4_bad_frames = ls.px4_bad_frames,
+                    swarm_rejected = ls.swarm_rejected,
                     "loop stats"
                 );
+                if let Some(tx) = &opts.stats {
+                    let _ = tx.send(ls);
+                }
                 period_base = counters;
                 period_hist.clear();
             }

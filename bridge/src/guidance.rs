@@ -71,6 +71,7 @@ impl Refusal {
 
 /// What one piece of guidance did.
 #[derive(Debug, Clone, PartialEq)]
+#[must_use = "an outcome is answered (wire::guidance_ack) or reported, not dropped"]
 pub enum Outcome {
     /// Nothing to do (not for us, or a duplicate heartbeat).
     None,
@@ -484,7 +485,7 @@ mod tests {
     #[test]
     fn re_associates_to_a_higher_term_and_falls_back_after_tau_comm() {
         let mut s = g();
-        s.on_heartbeat(ms(0), 250, &hb(1));
+        let _ = s.on_heartbeat(ms(0), 250, &hb(1));
         s.poll(ms(0));
         // A lower-term heartbeat from another supervisor changes nothing while the leader is fresh.
         assert_eq!(s.on_heartbeat(ms(100), 251, &hb(0)), Outcome::None);
@@ -537,10 +538,10 @@ mod tests {
     #[test]
     fn a_rogue_on_the_primarys_id_is_not_kept_alive_by_the_real_primary() {
         let mut s = g().with_supervisors(&[250, 251]);
-        s.on_heartbeat(ms(0), 250, &hb(1));
+        let _ = s.on_heartbeat(ms(0), 250, &hb(1));
         s.poll(ms(0));
         // A rogue takes id 250 with term 2 (unsigned link), then goes quiet.
-        s.on_heartbeat(ms(100), 250, &hb(2));
+        let _ = s.on_heartbeat(ms(100), 250, &hb(2));
         assert_eq!(s.leader(), Some((250, 2)));
         // The real primary's term-1 heartbeats do not refresh the rogue's leadership...
         for t in (200..2100).step_by(100) {
@@ -564,7 +565,7 @@ mod tests {
     #[test]
     fn eta_out_of_range_is_refused() {
         let mut s = g();
-        s.on_heartbeat(ms(0), 250, &hb(1));
+        let _ = s.on_heartbeat(ms(0), 250, &hb(1));
         let mut e = LAEI_ETA_DATA {
             term: 1,
             epoch: 0,
@@ -594,18 +595,18 @@ mod tests {
     fn a_uav_the_leader_lists_as_failed_knows_it_until_the_leader_clears_it() {
         let mut s = g();
         let mut h = hb(1);
-        s.on_heartbeat(ms(0), 250, &h);
+        let _ = s.on_heartbeat(ms(0), 250, &h);
         assert!(!s.marked_failed());
         h.failed[0] = 1 << 3; // UAV 3
-        s.on_heartbeat(ms(100), 250, &h);
+        let _ = s.on_heartbeat(ms(100), 250, &h);
         assert!(s.marked_failed());
         h.failed[0] = 1 << 2; // another UAV: not us
-        s.on_heartbeat(ms(200), 250, &h);
+        let _ = s.on_heartbeat(ms(200), 250, &h);
         assert!(!s.marked_failed());
         // A supervisor that is not the leader (a lower term) does not mark us.
         let mut other = hb(0);
         other.failed[0] = 1 << 3;
-        s.on_heartbeat(ms(300), 77, &other);
+        let _ = s.on_heartbeat(ms(300), 77, &other);
         assert!(!s.marked_failed());
     }
 }

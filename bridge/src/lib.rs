@@ -8,6 +8,10 @@
 //! * [`terminal`]: the last stretch to the goal flown directly when the way is clear (after the
 //!   learned policy).
 //! * [`safety`]: the safety filter every command passes.
+//! * [`pipeline`]: one control step from the controller's command to the setpoint (terminal
+//!   approach, safety filter), shared with the in-process evaluation.
+//! * [`wire`]: the UAV's swarm messages (`LAEI_UAV_STATE`, `LAEI_ACK`) as they go on the wire,
+//!   shared with the in-process evaluation.
 //! * [`swarm`]: neighbour state exchange and the neighbour table.
 //! * [`daemon`]: the tokio shell; [`ticker`]: its setpoint clock; [`latency`]: its
 //!   constant-memory loop-latency histogram.
@@ -19,12 +23,14 @@ pub mod latency;
 pub mod learned;
 pub mod navigator;
 pub mod offboard;
+pub mod pipeline;
 pub mod planner;
 pub mod safety;
 pub mod streams;
 pub mod swarm;
 pub mod terminal;
 pub mod ticker;
+pub mod wire;
 
 pub use offboard::{Bridge, BridgeConfig, Checklist, Phase, YieldReason};
 

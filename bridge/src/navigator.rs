@@ -3,7 +3,7 @@
 //! view while avoiding neighbours. The safety filter comes after it.
 
 use crate::controller::{self, CircleObstacle, ControlParams, Gains, Neighbor};
-use crate::planner::{Grid, Keepout};
+use crate::planner::{Keepout, OccupancyGrid};
 use laei_transforms::{VmasPos, VmasVel};
 
 /// A neighbour as the navigator sees it.
@@ -22,7 +22,7 @@ const REPLAN_S: f64 = 1.0;
 pub struct Navigator {
     gains: Gains,
     /// The grid of the static world the path was planned on; it changes only with the plan.
-    grid: Option<Grid>,
+    grid: Option<OccupancyGrid>,
     path: Vec<VmasPos>,
     planned_at: Option<f64>,
     key: Vec<(i64, i64)>,
@@ -97,7 +97,7 @@ impl Navigator {
                 };
                 let cell =
                     (p.alpha_safe / 4.0).max((area[2] - area[0]).max(area[3] - area[1]) / 120.0);
-                Grid::new(area, cell, &keepouts)
+                OccupancyGrid::new(area, cell, &keepouts)
             }
         };
         if stale {

@@ -22,7 +22,7 @@ pub struct Keepout {
 
 /// A grid over the mission bounds.
 #[derive(Debug, Clone)]
-pub struct Grid {
+pub struct OccupancyGrid {
     origin: VmasPos,
     cell: f64,
     nx: i32,
@@ -30,12 +30,12 @@ pub struct Grid {
     blocked: Vec<bool>,
 }
 
-impl Grid {
+impl OccupancyGrid {
     pub fn new(bounds: [f64; 4], cell: f64, keepouts: &[Keepout]) -> Self {
         let nx = (((bounds[2] - bounds[0]) / cell).ceil() as i32).max(1);
         let ny = (((bounds[3] - bounds[1]) / cell).ceil() as i32).max(1);
         let origin = VmasPos::new(bounds[0], bounds[1]);
-        let mut g = Grid {
+        let mut g = OccupancyGrid {
             origin,
             cell,
             nx,
@@ -163,7 +163,7 @@ mod tests {
 
     #[test]
     fn open_map_is_a_straight_line() {
-        let g = Grid::new([-1.0, -1.0, 1.0, 1.0], 0.05, &[]);
+        let g = OccupancyGrid::new([-1.0, -1.0, 1.0, 1.0], 0.05, &[]);
         let p = g.plan(VmasPos::new(-0.9, -0.9), VmasPos::new(0.9, 0.8));
         assert_eq!(p, vec![VmasPos::new(-0.9, -0.9), VmasPos::new(0.9, 0.8)]);
     }
@@ -176,7 +176,7 @@ mod tests {
                 radius: 0.12,
             })
             .collect();
-        let g = Grid::new([-1.0, -1.0, 1.0, 1.0], 0.04, &wall);
+        let g = OccupancyGrid::new([-1.0, -1.0, 1.0, 1.0], 0.04, &wall);
         let p = g.plan(VmasPos::new(-0.5, 0.0), VmasPos::new(0.5, 0.0));
         assert!(p.len() >= 3, "{p:?}");
         for w in p.windows(2) {
@@ -200,7 +200,7 @@ mod tests {
             center: VmasPos::new(0.0, 0.0),
             radius: 0.3,
         }];
-        let g = Grid::new([-1.0, -1.0, 1.0, 1.0], 0.05, &k);
+        let g = OccupancyGrid::new([-1.0, -1.0, 1.0, 1.0], 0.05, &k);
         let p = g.plan(VmasPos::new(0.05, 0.0), VmasPos::new(0.9, 0.9));
         assert_eq!(p.last(), Some(&VmasPos::new(0.9, 0.9)));
     }

@@ -236,4 +236,36 @@ impl Fleet {
         }
         Ok(())
     }
+
+    /// The model directory (`policy.onnx` + `metadata.json`) the fleet file at `fleet_path`
+    /// names in `[policy] model`, resolved against it; `over` (a `--model`) wins.
+    pub fn model_dir(&self, fleet_path: &Path, over: Option<&Path>) -> PathBuf {
+        match over {
+            Some(p) => p.to_path_buf(),
+            None => relative_to(fleet_path, &self.policy.model),
+        }
+    }
+
+    /// The swarm link's key file (`[swarm] key_file`, resolved against the fleet file), or none
+    /// when the fleet file says `allow_unsigned = true` and names none. An empty `key_file`
+    /// without `allow_unsigned` is refused: anyone who can send to the swarm port could lead the
+    /// swarm.
+    pub fn swarm_key_path(&self, fleet_path: &Path) -> Result<Option<PathBuf>, ConfigError> {
+        if !self.swarm.key_file.trim().is_empty() {
+            return Ok(Some(relative_to(fleet_path, &self.swarm.key_file)));
+        }
+        if self.swarm.allow_unsigned {
+            return Ok(None);
+        }
+        Err(ConfigError::Invalid {
+            field: "swarm.key_file".into(),
+            value: "\"\"".into(),
+            why: format!(
+                "{}: the swarm link is unsigned: anyone who can send to the swarm port could lead \
+                 the swarm. Set key_file (`laei keygen swarm.key`), or `allow_unsigned = true` \
+                 under [swarm] for a lab",
+                fleet_path.display()
+            ),
+        })
+    }
 }

@@ -442,6 +442,18 @@ pub enum ControllerKind {
     Fallback,
 }
 
+impl std::str::FromStr for ControllerKind {
+    type Err = String;
+    /// `policy` or `fallback`, as the fleet file and `--controller` write it.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "policy" => Ok(ControllerKind::Policy),
+            "fallback" => Ok(ControllerKind::Fallback),
+            other => Err(format!("{other:?}: expected policy or fallback")),
+        }
+    }
+}
+
 impl std::fmt::Display for ControllerKind {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {

@@ -12,11 +12,31 @@
 //!
 //! Anything else: `{"error": "..."}`, and the connection stays open.
 
-use crate::shell::Shell;
+use crate::World;
 use crate::world::landed_name;
 use serde_json::{Value, json};
 use std::time::Duration;
 
+/// The companion links' faults the control socket sets and the shell applies.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(crate) struct LinkFaults {
+    /// (vehicle index, from, to): the link carries nothing meanwhile.
+    pub cuts: Vec<(usize, Duration, Duration)>,
+    /// Share of datagrams dropped in each direction, percent.
+    pub loss_pct: f64,
+    /// Added to every datagram.
+    pub latency: Duration,
+}
+
+/// One vehicle's companion link counters, for the status answer.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct LinkCounters {
+    pub rx: laei_link::FramerStats,
+    pub tx_frames: u64,
+    pub lost: u64,
+}
+
+/// What a request changes besides the world and the faults.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Effect {
     None,
@@ -41,18 +61,26 @@ fn number(req: &Value, key: &str) -> Result<f64, String> {
         .ok_or_else(|| format!("\"{key}\" must be a number"))
 }
 
-fn vehicle_index(shell: &Shell, req: &Value) -> Result<usize, String> {
+fn vehicle_index(world: &World, req: &Value) -> Result<usize, String> {
     let id = req
         .get("id")
         .and_then(Value::as_u64)
         .ok_or("\"id\" must be a fleet UAV id")?;
     u32::try_from(id)
         .ok()
-        .and_then(|id| shell.world.index_of(id))
+        .and_then(|id| world.index_of(id))
         .ok_or_else(|| format!("no vehicle with id {id}"))
 }
 
-pub(crate) fn handle(shell: &mut Shell, now: Duration, line: &str) -> (String, Effect) {
+/// Answers one request line at `now`, changing `world` (a kill) or `faults`; `links` are the
+/// vehicles' link counters (index order) for the status.
+pub(crate) fn handle(
+    world: &mut World,
+    faults: &mut LinkFaults,
+    links: &[LinkCounters],
+    now: Duration,
+    line: &str,
+) -> (String, Effect) {
     let req: Value = match serde_json::from_str(line) {
         Ok(v) => v,
         Err(e) => return error(format!("not JSON: {e}")),
@@ -61,18 +89,18 @@ pub(crate) fn handle(shell: &mut Shell, now: Duration, line: &str) -> (String, E
         return error("missing \"cmd\"");
     };
     let result = match cmd {
-        "status" => return (status(shell, now).to_string(), Effect::None),
+        "status" => return (status(world, links, now).to_string(), Effect::None),
         "report" => {
-            return match serde_json::to_string(&shell.world.report()) {
+            return match serde_json::to_string(&world.report()) {
                 Ok(s) => (s, Effect::None),
                 Err(e) => error(e),
             };
         }
         "shutdown" => return (json!({ "ok": true }).to_string(), Effect::Shutdown),
-        "kill" => vehicle_index(shell, &req).map(|i| {
-            shell.world.kill(i);
+        "kill" => vehicle_index(world, &req).map(|i| {
+            world.kill(i);
         }),
-        "cut" => vehicle_index(shell, &req).and_then(|i| {
+        "cut" => vehicle_index(world, &req).and_then(|i| {
             let s = number(&req, "seconds").and_then(|s| {
                 if s >= 0.0 {
                     Ok(s)
@@ -80,12 +108,12 @@ pub(crate) fn handle(shell: &mut Shell, now: Duration, line: &str) -> (String, E
                     Err("\"seconds\" must be ≥ 0".into())
                 }
             })?;
-            shell.cuts.push((i, now, now + Duration::from_secs_f64(s)));
+            faults.cuts.push((i, now, now + Duration::from_secs_f64(s)));
             Ok(())
         }),
         "loss" => number(&req, "percent").and_then(|p| {
             if (0.0..=100.0).contains(&p) {
-                shell.loss_pct = p;
+                faults.loss_pct = p;
                 Ok(())
             } else {
                 Err("\"percent\" must be 0..=100".into())
@@ -93,7 +121,7 @@ pub(crate) fn handle(shell: &mut Shell, now: Duration, line: &str) -> (String, E
         }),
         "latency" => number(&req, "ms").and_then(|ms| {
             if ms >= 0.0 {
-                shell.latency = Duration::from_secs_f64(ms / 1000.0);
+                faults.latency = Duration::from_secs_f64(ms / 1000.0);
                 Ok(())
             } else {
                 Err("\"ms\" must be ≥ 0".into())
@@ -107,14 +135,13 @@ pub(crate) fn handle(shell: &mut Shell, now: Duration, line: &str) -> (String, E
     }
 }
 
-fn status(shell: &Shell, now: Duration) -> Value {
-    let w = &shell.world;
+fn status(w: &World, links: &[LinkCounters], now: Duration) -> Value {
     let vehicles: Vec<Value> = (0..w.len())
         .filter_map(|i| {
             let v = w.vehicle(i)?;
             let p = w.world_position(i)?;
-            let link = shell.links.get(i)?;
-            let rx = link.rx_stats();
+            let link = links.get(i)?;
+            let rx = link.rx;
             Some(json!({
                 "index": i,
                 "id": w.id(i),

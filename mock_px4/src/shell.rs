@@ -4,7 +4,7 @@
 //! recording, and a newline-delimited JSON control socket.
 
 use crate::MockError;
-use crate::control::{self, Effect};
+use crate::control::{self, Effect, LinkCounters, LinkFaults};
 use crate::vehicle::{Link, VehicleParams};
 use crate::world::{World, WorldReport};
 use gcs_link::GcsLink;
@@ -107,9 +107,7 @@ pub(crate) struct Shell {
     pub world: World,
     pub links: Vec<VLink>,
     pub(crate) gcs: Vec<GcsLink>,
-    pub cuts: Vec<(usize, Duration, Duration)>,
-    pub loss_pct: f64,
-    pub latency: Duration,
+    pub faults: LinkFaults,
     rng: ChaCha8Rng,
     inbound: VecDeque<Datagram>,
     outbound: VecDeque<Outgoing>,
@@ -252,19 +250,21 @@ pub async fn run_until(
         world,
         links,
         gcs,
-        cuts: f
-            .cut
-            .iter()
-            .map(|&(i, at, d)| {
-                (
-                    i,
-                    Duration::from_secs_f64(at),
-                    Duration::from_secs_f64(at + d),
-                )
-            })
-            .collect(),
-        loss_pct: f.loss_pct,
-        latency: Duration::from_secs_f64(f.latency_ms / 1000.0),
+        faults: LinkFaults {
+            cuts: f
+                .cut
+                .iter()
+                .map(|&(i, at, d)| {
+                    (
+                        i,
+                        Duration::from_secs_f64(at),
+                        Duration::from_secs_f64(at + d),
+                    )
+                })
+                .collect(),
+            loss_pct: f.loss_pct,
+            latency: Duration::from_secs_f64(f.latency_ms / 1000.0),
+        },
         rng: ChaCha8Rng::seed_from_u64(f.seed),
         inbound: VecDeque::new(),
         outbound: VecDeque::new(),
@@ -298,7 +298,17 @@ pub async fn run_until(
             Some(req) = ctl_rx.recv() => {
                 let now = start.elapsed();
                 shell.world.set_real_elapsed(now);
-                let (response, effect) = control::handle(&mut shell, now, &req.line);
+                let counters: Vec<LinkCounters> = shell
+                    .links
+                    .iter()
+                    .map(|l| LinkCounters {
+                        rx: l.rx_stats(),
+                        tx_frames: l.tx_frames,
+                        lost: l.lost,
+                    })
+                    .collect();
+                let (response, effect) =
+                    control::handle(&mut shell.world, &mut shell.faults, &counters, now, &req.line);
                 if effect == Effect::Shutdown {
                     let (done_tx, done_rx) = oneshot::channel();
                     if req.reply.send((response, Some(done_tx))).is_ok() {
@@ -393,13 +403,14 @@ async fn serve_control(stream: TcpStream, tx: mpsc::Sender<ControlReq>) {
 
 impl Shell {
     fn is_cut(&self, index: usize, now: Duration) -> bool {
-        self.cuts
+        self.faults
+            .cuts
             .iter()
             .any(|&(i, from, to)| i == index && now >= from && now < to)
     }
 
     fn lose(&mut self) -> bool {
-        self.loss_pct > 0.0 && self.rng.gen_range(0.0..100.0) < self.loss_pct
+        self.faults.loss_pct > 0.0 && self.rng.gen_range(0.0..100.0) < self.faults.loss_pct
     }
 
     pub(crate) fn now(&self) -> Duration {
@@ -420,11 +431,11 @@ impl Shell {
             }
             return;
         }
-        if self.latency.is_zero() {
+        if self.faults.latency.is_zero() {
             let now = self.now();
             self.deliver(now, d);
         } else {
-            d.at += self.latency;
+            d.at += self.faults.latency;
             self.inbound.push_back(d);
         }
     }
@@ -509,12 +520,12 @@ impl Shell {
             return;
         }
         let out = Outgoing {
-            at: now + self.latency,
+            at: now + self.faults.latency,
             index,
             bytes,
             to,
         };
-        if self.latency.is_zero() {
+        if self.faults.latency.is_zero() {
             self.send(out);
         } else {
             self.outbound.push_back(out);
@@ -582,7 +593,7 @@ impl Shell {
                 self.send(o);
             }
         }
-        self.cuts.retain(|&(_, _, to)| to > now);
+        self.faults.cuts.retain(|&(_, _, to)| to > now);
     }
 }
 

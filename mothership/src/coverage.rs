@@ -20,7 +20,7 @@
 //!   left corner of the goals' bounding box inflated by `r`, keeping the lattice points inside the
 //!   union. Deterministic, no randomness used.
 
-use crate::grid::{Grid, Radius, bbox};
+use crate::grid::{PointGrid, Radius, bbox};
 pub(crate) use crate::tracker::CoverTracker;
 use crate::{MothershipError, Result, check_finite, check_positive};
 use laei_transforms::VmasPos;
@@ -34,7 +34,7 @@ pub const MAX_GRID_POINTS: usize = 4_000_000;
 
 /// Number of `goals` within `r` of `p` (exactly `p.distance(g) <= r`), by a loop for small goal
 /// sets and through `grid` (bucketed goals, cell `r / 2`) otherwise.
-fn goals_within(p: VmasPos, goals: &[VmasPos], grid: Option<&Grid>, rad: &Radius) -> usize {
+fn goals_within(p: VmasPos, goals: &[VmasPos], grid: Option<&PointGrid>, rad: &Radius) -> usize {
     match grid {
         None => {
             // Branch-free from the squared distances; exactly only when one is undecided.
@@ -65,8 +65,8 @@ fn goals_within(p: VmasPos, goals: &[VmasPos], grid: Option<&Grid>, rad: &Radius
 }
 
 /// The goal grid for [`goals_within`], `None` for small goal sets.
-fn goal_grid(goals: &[VmasPos], r: f64) -> Option<Grid> {
-    (goals.len() > SMALL_GOAL_SET).then(|| Grid::new(goals, r / 2.0, None))
+fn goal_grid(goals: &[VmasPos], r: f64) -> Option<PointGrid> {
+    (goals.len() > SMALL_GOAL_SET).then(|| PointGrid::new(goals, r / 2.0, None))
 }
 
 /// The input checks of [`coverage`], in its order.
@@ -293,7 +293,7 @@ mod tests {
             let rad = Radius::new(r);
             let plain = goals.iter().filter(|g| p.distance(**g) <= r).count();
             prop_assert_eq!(goals_within(p, &goals, None, &rad), plain);
-            let grid = Grid::new(&goals, r / 2.0, None);
+            let grid = PointGrid::new(&goals, r / 2.0, None);
             if !goals.is_empty() {
                 prop_assert_eq!(goals_within(p, &goals, Some(&grid), &rad), plain);
             }

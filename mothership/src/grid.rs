@@ -81,13 +81,13 @@ pub(crate) fn bbox(ps: &[VmasPos]) -> (VmasPos, VmasPos) {
     })
 }
 
-/// Most cells a [`Grid`] allocates; coarser cells are used beyond that.
+/// Most cells a [`PointGrid`] allocates; coarser cells are used beyond that.
 const MAX_CELLS: usize = 1 << 21;
 
 /// A dense uniform grid over a fixed set of finite points. Items are stored sorted by cell
-/// (row-major), so a run of cells in one row is one contiguous slice of [`Grid::pts`].
+/// (row-major), so a run of cells in one row is one contiguous slice of [`PointGrid::pts`].
 #[derive(Debug, Clone)]
-pub(crate) struct Grid {
+pub(crate) struct PointGrid {
     origin: VmasPos,
     cell: f64,
     inv: f64,
@@ -103,7 +103,7 @@ pub(crate) struct Grid {
     pts: Vec<VmasPos>,
 }
 
-impl Grid {
+impl PointGrid {
     /// Buckets `items` (finite, fewer than 2³² of them) in square cells of side about `cell`
     /// (finite, `> 0`; enlarged when the extent would need more than [`MAX_CELLS`] cells).
     /// `extent_of` optionally widens the covered box (items outside it are clamped to the edge).
@@ -176,7 +176,7 @@ impl Grid {
         }
     }
 
-    /// The row of `y`, as [`Grid::ix`].
+    /// The row of `y`, as [`PointGrid::ix`].
     fn iy(&self, y: f64) -> usize {
         let t = (y - self.origin.y) * self.inv;
         if t >= 0.0 {
@@ -237,7 +237,7 @@ impl Grid {
 
     /// Calls `f(row, cols)` for each cell row the disc `B(q, r)` may reach, with the columns
     /// (non-empty, half-open) its chord can reach; the cells visited hold every item within `r`
-    /// of `q`. The ranges of [`Grid::for_each_run`] are these cells' items.
+    /// of `q`. The ranges of [`PointGrid::for_each_run`] are these cells' items.
     #[inline]
     pub(crate) fn for_each_row(
         &self,
@@ -362,7 +362,7 @@ mod tests {
             r in 0.01..2.0f64,
             cell_div in 1.0..6.0f64,
         ) {
-            let g = Grid::new(&items, r / cell_div, None);
+            let g = PointGrid::new(&items, r / cell_div, None);
             let mut seen = vec![false; items.len()];
             g.for_each_run(q, r, |run| for k in run { seen[g.original(k)] = true; });
             let rad = Radius::new(r);
@@ -380,7 +380,7 @@ mod tests {
             q in pos(6.0),
             cell in 0.05..3.0f64,
         ) {
-            let g = Grid::new(&items, cell, None);
+            let g = PointGrid::new(&items, cell, None);
             let mut best = (0, f64::INFINITY);
             for (j, c) in items.iter().enumerate() {
                 let (dx, dy) = (q.x - c.x, q.y - c.y);
@@ -400,10 +400,10 @@ mod tests {
             VmasPos::new(-1.0, 0.0),
             VmasPos::new(0.0, 1.0),
         ];
-        let g = Grid::new(&items, 0.3, None);
+        let g = PointGrid::new(&items, 0.3, None);
         assert_eq!(g.nearest(VmasPos::ZERO), Some((0, 1.0)));
         let dup = [VmasPos::new(0.5, 0.5); 4];
-        let g = Grid::new(&dup, 0.3, None);
+        let g = PointGrid::new(&dup, 0.3, None);
         assert_eq!(g.nearest(VmasPos::ZERO).map(|b| b.0), Some(0));
     }
 }

@@ -8,7 +8,7 @@
 //! * Empty clusters: a centroid that lost all its points is moved onto the point farthest from its
 //!   current centroid (taken from a cluster with ≥ 2 points), which keeps all `k` centroids in use.
 
-use crate::grid::{Grid, bbox};
+use crate::grid::{PointGrid, bbox};
 use crate::{MothershipError, Result, check_finite};
 use laei_transforms::VmasPos;
 use rand::Rng;
@@ -213,7 +213,7 @@ pub fn kmeans(
                 *l = j;
             }
         } else {
-            let grid = Grid::new(&centroids, cell, Some(extent));
+            let grid = PointGrid::new(&centroids, cell, Some(extent));
             for (l, p) in labels.iter_mut().zip(points) {
                 let j = grid.nearest(*p).map_or(0, |(j, _)| j);
                 if *l != j {

@@ -12,7 +12,7 @@
 //! | [`kmeans`] | §3.2.3 | 2-D k-means (k-means++ init, Lloyd, empty-cluster repair) |
 //! | [`recovery`] | §3.2.3, Table 1 | the whole fault-aware recovery: candidates → k-means → perturbation → optimal assignment |
 //! | [`eta`] | §3.2.2 | the η vector and the documented rule table |
-//! | [`scenario`] | §4.2, Table 1 | the 5 → 4 example and the mean over random failure cases |
+//! | [`table1`] | §4.2, Table 1 | the 5 → 4 example and the mean over random failure cases |
 //! | [`report`] | §4.2, Table 1 | the Table 1 report (markdown + plain numbers) with the pairwise-exchange example |
 //!
 //! Algorithm 1's loop maps onto this crate as: failure detected → [`recovery::recover`] then
@@ -32,9 +32,9 @@ pub mod kmeans;
 pub mod map;
 pub mod recovery;
 pub mod report;
-pub mod scenario;
 pub mod status;
 pub mod supervisor;
+pub mod table1;
 pub mod timing;
 mod tracker;
 
@@ -52,7 +52,7 @@ pub use report::{
     CaseStats, PairwiseExample, RandomCasesSummary, Table1Report, pairwise_example,
     table1_markdown, table1_report,
 };
-pub use scenario::{
+pub use table1::{
     FailureCase, FailureCaseSummary, Table1Row, mean_over_random_failure_cases,
     random_failure_cases, table1_5_to_4,
 };

@@ -14,7 +14,7 @@
 //! into JSON; [`table1_markdown`] renders them.
 
 use crate::assign::{optimal_assignment, pairwise_exchange, total_cost};
-use crate::scenario::{Table1Row, random_failure_cases, table1_5_to_4};
+use crate::table1::{Table1Row, random_failure_cases, table1_5_to_4};
 use crate::{MothershipError, Result};
 use laei_transforms::VmasPos;
 use std::fmt::Write as _;

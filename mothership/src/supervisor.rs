@@ -224,6 +224,7 @@ impl Supervisor {
     }
 
     /// Handles one message from the swarm link (`from` is the sender's system id).
+    #[must_use = "the outputs are what the core asks its shell to do: deliver every one"]
     pub fn on_message(&mut self, now: Duration, from: u8, msg: &MavMessage) -> Vec<Output> {
         self.started.get_or_insert(now);
         let mut out = Vec::new();
@@ -473,6 +474,7 @@ impl Supervisor {
     }
 
     /// Advances time: heartbeats, takeover, failure detection, refinement, η, resends.
+    #[must_use = "the outputs are what the core asks its shell to do: deliver every one"]
     pub fn tick(&mut self, now: Duration) -> Vec<Output> {
         let started = *self.started.get_or_insert(now);
         let mut out = Vec::new();

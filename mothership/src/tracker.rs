@@ -6,11 +6,11 @@
 //! answers equal recounting `Coverage(P, D, r)` from scratch (`coverage_brute_force`), with
 //! the "within `r`" test of [`Radius::within`]; the tests below check that against brute force.
 
-use crate::grid::{Grid, Radius};
+use crate::grid::{PointGrid, Radius};
 use laei_transforms::VmasPos;
 
 /// The tracker buckets the candidate points in cells of side `r / 4`, so a query for a disc of
-/// radius `r` scans little more than the disc itself (see [`Grid::for_each_run`]).
+/// radius `r` scans little more than the disc itself (see [`PointGrid::for_each_run`]).
 const TRACKER_CELLS_PER_R: f64 = 4.0;
 /// [`CoverTracker`] tag of a point no goal covers.
 const UNCOVERED: u32 = u32::MAX;
@@ -221,7 +221,7 @@ impl Reach {
 /// integers.
 #[derive(Debug)]
 pub(crate) struct CoverTracker {
-    grid: Grid,
+    grid: PointGrid,
     rad: Radius,
     reach: Option<Reach>,
     /// Per sorted point: its cell.
@@ -249,7 +249,7 @@ impl CoverTracker {
     /// `points` non-empty and finite (fewer than 2³²), goals finite (fewer than 2³² − 2), `r > 0`
     /// finite (validated by the caller).
     pub(crate) fn new(points: &[VmasPos], goals: &[VmasPos], r: f64) -> Self {
-        let grid = Grid::new(points, r / TRACKER_CELLS_PER_R, None);
+        let grid = PointGrid::new(points, r / TRACKER_CELLS_PER_R, None);
         let mut cell = vec![0u32; points.len()];
         for c in 0..grid.cells() {
             let (row, col) = (c / grid.nx(), c % grid.nx());

@@ -31,6 +31,7 @@ fn options(dir: &std::path::Path, token: Option<&str>) -> (MothershipOptions, St
     (opts, addr)
 }
 
+/// One request through the console's own client (`laei-fleet`): status code and JSON answer.
 async fn http(
     addr: &str,
     method: &str,
@@ -38,28 +39,10 @@ async fn http(
     body: &str,
     token: Option<&str>,
 ) -> (u16, serde_json::Value) {
-    let mut s = tokio::net::TcpStream::connect(addr).await.expect("connect");
-    let auth = token
-        .map(|t| format!("Authorization: Bearer {t}\r\n"))
-        .unwrap_or_default();
-    let req = format!(
-        "{method} {path} HTTP/1.1\r\nHost: x\r\n{auth}Content-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
-        body.len()
-    );
-    s.write_all(req.as_bytes()).await.expect("write");
-    let mut out = Vec::new();
-    s.read_to_end(&mut out).await.expect("read");
-    let text = String::from_utf8_lossy(&out).to_string();
-    let (head, body) = text.split_once("\r\n\r\n").expect("http");
-    let code = head
-        .split_whitespace()
-        .nth(1)
-        .and_then(|c| c.parse().ok())
-        .expect("status");
-    (
-        code,
-        serde_json::from_str(body.trim()).unwrap_or(serde_json::Value::Null),
-    )
+    laei_fleet::Client::new(addr.to_string(), token.map(str::to_string))
+        .request(method, path, body)
+        .await
+        .expect("an answer")
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

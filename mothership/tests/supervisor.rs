@@ -166,10 +166,10 @@ fn the_backup_mirrors_takes_over_with_a_higher_term_and_the_old_primary_steps_do
         let out = p.tick(ms(t));
         for o in &out {
             if let Output::Send(m) = o {
-                b.on_message(ms(t), pid, m);
+                let _ = b.on_message(ms(t), pid, m);
             }
         }
-        b.tick(ms(t));
+        let _ = b.tick(ms(t));
         t += 20;
     }
     assert!(!b.active());
@@ -301,7 +301,7 @@ fn a_term_at_u32_max_saturates_instead_of_wrapping_to_a_stale_zero() {
     let mut b = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Backup));
     let pid = f.mothership.primary_sysid;
     // The leader (or a rogue on its id) reached term u32::MAX, then went silent.
-    b.on_message(ms(0), pid, &active_heartbeat(u32::MAX));
+    let _ = b.on_message(ms(0), pid, &active_heartbeat(u32::MAX));
     let mut took = None;
     for t in (0..4000).step_by(20) {
         for o in b.tick(ms(t)) {
@@ -320,7 +320,7 @@ fn only_the_fleets_supervisor_ids_are_followed() {
     let f = fleet();
     let mut b = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Backup));
     // A rogue id with a huge term: not mirrored, not followed, counted.
-    b.on_message(ms(0), 66, &active_heartbeat(1000));
+    let _ = b.on_message(ms(0), 66, &active_heartbeat(1000));
     assert_eq!(b.term(), 0);
     assert!(b.peer().is_none());
     assert_eq!(b.stats().refused_not_supervisor, 1);
@@ -352,7 +352,7 @@ fn the_standby_refuses_to_mirror_guidance_a_bridge_would_refuse() {
     let f = fleet();
     let mut b = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Backup));
     let pid = f.mothership.primary_sysid;
-    b.on_message(ms(0), pid, &active_heartbeat(1));
+    let _ = b.on_message(ms(0), pid, &active_heartbeat(1));
     let before = b.goals().clone();
     let uav = f.uavs[0].id as u8;
     for (x, y) in [(f32::NAN, 0.0), (0.0, f32::INFINITY), (50.0, 0.0)] {

@@ -15,6 +15,10 @@ pub mod model;
 pub mod observation;
 pub mod serve;
 
+/// What to do when no policy loads (said after the reason).
+pub const NO_POLICY_HINT: &str = "train one with training/train.sh, or fly the deterministic \
+     controller with --controller fallback";
+
 pub use metadata::Metadata;
 pub use model::{Action, Model, Policy};
 pub use observation::{Body, Disc, ObservationBuilder};

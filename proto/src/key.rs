@@ -69,6 +69,50 @@ impl SigningKey {
         Ok(key)
     }
 
+    /// A new key from the operating system's random source.
+    pub fn generate() -> Self {
+        use rand::RngCore;
+        let mut k = [0u8; 32];
+        rand::rngs::OsRng.fill_bytes(&mut k);
+        Self(k)
+    }
+
+    /// Writes a new key to `path` (64 hex digits, mode 0600 on Unix); an existing file is not
+    /// overwritten.
+    pub fn write_new(path: &Path) -> Result<Self, ProtoError> {
+        let io = |source| ProtoError::KeyWrite {
+            path: path.display().to_string(),
+            source,
+        };
+        let key = Self::generate();
+        let mut open = std::fs::OpenOptions::new();
+        open.write(true).create_new(true);
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::OpenOptionsExt;
+            open.mode(0o600);
+        }
+        let mut f = open.open(path).map_err(io)?;
+        std::io::Write::write_all(&mut f, format!("{}\n", key.to_hex()).as_bytes()).map_err(io)?;
+        Ok(key)
+    }
+
+    /// The key of a fleet file's `[swarm] key_file` ([`laei_config::Fleet::swarm_key_path`]),
+    /// if it names one, logged by its fingerprint.
+    pub fn load_swarm_key(path: Option<&Path>) -> Result<Option<Self>, ProtoError> {
+        let Some(path) = path else {
+            tracing::warn!("swarm link unsigned ([swarm] allow_unsigned = true): for a lab only");
+            return Ok(None);
+        };
+        let key = Self::load(path)?;
+        tracing::info!(
+            "swarm key {} (fingerprint {})",
+            path.display(),
+            key.fingerprint()
+        );
+        Ok(Some(key))
+    }
+
     /// The key as 64 hex digits (for writing a new key file).
     pub fn to_hex(&self) -> String {
         self.0.iter().map(|b| format!("{b:02x}")).collect()

@@ -51,6 +51,12 @@ pub mod ids {
 
 #[derive(Debug, thiserror::Error)]
 pub enum ProtoError {
+    #[error("cannot write the swarm key file {path}")]
+    KeyWrite {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
     #[error("cannot read the swarm key file {path}")]
     KeyFile {
         path: String,

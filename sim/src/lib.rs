@@ -11,6 +11,7 @@ pub mod compare;
 pub mod coverage_raster;
 pub mod episode;
 pub mod methods;
+pub mod random_fleet;
 pub mod scenario;
 pub mod table2;
 pub mod transfer;

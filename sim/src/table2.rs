@@ -150,6 +150,113 @@ pub fn markdown(rows: &[Row]) -> String {
     s
 }
 
+/// One method against a reference method on the same scenarios: per metric the mean of the
+/// per-scenario difference (reference − method) and its 95 % interval, so "better" is a
+/// statement about the same runs, not about two means with overlapping spreads.
+#[derive(Debug, Clone, Serialize)]
+pub struct Paired {
+    pub reference: String,
+    pub method: String,
+    /// Scenarios both flew.
+    pub pairs: usize,
+    pub collisions: Estimate,
+    pub steps: Estimate,
+    pub efficiency: Estimate,
+}
+
+impl Estimate {
+    /// The interval lies wholly below zero.
+    pub fn below_zero(&self) -> bool {
+        self.n >= 2 && self.mean + self.half_width < 0.0
+    }
+    /// The interval lies wholly above zero.
+    pub fn above_zero(&self) -> bool {
+        self.n >= 2 && self.mean - self.half_width > 0.0
+    }
+}
+
+/// `reference` against every other method, scenario by scenario (matched by scenario name and
+/// seed), in the order the methods first appear.
+pub fn paired(episodes: &[Episode], reference: &str) -> Vec<Paired> {
+    let key = |e: &Episode| (e.scenario.clone(), e.seed);
+    let refs: std::collections::BTreeMap<_, &Episode> = episodes
+        .iter()
+        .filter(|e| e.method == reference)
+        .map(|e| (key(e), e))
+        .collect();
+    let mut names: Vec<&str> = Vec::new();
+    for e in episodes {
+        if e.method != reference && !names.contains(&e.method.as_str()) {
+            names.push(&e.method);
+        }
+    }
+    names
+        .into_iter()
+        .map(|name| {
+            let pairs: Vec<(&Episode, &Episode)> = episodes
+                .iter()
+                .filter(|e| e.method == name)
+                .filter_map(|e| Some((*refs.get(&key(e))?, e)))
+                .collect();
+            let diff = |f: &dyn Fn(&Episode) -> f64| {
+                Estimate::of(&pairs.iter().map(|(r, m)| f(r) - f(m)).collect::<Vec<_>>())
+            };
+            Paired {
+                reference: reference.to_string(),
+                method: name.to_string(),
+                pairs: pairs.len(),
+                collisions: diff(&|e| f64::from(e.collisions())),
+                steps: diff(&|e| f64::from(e.steps)),
+                efficiency: diff(&|e| e.efficiency),
+            }
+        })
+        .collect()
+}
+
+/// The paired differences as markdown: one row per method, each cell the mean difference ± its
+/// 95 % interval and which side wins when the interval excludes zero (fewer collisions, fewer
+/// steps and more efficiency are better).
+pub fn paired_markdown(rows: &[Paired]) -> String {
+    let Some(first) = rows.first() else {
+        return String::new();
+    };
+    let r = &first.reference;
+    let mut s = format!(
+        "| {r} − method | pairs | collisions | completion (steps) | efficiency |\n| --- | ---: | ---: | ---: | ---: |\n"
+    );
+    let cell = |e: &Estimate, digits: usize, lower_better: bool, m: &str| {
+        let better = if lower_better {
+            e.below_zero()
+        } else {
+            e.above_zero()
+        };
+        let worse = if lower_better {
+            e.above_zero()
+        } else {
+            e.below_zero()
+        };
+        let verdict = if better {
+            format!(" ({r} better)")
+        } else if worse {
+            format!(" ({m} better)")
+        } else {
+            " (no difference shown)".to_string()
+        };
+        format!("{}{verdict}", e.show(digits))
+    };
+    for p in rows {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} |\n",
+            p.method,
+            p.pairs,
+            cell(&p.collisions, 2, true, &p.method),
+            cell(&p.steps, 1, true, &p.method),
+            cell(&p.efficiency, 4, false, &p.method),
+        ));
+    }
+    s
+}
+
 /// One line per episode.
 pub fn csv(episodes: &[Episode]) -> String {
     let mut s = String::from(
@@ -192,5 +299,51 @@ mod tests {
         assert!((t975(31) - 2.040).abs() < 1e-3);
         assert!((t975(99) - 1.984).abs() < 1e-3);
         assert!((t975(100_000) - 1.960).abs() < 1e-3);
+    }
+
+    fn ep(method: &str, seed: u64, steps: u32, efficiency: f64) -> Episode {
+        Episode {
+            method: method.into(),
+            scenario: format!("seed {seed}"),
+            seed: Some(seed),
+            completed: true,
+            steps,
+            collisions_uav: 0,
+            collisions_obstacle: 0,
+            coverage: efficiency * f64::from(steps),
+            efficiency,
+            min_separation: 1.0,
+            min_obstacle_clearance: 1.0,
+            mean_path_length: 1.0,
+            goal_changes: 0,
+            notes: Vec::new(),
+            supervisor_events: Vec::new(),
+            remote: None,
+            tracks: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn paired_differences_are_taken_scenario_by_scenario() {
+        // B is 10 steps slower than A on every scenario, though the scenarios' own spread (100
+        // steps) would hide it in two unpaired means.
+        let mut eps = Vec::new();
+        for seed in 1..=5u64 {
+            let base = 100 * seed as u32;
+            eps.push(ep("A", seed, base, 0.02));
+            eps.push(ep("B", seed, base + 10, 0.02));
+        }
+        // A scenario only B flew is not a pair.
+        eps.push(ep("B", 9, 1, 0.02));
+        let p = paired(&eps, "A");
+        assert_eq!(p.len(), 1);
+        assert_eq!((p[0].method.as_str(), p[0].pairs), ("B", 5));
+        assert!((p[0].steps.mean + 10.0).abs() < 1e-12);
+        assert_eq!(p[0].steps.half_width, 0.0);
+        assert!(paired_markdown(&p).contains("(A better)"));
+        // The same values brute force: unpaired means overlap.
+        let a = Estimate::of(&[100.0, 200.0, 300.0, 400.0, 500.0]);
+        let b = Estimate::of(&[110.0, 210.0, 310.0, 410.0, 510.0]);
+        assert!(a.mean + a.half_width > b.mean - b.half_width);
     }
 }

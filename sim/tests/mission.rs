@@ -61,7 +61,7 @@ fn random_scenarios_in_process() {
     let base = fleet();
     let mut good = 0;
     for seed in 1..=20 {
-        let f = laei_sim::scenario::random_fleet(&base, seed);
+        let f = laei_sim::random_fleet::random_fleet(&base, seed);
         let out = fly(&f, &SimOptions::default()).expect("fly");
         let m = evaluate(&f, &out.report);
         let ok = out.finished && m.iter().all(|u| u.reached && u.collisions == 0);

@@ -67,7 +67,7 @@ fn random_scenarios_flown_by_the_policy() {
     let p = policy();
     let mut runs = Vec::new();
     for seed in 1..=20 {
-        let f = laei_sim::scenario::random_fleet(&base, seed);
+        let f = laei_sim::random_fleet::random_fleet(&base, seed);
         for (name, policy) in [("policy", Some(p.clone())), ("fallback", None)] {
             let opts = SimOptions {
                 policy,

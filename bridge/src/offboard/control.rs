@@ -4,7 +4,8 @@
 use super::{Bridge, Event, Output, Phase, secs, velocity_setpoint};
 use crate::controller::{ControlParams, Neighbor};
 use crate::navigator::NeighborInfo;
-use crate::safety::{self, SafetyLimits};
+use crate::pipeline::{self, StepLimits};
+use crate::safety;
 use laei_transforms::{NedPos, NedVel, VmasVel};
 use mavlink::dialects::common::SET_POSITION_TARGET_LOCAL_NED_DATA;
 use std::time::Duration;
@@ -89,54 +90,51 @@ impl Bridge {
                 vel: n.vel,
             })
             .collect();
-        let raw = match self.learned.as_mut() {
+        let lim = self.step_limits();
+        let (safe, iv) = match self.learned.as_mut() {
             Some(learned) => {
                 self.counters.policy_steps += 1;
                 match learned.command(pos, vel, goal, &moving, &self.cfg.obstacles, g.to_array()) {
-                    // The last stretch flown directly when the way is clear, at a speed the
-                    // lagging velocity loop can stop from on the goal (terminal.rs).
-                    Ok(v) => crate::terminal::approach_tracking(
+                    Ok(v) => pipeline::learned_setpoint(
+                        v,
                         pos,
                         vel,
                         goal,
                         &moving,
                         &self.cfg.obstacles,
-                        &self.terminal_params(),
-                    )
-                    .unwrap_or(v),
+                        &lim,
+                    ),
                     Err(e) => {
                         // Never a setpoint from a bad output: hold this step.
                         self.counters.policy_failures += 1;
                         out.push(Output::Event(Event::PolicyFailed {
                             reason: e.to_string(),
                         }));
-                        VmasVel::ZERO
+                        pipeline::filtered_setpoint(
+                            VmasVel::ZERO,
+                            pos,
+                            vel,
+                            &moving,
+                            &self.cfg.obstacles,
+                            &lim,
+                        )
                     }
                 }
             }
-            None => self.navigator.command(
-                t_vmas,
-                pos,
-                vel,
-                goal,
-                &neighbors,
-                &self.cfg.obstacles,
-                &params,
-                self.cfg.mission.bounds,
-            ),
+            None => {
+                let nav = self.navigator.command(
+                    t_vmas,
+                    pos,
+                    vel,
+                    goal,
+                    &neighbors,
+                    &self.cfg.obstacles,
+                    &params,
+                    self.cfg.mission.bounds,
+                );
+                pipeline::filtered_setpoint(nav, pos, vel, &moving, &self.cfg.obstacles, &lim)
+            }
         };
-        let ts = t.time_scale();
-        let limits = SafetyLimits {
-            v_max: g.v_max,
-            alpha_safe: g.alpha_safe,
-            bounds: self.cfg.mission.bounds,
-            uav_radius: self.cfg.mission.uav_radius,
-            brake_accel: self.cfg.control.brake_mps2 * ts * ts / t.scale(),
-            reaction: self.cfg.control.reaction_s / ts,
-            lag: self.cfg.control.velocity_lag_s / ts,
-        };
-        let (safe, iv) =
-            safety::filter_tracking(pos, vel, raw, &moving, &self.cfg.obstacles, &limits);
         if iv != safety::Interventions::default() {
             self.counters.safety_interventions += 1;
         }
@@ -154,18 +152,17 @@ impl Bridge {
         safe
     }
 
-    /// The terminal approach's limits in VMAS units.
-    fn terminal_params(&self) -> crate::terminal::Approach {
+    /// The limits of this step (the terminal approach's and the safety filter's), in VMAS units.
+    fn step_limits(&self) -> StepLimits {
         let t = self.cfg.transform;
-        let ts = t.time_scale();
-        let g = self.guidance.eta();
-        crate::terminal::Approach {
-            alpha_safe: g.alpha_safe,
-            v_max: g.v_max,
-            period: 1.0 / (self.cfg.control.rate_hz * ts),
-            lag: self.cfg.control.velocity_lag_s / ts,
-            brake_accel: self.cfg.control.brake_mps2 * ts * ts / t.scale(),
-        }
+        StepLimits::new(
+            &self.cfg.control,
+            t.time_scale(),
+            t.scale(),
+            self.cfg.mission.bounds,
+            self.cfg.mission.uav_radius,
+            &self.guidance.eta(),
+        )
     }
 
     fn vertical_speed(&self, p: NedPos) -> f64 {

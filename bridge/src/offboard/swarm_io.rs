@@ -112,6 +112,7 @@ impl Bridge {
     }
 
     /// A message from the swarm link, sent by system `from` (already checked by the codec).
+    #[must_use = "the outputs are what the core asks its shell to do: deliver every one"]
     pub fn on_swarm(&mut self, now: Duration, from: u8, msg: &ld::MavMessage) -> Vec<Output> {
         let mut out = Vec::new();
         let own = u8::try_from(self.cfg.id).unwrap_or(0);
@@ -226,34 +227,23 @@ impl Bridge {
         outcome: &Outcome,
         out: &mut Vec<Output>,
     ) {
-        match outcome {
-            Outcome::Obeyed | Outcome::Duplicate => {
-                out.push(self.ack(msgid, term, epoch, LaeiAckResult::LAEI_ACK_RESULT_ACCEPTED))
-            }
-            Outcome::Refused(r) => {
-                // Not answering a supervisor that is not our leader keeps a rogue from learning much.
-                if !matches!(r, crate::guidance::Refusal::NotLeader { .. }) {
-                    out.push(self.ack(msgid, term, epoch, r.ack_result()));
-                }
-                out.push(guidance_event(GuidanceEvent::Refused {
-                    what,
-                    from,
-                    reason: r.to_string(),
-                    quiet: matches!(r, crate::guidance::Refusal::NotLeader { leader: None, .. }),
-                }));
-            }
-            Outcome::None | Outcome::Associated { .. } => {}
+        let own = u8::try_from(self.cfg.id).unwrap_or(0);
+        if let Some(ack) = crate::wire::guidance_ack(own, msgid, term, epoch, outcome) {
+            out.push(Output::Swarm(ack));
+        }
+        if let Outcome::Refused(r) = outcome {
+            out.push(guidance_event(GuidanceEvent::Refused {
+                what,
+                from,
+                reason: r.to_string(),
+                quiet: matches!(r, crate::guidance::Refusal::NotLeader { leader: None, .. }),
+            }));
         }
     }
 
     fn ack(&self, msgid: u32, term: u32, epoch: u32, result: LaeiAckResult) -> Output {
-        Output::Swarm(ld::MavMessage::LAEI_ACK(ld::LAEI_ACK_DATA {
-            acked_msgid: msgid,
-            term,
-            epoch,
-            uav_id: u8::try_from(self.cfg.id).unwrap_or(0),
-            result,
-        }))
+        let own = u8::try_from(self.cfg.id).unwrap_or(0);
+        Output::Swarm(crate::wire::ack(own, msgid, term, epoch, result))
     }
 
     /// LAUNCH/START/HOLD/LAND/RTL: ACCEPTED, NO_GO (a launch the checklist blocks) or
@@ -415,29 +405,18 @@ impl Bridge {
             self.holding,
             LaeiUavFlags::LAEI_UAV_FLAGS_HOLDING,
         );
-        let age = self
-            .guidance
-            .age(now)
-            .map(|a| (a.as_secs_f64() * 10.0).min(65534.0) as u16)
-            .unwrap_or(u16::MAX);
         let checks = self.checklist(now);
-        Some(ld::MavMessage::LAEI_UAV_STATE(ld::LAEI_UAV_STATE_DATA {
-            time_boot_ms: now.as_millis().min(u128::from(u32::MAX)) as u32,
-            x: pos.x as f32,
-            y: pos.y as f32,
-            vx: vel.x as f32,
-            vy: vel.y as f32,
-            goal_x: a.goal.x as f32,
-            goal_y: a.goal.y as f32,
-            term: a.term,
-            epoch: a.epoch,
-            flags,
-            guidance_age_ds: age,
+        let report = crate::wire::StateReport {
+            now,
             uav_id: u8::try_from(self.cfg.id).unwrap_or(0),
-            goal_id: a.goal_id,
+            pos,
+            vel,
+            assignment: a,
+            flags,
+            guidance_age: self.guidance.age(now),
             phase: phase_code(&self.phase),
-            battery_remaining: self.battery_pct,
-            link_quality: self.link.percent(now),
+            battery_pct: self.battery_pct,
+            link_quality_pct: self.link.percent(now),
             checks_passed: checks.passed,
             checks_failed: checks.failed,
             px4_custom_mode: self.px4.mode.map_or(0, |m| m.custom_mode()),
@@ -445,7 +424,8 @@ impl Bridge {
                 .yield_reason()
                 .map_or(ld::LaeiYieldReason::LAEI_YIELD_REASON_NONE, |r| r.wire()),
             fleet_hash: self.cfg.fleet_hash,
-        }))
+        };
+        Some(report.to_mavlink())
     }
 }
 

@@ -15,6 +15,7 @@ type Out = Vec<MavMessage>;
 impl Vehicle {
     /// Handles one message from `header` on the onboard link; returns the replies (COMMAND_ACK,
     /// STATUSTEXT, a requested message, a TIMESYNC answer), in order.
+    #[must_use = "the vehicle's answers go back to whoever sent to it: deliver every one"]
     pub fn handle(
         &mut self,
         now: Duration,
@@ -27,6 +28,7 @@ impl Vehicle {
     /// Handles one message that came in on `link`; the replies go back on that link. Both
     /// links command the same vehicle. A STATUSTEXT a request causes is PX4's mavlink log, sent
     /// on every link with a GCS: the other links get it with their next streams.
+    #[must_use = "the vehicle's answers go back to whoever sent to it: deliver every one"]
     pub fn handle_on(
         &mut self,
         now: Duration,

@@ -159,11 +159,13 @@ impl Scheduler {
 
 impl Vehicle {
     /// Everything due on the onboard link at `now`: queued STATUSTEXTs first, then the streams.
+    #[must_use = "the streams are what the vehicle sends on its link: deliver every one"]
     pub fn streams(&mut self, now: Duration) -> Vec<MavMessage> {
         self.streams_on(now, Link::Onboard)
     }
 
     /// Everything due on `link` at `now`: its queued STATUSTEXTs first, then its streams.
+    #[must_use = "the streams are what the vehicle sends on its link: deliver every one"]
     pub fn streams_on(&mut self, now: Duration, link: Link) -> Vec<MavMessage> {
         let l = &mut self.links[link.index()];
         let mut out = std::mem::take(&mut l.outbox);

@@ -74,7 +74,7 @@ impl Pilot {
                 for i in 0..w.len() {
                     let v = w.vehicle_mut(i).expect("vehicle");
                     let m = pos_sp(v.sysid(), self.targets[i]);
-                    v.handle(self.t, gcs(), &m);
+                    let _ = v.handle(self.t, gcs(), &m);
                 }
             }
             n += 1;
@@ -95,12 +95,12 @@ impl Pilot {
             let t = p.t;
             let v = w.vehicle_mut(i).expect("vehicle");
             let s = v.sysid();
-            v.handle(
+            let _ = v.handle(
                 t,
                 gcs(),
                 &cmd(s, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0),
             );
-            v.handle(t, gcs(), &cmd(s, MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 6.0));
+            let _ = v.handle(t, gcs(), &cmd(s, MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 6.0));
             assert!(v.armed());
         }
         p.run(w, 12.0);

@@ -15,7 +15,7 @@
 use super::follow::Followers;
 use super::{Method, View};
 use crate::SimError;
-use crate::episode::Scenario;
+use crate::scenario::Scenario;
 use laei_transforms::{VmasPos, VmasVel};
 use pathfinding::prelude::astar;
 
@@ -27,7 +27,7 @@ pub const LAMBDA: f64 = 1.0;
 const UNIT: f64 = 1000.0;
 
 #[derive(Debug, Clone)]
-pub struct Grid {
+pub struct AstarGrid {
     x0: f64,
     y0: f64,
     nx: i32,
@@ -35,7 +35,7 @@ pub struct Grid {
     blocked: Vec<bool>,
 }
 
-impl Grid {
+impl AstarGrid {
     pub fn new(scn: &Scenario) -> Self {
         let b = scn.bounds();
         let nx = (((b[2] - b[0]) / CELL).ceil() as i32).max(1);
@@ -151,7 +151,7 @@ impl Grid {
 }
 
 /// Marks cells within `r` of a point.
-fn mark_disc(grid: &Grid, seen: &mut [bool], p: VmasPos, r: f64) {
+fn mark_disc(grid: &AstarGrid, seen: &mut [bool], p: VmasPos, r: f64) {
     let k = (r / CELL).ceil() as i32 + 1;
     let (cx, cy) = grid.cell_of(p);
     for y in (cy - k).max(0)..=(cy + k).min(grid.ny - 1) {
@@ -164,7 +164,7 @@ fn mark_disc(grid: &Grid, seen: &mut [bool], p: VmasPos, r: f64) {
 }
 
 /// `1 + λ·(1 − IG(c))` for every cell.
-fn information_cost(grid: &Grid, seen: &[bool], r: f64) -> Vec<f64> {
+fn information_cost(grid: &AstarGrid, seen: &[bool], r: f64) -> Vec<f64> {
     let k = (r / CELL).ceil() as i32;
     let offsets: Vec<(i32, i32)> = (-k..=k)
         .flat_map(|dy| (-k..=k).map(move |dx| (dx, dy)))
@@ -242,7 +242,7 @@ impl Method for AStar {
     }
 
     fn reset(&mut self, scn: &Scenario) -> Result<(), SimError> {
-        let grid = Grid::new(scn);
+        let grid = AstarGrid::new(scn);
         self.goals = scn.goals();
         self.unplanned = 0;
         self.followers = Followers::new(scn.eta().v_max, scn.dt());

@@ -16,7 +16,7 @@
 use super::follow::Followers;
 use super::{Method, View};
 use crate::SimError;
-use crate::episode::Scenario;
+use crate::scenario::Scenario;
 use laei_policy::observation::Disc;
 use laei_transforms::{VmasPos, VmasVel};
 use rand::{Rng, SeedableRng};

@@ -6,22 +6,32 @@
 //!   supervisor, no safety filter: the policy alone, as the paper's unsupervised baseline.
 //! * **LAEI** (`models/laei`, η-conditioned): the supervisor core in the loop
 //!   ([`super::supervised`]: reassignment, η rules, failure detection and recovery, over the swarm
-//!   link's messages), the bridge's terminal approach (`laei_bridge::terminal`: the last 0.3
-//!   units flown directly when the way is clear) and its safety filter after the policy, with
-//!   the limits the bridge derives from `[control]`.
+//!   link's messages), then the bridge's own step after the policy
+//!   ([`laei_bridge::pipeline::learned_setpoint`]: the terminal approach and the tracking safety
+//!   filter, with the limits the bridge derives from `[control]` and η).
 
 use super::remote::{RemotePolicy, RemoteStats};
 use super::supervised::SupervisedLoop;
 use super::{Method, View};
 use crate::SimError;
-use crate::episode::Scenario;
+use crate::scenario::Scenario;
 use laei_bridge::learned::Learned as Onboard;
-use laei_bridge::safety::{self, SafetyLimits};
+use laei_bridge::pipeline::{self, StepLimits};
 use laei_config::Guidance;
 use laei_policy::observation::Body;
 use laei_policy::{Model, dynamics};
 use laei_transforms::{VmasPos, VmasVel};
 use std::time::Duration;
+
+/// What [`StepLimits`] are derived from, besides η (which the supervisor may change per UAV).
+#[derive(Debug, Clone, Copy)]
+struct FleetLimits {
+    control: laei_config::Control,
+    time_scale: f64,
+    scale_m: f64,
+    bounds: [f64; 4],
+    uav_radius: f64,
+}
 
 #[derive(Debug)]
 pub struct Learned {
@@ -31,13 +41,12 @@ pub struct Learned {
     onboard: Vec<Onboard>,
     goals: Vec<VmasPos>,
     eta: Guidance,
-    limits: Option<SafetyLimits>,
+    fleet_limits: Option<FleetLimits>,
     sup: Option<SupervisedLoop>,
     failures: u64,
     notes: Vec<String>,
     remote_addr: Option<std::net::SocketAddr>,
     remote: Option<RemotePolicy>,
-    dt: f64,
 }
 
 impl Learned {
@@ -59,13 +68,12 @@ impl Learned {
             onboard: Vec::new(),
             goals: Vec::new(),
             eta: Guidance::default(),
-            limits: None,
+            fleet_limits: None,
             sup: None,
             failures: 0,
             notes: Vec::new(),
             remote_addr: None,
             remote: None,
-            dt: 0.1,
         }
     }
 
@@ -90,7 +98,6 @@ impl Method for Learned {
         }
         self.goals = scn.goals();
         self.eta = scn.eta();
-        self.dt = scn.dt();
         self.failures = 0;
         self.notes.clear();
         self.sup = self.supervised.then(|| SupervisedLoop::new(&scn.fleet));
@@ -98,19 +105,12 @@ impl Method for Learned {
             Some(a) => Some(RemotePolicy::connect(a)?),
             None => None,
         };
-        self.limits = self.supervised.then(|| {
-            let t = &scn.fleet.transform;
-            let ts = t.time_scale;
-            let c = &scn.fleet.control;
-            SafetyLimits {
-                v_max: self.eta.v_max,
-                alpha_safe: self.eta.alpha_safe,
-                bounds: scn.bounds(),
-                uav_radius: scn.uav_radius(),
-                brake_accel: c.brake_mps2 * ts * ts / t.scale_m,
-                reaction: c.reaction_s / ts,
-                lag: c.velocity_lag_s / ts,
-            }
+        self.fleet_limits = self.supervised.then(|| FleetLimits {
+            control: scn.fleet.control,
+            time_scale: scn.fleet.transform.time_scale,
+            scale_m: scn.fleet.transform.scale_m,
+            bounds: scn.bounds(),
+            uav_radius: scn.uav_radius(),
         });
         Ok(())
     }
@@ -175,27 +175,29 @@ impl Method for Learned {
                     VmasVel::ZERO
                 }
             };
-            // LAEI's onboard layer flies the last stretch directly when the way is clear, as the
-            // bridge does (laei_bridge::terminal); PPO is the policy alone.
-            let cmd = match self.supervised.then(|| {
-                laei_bridge::terminal::approach(
-                    me.pos,
-                    self.goals[i],
-                    &others,
-                    obstacles,
-                    eta.alpha_safe,
-                    eta.v_max,
-                    self.dt,
-                )
-            }) {
-                Some(Some(direct)) => direct,
-                _ => cmd,
-            };
-            let cmd = match self.limits {
-                Some(mut lim) => {
-                    lim.v_max = eta.v_max;
-                    lim.alpha_safe = eta.alpha_safe;
-                    safety::filter(me.pos, cmd, &others, obstacles, &lim).0
+            // LAEI's onboard layer after the policy is the bridge's own (laei_bridge::pipeline:
+            // terminal approach, tracking safety filter, limits from `[control]` and the η in
+            // force); PPO is the policy alone.
+            let cmd = match &self.fleet_limits {
+                Some(f) => {
+                    let lim = StepLimits::new(
+                        &f.control,
+                        f.time_scale,
+                        f.scale_m,
+                        f.bounds,
+                        f.uav_radius,
+                        &eta,
+                    );
+                    pipeline::learned_setpoint(
+                        cmd,
+                        me.pos,
+                        me.vel,
+                        self.goals[i],
+                        &others,
+                        obstacles,
+                        &lim,
+                    )
+                    .0
                 }
                 None => cmd,
             };

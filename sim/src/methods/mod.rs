@@ -21,7 +21,7 @@ pub mod remote;
 mod supervised;
 
 use crate::SimError;
-use crate::episode::Scenario;
+use crate::scenario::Scenario;
 use laei_mothership::supervisor::SupervisorEvent;
 use laei_policy::observation::{Body, Disc};
 use laei_transforms::{VmasPos, VmasVel};

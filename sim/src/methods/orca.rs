@@ -12,7 +12,7 @@
 
 use super::{Method, View, seek};
 use crate::SimError;
-use crate::episode::Scenario;
+use crate::scenario::Scenario;
 use dodgy_2d::{Agent, AvoidanceOptions, Obstacle, Vec2};
 use laei_transforms::{VmasPos, VmasVel};
 use std::borrow::Cow;

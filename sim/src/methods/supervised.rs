@@ -4,7 +4,8 @@
 //! acknowledgements; the supervisor's heartbeats, assignments and η reach the UAVs one step
 //! later. A failed UAV says nothing more, so the supervisor finds it by silence, as it would.
 
-use laei_bridge::guidance::{GuidanceState, Outcome};
+use laei_bridge::guidance::GuidanceState;
+use laei_bridge::wire;
 use laei_config::{Fleet, Guidance};
 use laei_mothership::supervisor::{Output, Role, Supervisor, SupervisorConfig, SupervisorEvent};
 use laei_policy::observation::Body;
@@ -68,7 +69,8 @@ impl SupervisedLoop {
             for m in &delivered {
                 let (outcome, msgid, term, epoch) = match m {
                     MavMessage::LAEI_SUPERVISOR_HEARTBEAT(h) => {
-                        g.on_heartbeat(now, sid, h);
+                        // A new leader is not answered; the states that follow tell it.
+                        let _association = g.on_heartbeat(now, sid, h);
                         continue;
                     }
                     MavMessage::LAEI_GOAL_ASSIGNMENT(a) if a.target_uav == own => (
@@ -82,61 +84,23 @@ impl SupervisedLoop {
                     }
                     _ => continue,
                 };
-                let result = match outcome {
-                    Outcome::Obeyed | Outcome::Duplicate => LaeiAckResult::LAEI_ACK_RESULT_ACCEPTED,
-                    Outcome::Refused(r) => r.ack_result(),
-                    _ => continue,
-                };
-                self.to_sup.push((
-                    own,
-                    MavMessage::LAEI_ACK(LAEI_ACK_DATA {
-                        acked_msgid: msgid,
-                        term,
-                        epoch,
-                        uav_id: own,
-                        result,
-                    }),
-                ));
+                // As the bridge answers (laei_bridge::wire): the same rule, the same bytes.
+                if let Some(ack) = wire::guidance_ack(own, msgid, term, epoch, &outcome) {
+                    self.to_sup.push((own, ack));
+                }
             }
             g.poll(now);
             let Some(b) = bodies.get(i) else { continue };
-            let a = g.assignment();
-            let mut flags = LaeiUavFlags::LAEI_UAV_FLAGS_OPERATIONAL
-                | LaeiUavFlags::LAEI_UAV_FLAGS_OFFBOARD
-                | LaeiUavFlags::LAEI_UAV_FLAGS_ARMED
-                | LaeiUavFlags::LAEI_UAV_FLAGS_PX4_LINK_OK;
-            if g.in_fallback() {
-                flags |= LaeiUavFlags::LAEI_UAV_FLAGS_FALLBACK;
-            }
-            if b.pos.distance(a.goal) < self.goal_radius {
-                flags |= LaeiUavFlags::LAEI_UAV_FLAGS_GOAL_REACHED;
-            }
-            let age = g
-                .age(now)
-                .map(|a| (a.as_secs_f64() * 10.0).min(65534.0) as u16)
-                .unwrap_or(u16::MAX);
-            self.to_sup.push((
-                own,
-                MavMessage::LAEI_UAV_STATE(LAEI_UAV_STATE_DATA {
-                    time_boot_ms: now.as_millis().min(u128::from(u32::MAX)) as u32,
-                    x: b.pos.x as f32,
-                    y: b.pos.y as f32,
-                    vx: b.vel.x as f32,
-                    vy: b.vel.y as f32,
-                    goal_x: a.goal.x as f32,
-                    goal_y: a.goal.y as f32,
-                    term: a.term,
-                    epoch: a.epoch,
-                    flags,
-                    guidance_age_ds: age,
-                    uav_id: own,
-                    goal_id: a.goal_id,
-                    phase: LaeiPhase::LAEI_PHASE_MISSION,
-                    battery_remaining: 100,
-                    link_quality: 100,
-                    ..Default::default()
-                }),
-            ));
+            let mut report = wire::StateReport::flying(now, own, b.pos, b.vel, g.assignment());
+            report
+                .flags
+                .set(LaeiUavFlags::LAEI_UAV_FLAGS_FALLBACK, g.in_fallback());
+            report.flags.set(
+                LaeiUavFlags::LAEI_UAV_FLAGS_GOAL_REACHED,
+                b.pos.distance(report.assignment.goal) < self.goal_radius,
+            );
+            report.guidance_age = g.age(now);
+            self.to_sup.push((own, report.to_mavlink()));
         }
         let mut outs = Vec::new();
         for (from, m) in std::mem::take(&mut self.to_sup) {

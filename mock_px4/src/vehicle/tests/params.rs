@@ -445,9 +445,9 @@ fn an_undrained_link_queues_a_bounded_number_of_texts() {
     let mut v = Vehicle::new(1, VehicleParams::default());
     let t = Duration::from_secs(3);
     v.step(t, DT);
-    v.handle_on(t, Link::Gcs, gcs(), &heartbeat(MavType::MAV_TYPE_GCS));
+    let _ = v.handle_on(t, Link::Gcs, gcs(), &heartbeat(MavType::MAV_TYPE_GCS));
     for _ in 0..500 {
-        v.handle_on(
+        let _ = v.handle_on(
             t,
             Link::Onboard,
             gcs(),

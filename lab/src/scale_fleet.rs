@@ -5,7 +5,7 @@
 //! Starts sit on a staggered lattice on the west edge, goals on the same lattice mirrored to the
 //! east edge and shuffled by the seed (so paths cross, as in the canonical file, and the
 //! supervisor's pairwise exchange has work). Obstacles fill the middle 60 % of the width with
-//! every gap passable at `α_safe`, as `laei_sim::scenario::random_fleet` draws them.
+//! every gap passable at `α_safe`, as `laei_sim::random_fleet::random_fleet` draws them.
 
 use laei_config::{Fleet, Obstacle, Uav};
 use laei_transforms::VmasPos;
@@ -139,8 +139,10 @@ mod tests {
     use proptest::prelude::*;
 
     fn base() -> Fleet {
-        Fleet::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fleet.toml"))
-            .expect("fleet.toml")
+        Fleet::load(
+            &std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("fleet.toml"),
+        )
+        .expect("fleet.toml")
     }
 
     fn check(f: &Fleet, n: usize) -> Result<(), String> {

@@ -99,7 +99,7 @@ struct Job {
 
 pub fn run(a: EvalArgs) -> Result<()> {
     let base = Fleet::load(&a.fleet)?;
-    let laei_dir = crate::model_dir(&a.fleet, &base, a.model.as_deref());
+    let laei_dir = base.model_dir(&a.fleet, a.model.as_deref());
     let ppo_dir = a.ppo_model.clone().unwrap_or_else(|| {
         laei_dir
             .parent()
@@ -137,12 +137,15 @@ pub fn run(a: EvalArgs) -> Result<()> {
     };
     let physics = laei.metadata().physics;
     std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
-    let scenarios: Vec<Scenario> =
-        std::iter::once(Scenario::new(base.clone(), None, physics))
-            .chain((1..=a.seeds).map(|s| {
-                Scenario::new(laei_sim::scenario::random_fleet(&base, s), Some(s), physics)
-            }))
-            .collect();
+    let scenarios: Vec<Scenario> = std::iter::once(Scenario::new(base.clone(), None, physics))
+        .chain((1..=a.seeds).map(|s| {
+            Scenario::new(
+                laei_sim::random_fleet::random_fleet(&base, s),
+                Some(s),
+                physics,
+            )
+        }))
+        .collect();
     let mut jobs: Vec<Job> = Vec::new();
     for (k, _) in scenarios.iter().enumerate() {
         for m in &methods {
@@ -248,6 +251,14 @@ pub fn run(a: EvalArgs) -> Result<()> {
         wall,
         threads,
     );
+    // LAEI against each method on the same seeds: the paired interval is what "wins" means.
+    let paired = table2::paired(&seeded, "LAEI");
+    if !paired.is_empty() {
+        report.push_str(&format!(
+            "\n## LAEI − each method on the same seeds (paired mean ± 95 % interval)\n\n{}",
+            table2::paired_markdown(&paired)
+        ));
+    }
     let edge = remote.map(|_| {
         let mut total = RemoteStats::default();
         for e in runs.iter().chain(&failed_runs) {
@@ -310,6 +321,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
             "canonical": rows_canonical,
             "seeds_table": rows_seeds,
             "failure_table": rows_failure,
+            "paired_seeds": paired,
             "canonical_runs": strip(&canonical),
             "failure_runs": failed_runs,
             "seed_runs": strip(&seeded),

@@ -48,8 +48,8 @@ pub struct DemoArgs {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Which controller the bridges fly (default: the fleet file's [policy] controller).
-    #[arg(long, value_enum)]
-    pub controller: Option<crate::ControllerArg>,
+    #[arg(long, value_name = "policy|fallback")]
+    pub controller: Option<ControllerKind>,
     /// The model directory, overriding the fleet file's [policy] model.
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -245,7 +245,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         &mut fleet.mothership.admin_token_file,
     ] {
         if !file.trim().is_empty() {
-            *file = std::path::absolute(crate::relative_to(&a.fleet, file))
+            *file = std::path::absolute(laei_config::relative_to(&a.fleet, file))
                 .context("absolute path")?
                 .display()
                 .to_string();
@@ -253,10 +253,12 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     }
     let px4_cut = a.chaos.px4_cut(&fleet)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
+    // An earlier run's readiness is not this one's.
+    let _ = std::fs::remove_file(a.out.join(READY_FILE));
     let _lock = OutLock::take(&a.out)?;
     let fleet_path = match a.seed {
         Some(seed) => {
-            fleet = laei_sim::scenario::random_fleet(&fleet, seed);
+            fleet = laei_sim::random_fleet::random_fleet(&fleet, seed);
             fleet
                 .validate()
                 .with_context(|| format!("scenario of seed {seed}"))?;
@@ -270,7 +272,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     let fleet_path = if !a.unsigned && fleet.swarm.key_file.is_empty() {
         let key = std::path::absolute(a.out.join("swarm.key")).context("key path")?;
         let _ = std::fs::remove_file(&key);
-        crate::mothership_cmd::keygen(crate::mothership_cmd::KeygenArgs { out: key.clone() })?;
+        laei_proto::SigningKey::write_new(&key)?;
         fleet.swarm.key_file = key.display().to_string();
         let path = a.out.join("fleet.toml");
         std::fs::write(&path, fleet.to_toml())
@@ -296,14 +298,11 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs_f64())
         .unwrap_or(0.0);
-    let controller = a
-        .controller
-        .map(ControllerKind::from)
-        .unwrap_or(fleet.policy.controller);
+    let controller = a.controller.unwrap_or(fleet.policy.controller);
     // Resolved against the fleet file the user named (a seeded fleet is written elsewhere), and
     // loaded once here so a bad model fails before anything flies.
-    let model = std::path::absolute(crate::model_dir(&a.fleet, &fleet, a.model.as_deref()))
-        .context("model path")?;
+    let model =
+        std::path::absolute(fleet.model_dir(&a.fleet, a.model.as_deref())).context("model path")?;
     if controller == ControllerKind::Policy {
         crate::load_policy(&model)?;
     }
@@ -365,7 +364,8 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     let wire_log = crate::demo_journal::SharedWireLog::default();
     let tap = if a.kill_mothership {
         let (tx, rx) = tokio::sync::mpsc::unbounded_channel();
-        let key = crate::swarm_key(&fleet_path, &fleet)?;
+        let key =
+            laei_proto::SigningKey::load_swarm_key(fleet.swarm_key_path(&fleet_path)?.as_deref())?;
         tokio::spawn(crate::demo_journal::tap(rx, key, wire_log.clone()));
         Some(tx)
     } else {
@@ -395,9 +395,14 @@ pub async fn run(a: DemoArgs) -> Result<()> {
                 admins.join(" ")
             );
         }
-        if let [primary, backup, ..] = s.admins().as_slice() {
-            eprintln!("fleet map: http://{primary}/?peer={backup}");
+        let map = match s.admins().as_slice() {
+            [primary, backup, ..] => Some(format!("http://{primary}/?peer={backup}")),
+            _ => None,
+        };
+        if let Some(url) = &map {
+            eprintln!("fleet map: {url}");
         }
+        write_ready(&a.out, &s.admins(), map.as_deref())?;
         Some(s)
     };
 
@@ -412,6 +417,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         auto_launch: supervisors.is_none(),
     }
     .spawn(&exe, &ready)?;
+    let bridges_ready = crate::launch::watch_ready(&mut bridges);
     // The operator's part: every UAV go, then one launch through the leading mothership's
     // admin API, exactly as `laei fleet launch` sends it.
     if let Some(admin) = supervisors.as_ref().and_then(|s| s.admin()) {
@@ -419,7 +425,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         let token = if fleet.mothership.admin_token_file.trim().is_empty() {
             None
         } else {
-            let p = crate::relative_to(&a.fleet, &fleet.mothership.admin_token_file);
+            let p = laei_config::relative_to(&a.fleet, &fleet.mothership.admin_token_file);
             Some(
                 std::fs::read_to_string(&p)
                     .with_context(|| format!("read the admin token file {}", p.display()))?
@@ -427,11 +433,10 @@ pub async fn run(a: DemoArgs) -> Result<()> {
                     .to_string(),
             )
         };
-        let client = crate::fleet_cmd::Client::new(admin, token);
-        let waited =
-            crate::fleet_cmd::launch_when_go(&client, fleet.uavs.len(), Duration::from_secs(60))
-                .await
-                .context("the demo's launch")?;
+        let client = laei_fleet::Client::new(admin, token);
+        let waited = laei_fleet::launch_when_go(&client, fleet.uavs.len(), Duration::from_secs(60))
+            .await
+            .context("the demo's launch")?;
         eprintln!(
             "[{:5.1} s] all {} UAVs go after {waited:.1} s: launched (`laei fleet launch`)",
             started.elapsed().as_secs_f64(),
@@ -482,9 +487,11 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         {
             let mut targets = crate::demo_chaos::GarbageTargets::default();
             targets.udp.extend(ready.vehicles.iter().map(|v| v.listen));
-            targets.udp.extend(bridges.iter().filter_map(|(id, _)| {
-                crate::demo_chaos::bridge_px4_port(&a.out.join(format!("bridge-{id}.log")))
-            }));
+            if let Ok(r) = bridges_ready.lock() {
+                targets
+                    .udp
+                    .extend(r.values().filter_map(crate::demo_chaos::bridge_px4_port));
+            }
             targets.udp.push(relay_addr);
             if let Some(s) = &supervisors {
                 targets.admin.extend(
@@ -820,3 +827,21 @@ fn print_table(fleet: &Fleet, rows: &[UavResult]) {
     }
     println!();
 }
+
+/// `OUT/ready.json`, written (atomically) once the motherships are up, for whoever started the
+/// demo: its pid, the supervisors' admin APIs (primary first) and the fleet map's address. A
+/// harness or test reads this instead of the log lines meant for people.
+fn write_ready(out: &Path, admins: &[String], fleet_map: Option<&str>) -> Result<()> {
+    let ready = serde_json::json!({
+        "pid": std::process::id(),
+        "admins": admins,
+        "fleet_map": fleet_map,
+    });
+    let tmp = out.join(".ready.json.tmp");
+    std::fs::write(&tmp, serde_json::to_vec_pretty(&ready)?)
+        .with_context(|| format!("write {}", tmp.display()))?;
+    std::fs::rename(&tmp, out.join(READY_FILE)).context("ready.json")
+}
+
+/// The demo's readiness file in its output directory ([`write_ready`]).
+pub const READY_FILE: &str = "ready.json";

@@ -29,7 +29,7 @@ pub struct PolicyRow {
 
 fn pct(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(f64::total_cmp);
-    crate::bench::percentile(v, p)
+    crate::stats::percentile(v, p)
 }
 
 fn scene(n: usize, rng: &mut rand_chacha::ChaCha8Rng) -> (Vec<Body>, Vec<VmasPos>, Vec<Disc>) {

@@ -12,14 +12,15 @@
 //! collisions, separation) and the primary's summary (its round timings, the failure and the
 //! recovery), and writes `OUT/summary.json`, `OUT/summary.md` and the figures.
 
+use crate::scale_report::{Latency, Row};
 use anyhow::{Context, Result, bail};
+use laei_config::ControllerKind;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::time::{Duration, Instant};
-use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
-use tokio::net::TcpStream;
+use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
 use tokio::process::Command;
 
 #[derive(clap::Args, Debug)]
@@ -40,8 +41,8 @@ pub struct ScaleArgs {
     #[arg(long)]
     pub no_kill: bool,
     /// Which controller the bridges fly (default: the fleet file's).
-    #[arg(long, value_enum)]
-    pub controller: Option<crate::ControllerArg>,
+    #[arg(long, value_name = "policy|fallback")]
+    pub controller: Option<ControllerKind>,
     /// The model directory, overriding the fleet file's.
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -57,80 +58,6 @@ pub struct ScaleArgs {
     /// Fly nothing: redraw the table and the figures from OUT/summary.json.
     #[arg(long)]
     pub replot: bool,
-}
-
-/// Latency samples of one kind, in milliseconds.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-#[serde(default)]
-pub struct Latency {
-    pub count: usize,
-    pub failures: usize,
-    pub median_ms: f64,
-    pub p99_ms: f64,
-    pub max_ms: f64,
-}
-
-impl Latency {
-    fn of(samples: &[f64], failures: usize) -> Self {
-        let mut s = samples.to_vec();
-        s.sort_by(f64::total_cmp);
-        let p = |q| crate::bench::percentile(&s, q);
-        Self {
-            count: s.len(),
-            failures,
-            median_ms: p(0.5),
-            p99_ms: p(0.99),
-            max_ms: p(1.0),
-        }
-    }
-}
-
-/// CPU (% of one core over the process's life) and peak RSS (MB) of one kind of process.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-#[serde(default)]
-pub struct Usage {
-    pub processes: usize,
-    /// Summed over the processes of this kind.
-    pub cpu_pct_sum: f64,
-    pub cpu_pct_max: f64,
-    pub peak_rss_mb_sum: f64,
-    pub peak_rss_mb_max: f64,
-}
-
-/// One N's figures.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-#[serde(default)]
-pub struct Row {
-    pub uavs: usize,
-    pub obstacles: usize,
-    pub arena_side: f64,
-    pub controller: String,
-    /// The demo's own verdict (every survivor at its goal, no collision, recovery done).
-    pub ok: bool,
-    pub survivors: usize,
-    pub reached: usize,
-    /// From the first take-off to the last survivor at its goal (s).
-    pub completion_s: Option<f64>,
-    pub wall_s: f64,
-    pub collisions: u64,
-    pub min_separation_m: Option<f64>,
-    pub killed_uav: Option<u32>,
-    pub kill_at_s: Option<f64>,
-    /// Kill → the primary declared the UAV failed (s); includes `state_timeout_s`.
-    pub kill_to_detect_s: Option<f64>,
-    /// Kill → the round that planned and sent the recovery ended (s).
-    pub kill_to_recovery_s: Option<f64>,
-    /// That round's compute in the supervisor core (ms).
-    pub recovery_compute_ms: Option<f64>,
-    /// The primary's timings (`MothershipSummary::timing`): tick, round, message, admin (µs).
-    pub supervisor: serde_json::Value,
-    pub console_api: Latency,
-    pub console_cli: Latency,
-    /// By kind: mothership-primary, mothership-backup, mock-px4, bridge, demo (relay + watcher).
-    pub usage: BTreeMap<String, Usage>,
-    /// The most RSS of all these processes at once (MB).
-    pub peak_total_rss_mb: f64,
-    pub load_avg_1m_before: Option<f64>,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -151,12 +78,9 @@ pub async fn run(a: ScaleArgs) -> Result<()> {
         return crate::scale_plot::figures(&a.out, &s.rows);
     }
     let base = laei_config::Fleet::load(&a.fleet)?;
-    let model = std::path::absolute(crate::model_dir(&a.fleet, &base, a.model.as_deref()))
-        .context("model path")?;
-    let controller = a
-        .controller
-        .map(laei_config::ControllerKind::from)
-        .unwrap_or(base.policy.controller);
+    let model =
+        std::path::absolute(base.model_dir(&a.fleet, a.model.as_deref())).context("model path")?;
+    let controller = a.controller.unwrap_or(base.policy.controller);
     if a.uavs.is_empty() {
         bail!("--uavs: name at least one fleet size");
     }
@@ -261,25 +185,19 @@ async fn fly(
     let mut child = crate::launch::spawn_tied(&mut cmd).context("spawn laei demo")?;
     let demo_pid = child.id().context("the demo has no pid")?;
     let stderr = child.stderr.take().context("demo stderr is not piped")?;
-    let (admin_tx, mut admin_rx) = tokio::sync::watch::channel(None::<String>);
     let log_path = dir.join("demo.log");
     tokio::spawn(async move {
         let mut log = tokio::fs::File::create(&log_path).await.ok();
         let mut lines = BufReader::new(stderr).lines();
         while let Ok(Some(line)) = lines.next_line().await {
-            if let Some(rest) = line.split("--admin ").nth(1) {
-                // The primary's address: the first `--admin ADDR` of the line.
-                let addr: String = rest
-                    .chars()
-                    .take_while(|c| *c != '`' && !c.is_whitespace())
-                    .collect();
-                let _ = admin_tx.send(Some(addr));
-            }
             if let Some(f) = log.as_mut() {
                 let _ = f.write_all(format!("{line}\n").as_bytes()).await;
             }
         }
     });
+    // The primary's admin API, from the demo's readiness file once it is written.
+    let ready_path = dir.join(crate::demo::READY_FILE);
+    let mut console: Option<(String, laei_fleet::Client)> = None;
 
     let btime = boot_time().unwrap_or(0.0);
     let mut procs: BTreeMap<u32, Tracked> = BTreeMap::new();
@@ -302,10 +220,20 @@ async fn fly(
             last_sample = Instant::now();
             peak_total_kb = peak_total_kb.max(sample(demo_pid, btime, &mut procs));
         }
-        let admin = admin_rx.borrow_and_update().clone();
-        let Some(admin) = admin else { continue };
-        match get_status(&admin).await {
-            Ok(d) => api.push(d.as_secs_f64() * 1e3),
+        if console.is_none() {
+            console = read_json(&ready_path)
+                .ok()
+                .and_then(|r| r["admins"][0].as_str().map(String::from))
+                .map(|admin| (admin.clone(), laei_fleet::Client::new(admin, None)));
+        }
+        let Some((admin, client)) = &console else {
+            continue;
+        };
+        // One `GET /status` as `laei fleet status` makes it (connect, ask, read and parse the
+        // whole answer): its wall time is the console's latency.
+        let t = Instant::now();
+        match client.status().await {
+            Ok(_) => api.push(t.elapsed().as_secs_f64() * 1e3),
             Err(e) => {
                 api_failures += 1;
                 tracing::debug!("console probe: {e:#}");
@@ -315,7 +243,7 @@ async fn fly(
             last_cli = Instant::now();
             let t = Instant::now();
             let out = Command::new(&exe)
-                .args(["fleet", "status", "--admin", &admin])
+                .args(["fleet", "status", "--admin", admin])
                 .stdin(Stdio::null())
                 .output()
                 .await;
@@ -503,31 +431,6 @@ fn boot_time() -> Option<f64> {
 fn read_json(path: &Path) -> Result<serde_json::Value> {
     let bytes = std::fs::read(path).with_context(|| format!("read {}", path.display()))?;
     serde_json::from_slice(&bytes).with_context(|| format!("parse {}", path.display()))
-}
-
-/// One `GET /status` on the admin API, as `laei fleet status` makes it: connect, ask, read the
-/// whole answer. Its wall time is the console's latency.
-async fn get_status(addr: &str) -> Result<Duration> {
-    let t = Instant::now();
-    let mut s = tokio::time::timeout(Duration::from_secs(3), TcpStream::connect(addr))
-        .await
-        .context("connect timed out")??;
-    s.write_all(
-        format!("GET /status HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").as_bytes(),
-    )
-    .await?;
-    let mut resp = Vec::new();
-    tokio::time::timeout(Duration::from_secs(5), s.read_to_end(&mut resp))
-        .await
-        .context("no answer in 5 s")??;
-    let d = t.elapsed();
-    if !resp.starts_with(b"HTTP/1.1 200") {
-        bail!(
-            "answered {:?}",
-            String::from_utf8_lossy(&resp[..resp.len().min(40)])
-        );
-    }
-    Ok(d)
 }
 
 fn print_row(r: &Row) {

@@ -88,14 +88,6 @@ pub async fn floor(a: FloorArgs) -> Result<()> {
     }
 }
 
-pub(crate) fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[i.min(sorted.len() - 1)]
-}
-
 fn fleet_file() -> Result<Fleet> {
     Fleet::load(Path::new("fleet.toml"))
         .context("run the bench from the repository root (it reads fleet.toml)")
@@ -280,9 +272,9 @@ fn loop_latency(fleet: &Fleet, iterations: usize) -> Result<(f64, f64, f64)> {
     }
     samples.sort_by(f64::total_cmp);
     Ok((
-        percentile(&samples, 0.5),
-        percentile(&samples, 0.99),
-        percentile(&samples, 1.0),
+        crate::stats::percentile(&samples, 0.5),
+        crate::stats::percentile(&samples, 0.99),
+        crate::stats::percentile(&samples, 1.0),
     ))
 }
 
@@ -333,7 +325,8 @@ async fn jitter(seconds: f64, out: &Path, model: &Path) -> Result<JitterResult> 
             .args(["--log", "warn", "bridge", "--uav", "1", "--fleet"])
             .arg(&fleet_path)
             .args(["--px4", &format!("udpout:{}", v.listen)])
-            .args(["--swarm-bind", "127.0.0.1:0", "--auto-launch"]),
+            .args(["--swarm-bind", "127.0.0.1:0", "--auto-launch"])
+            .stdout(std::process::Stdio::null()),
         &bridge_log,
     )?;
     let pid = bridge.id().context("bridge pid")?;
@@ -403,11 +396,11 @@ async fn jitter(seconds: f64, out: &Path, model: &Path) -> Result<JitterResult> 
     Ok(JitterResult {
         setpoints: times.len(),
         rate_hz: (times.len() - 1) as f64 / span,
-        period_p50_ms: percentile(&periods, 0.5),
-        jitter_p99_ms: percentile(&dev, 0.99),
-        jitter_max_ms: percentile(&dev, 1.0),
-        baseline_p99_ms: percentile(&over, 0.99),
-        baseline_max_ms: percentile(&over, 1.0),
+        period_p50_ms: crate::stats::percentile(&periods, 0.5),
+        jitter_p99_ms: crate::stats::percentile(&dev, 0.99),
+        jitter_max_ms: crate::stats::percentile(&dev, 1.0),
+        baseline_p99_ms: crate::stats::percentile(&over, 0.99),
+        baseline_max_ms: crate::stats::percentile(&over, 1.0),
         cpu_pct: 100.0 * (after.cpu_s - before.cpu_s) / wall,
         rss_mb: rss_max as f64 / 1024.0,
         hwm_mb: after.hwm_kb as f64 / 1024.0,
@@ -586,7 +579,7 @@ mod tests {
     /// fleet.toml's relative model path, so the bridge found no policy and exited at once.
     #[test]
     fn the_jitter_fleet_names_the_policy_wherever_it_is_written() -> Result<()> {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
         let fleet = Fleet::load(&root.join("fleet.toml"))?;
         let copy = jitter_fleet(fleet, 5.0, &root.join("models/laei"))?;
         let model = Path::new(&copy.policy.model);

@@ -103,13 +103,11 @@ pub struct GarbageTargets {
     pub admin: Vec<SocketAddr>,
 }
 
-/// Each bridge's PX4-side local port, from the `bridge up … local=Some(0.0.0.0:PORT)` line of its
-/// log (the bridge binds an ephemeral port and talks to the mock from it).
-pub fn bridge_px4_port(log: &Path) -> Option<SocketAddr> {
-    let text = std::fs::read_to_string(log).ok()?;
-    let line = text.lines().find(|l| l.contains("bridge up"))?;
-    let at = line.find("local=Some(")? + "local=Some(".len();
-    let addr: SocketAddr = line[at..].split(')').next()?.parse().ok()?;
+/// A bridge's PX4-side local socket as its READY line names it ([`crate::launch::watch_ready`]),
+/// on loopback (the bridge binds an ephemeral port on every address and talks to the mock from
+/// it).
+pub fn bridge_px4_port(ready: &laei_bridge::daemon::BridgeReady) -> Option<SocketAddr> {
+    let addr = ready.px4_local?;
     Some(SocketAddr::new([127, 0, 0, 1].into(), addr.port()))
 }
 
@@ -359,7 +357,8 @@ mod tests {
     #[test]
     fn cut_px4_parses_and_names_bad_values() {
         let fleet =
-            Fleet::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("fleet.toml")).expect("fleet");
+            Fleet::load(&Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("fleet.toml"))
+                .expect("fleet");
         let a = |s: &str| ChaosArgs {
             cut_px4: Some(s.into()),
             ..Default::default()
@@ -390,18 +389,18 @@ mod tests {
     }
 
     #[test]
-    fn the_bridge_px4_port_is_read_from_its_log() {
-        let dir = tempfile::tempdir().expect("tmp");
-        let log = dir.path().join("bridge-1.log");
-        std::fs::write(
-            &log,
-            "2026 INFO bridge up; waiting for PX4 (system 1) uav=1 px4=udpout:127.0.0.1:36445 local=Some(0.0.0.0:53661) swarm=Some(127.0.0.1:56964)\n",
-        )
-        .expect("write");
+    fn the_bridge_px4_port_is_its_ready_lines_local_port_on_loopback() {
+        let mut ready = laei_bridge::daemon::BridgeReady {
+            uav: 1,
+            px4: "udpout:127.0.0.1:36445".into(),
+            px4_local: Some("0.0.0.0:53661".parse().expect("addr")),
+            swarm: None,
+        };
         assert_eq!(
-            bridge_px4_port(&log),
+            bridge_px4_port(&ready),
             Some("127.0.0.1:53661".parse().expect("addr"))
         );
-        assert_eq!(bridge_px4_port(&dir.path().join("none.log")), None);
+        ready.px4_local = None;
+        assert_eq!(bridge_px4_port(&ready), None);
     }
 }

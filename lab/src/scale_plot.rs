@@ -1,7 +1,7 @@
 //! `laei scale`'s report: the markdown table of every N and the figures of the metrics against N
 //! (SVG and PNG of one drawing, with the captions and the values).
 
-use crate::scale::Row;
+use crate::scale_report::Row;
 use anyhow::Result;
 use plotters::coord::Shift;
 use plotters::prelude::*;

@@ -162,10 +162,13 @@ impl Bridges<'_> {
             .args(["--swarm-endpoint", &self.relay.to_string()])
             .arg("--summary")
             .arg(self.out.join(format!("bridge-{uav}.json")))
+            .arg("--stats")
+            .arg(self.out.join(format!("bridge-{uav}.stats.jsonl")))
             .args(["--controller", &self.controller.to_string()])
             .arg("--model")
             .arg(self.model)
-            .stdout(Stdio::null());
+            // Its READY line (where its sockets are), for [`watch_ready`].
+            .stdout(Stdio::piped());
         if self.exit_after_landing {
             cmd.arg("--exit-after-landing");
         }
@@ -188,4 +191,38 @@ impl Bridges<'_> {
             })
             .collect()
     }
+}
+
+/// Each bridge's READY report, by UAV id, as the bridges print them.
+pub type ReadyBridges = std::sync::Arc<
+    std::sync::Mutex<std::collections::BTreeMap<u32, laei_bridge::daemon::BridgeReady>>,
+>;
+
+/// Reads the READY line of every bridge [`Bridges::spawn`] started (from its stdout, which it
+/// takes) into the returned map as each arrives.
+pub fn watch_ready(bridges: &mut [(u32, Child)]) -> ReadyBridges {
+    let ready = ReadyBridges::default();
+    for (id, child) in bridges.iter_mut() {
+        let Some(stdout) = child.stdout.take() else {
+            continue;
+        };
+        let (id, ready) = (*id, ready.clone());
+        tokio::spawn(async move {
+            let mut lines = BufReader::new(stdout).lines();
+            while let Ok(Some(line)) = lines.next_line().await {
+                let Some(json) = line.strip_prefix("READY ") else {
+                    continue;
+                };
+                match serde_json::from_str(json) {
+                    Ok(r) => {
+                        if let Ok(mut m) = ready.lock() {
+                            m.insert(id, r);
+                        }
+                    }
+                    Err(e) => tracing::warn!("bridge {id}'s READY line: {e}"),
+                }
+            }
+        });
+    }
+    ready
 }

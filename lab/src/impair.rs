@@ -125,6 +125,7 @@ impl<T: Clone + Eq> Impairment<T> {
         self.stats
     }
 
+    #[cfg(test)]
     pub fn params(&self) -> &ImpairParams {
         &self.params
     }

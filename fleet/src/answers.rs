@@ -1,20 +1,19 @@
 //! Each UAV's own answer to a console request: the supervisor's status polled for the UAV's
 //! LAEI_ACK (a mission command's sequence number, or an assignment's or η's term and epoch).
 
-use super::Client;
-use anyhow::{Result, bail};
+use crate::{Client, FleetError};
 use laei_mothership::status::{CommandAck, UavStatus};
 use std::time::Duration;
 
 /// Which guidance a UAV's answer is awaited for.
-#[derive(Debug, Clone, Copy)]
-pub(super) enum Guidance {
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Guidance {
     Goal,
     Eta,
 }
 
 /// The UAVs a request for `uav` (all with `None`) addresses.
-pub(super) async fn addressed(c: &Client, uav: Option<u8>) -> Result<Vec<u8>> {
+pub async fn addressed(c: &Client, uav: Option<u8>) -> Result<Vec<u8>, FleetError> {
     if let Some(id) = uav {
         return Ok(vec![id]);
     }
@@ -23,7 +22,7 @@ pub(super) async fn addressed(c: &Client, uav: Option<u8>) -> Result<Vec<u8>> {
 }
 
 /// The UAVs flying guidance: not failed, holding a goal.
-pub(super) async fn guided_uavs(c: &Client) -> Result<Vec<u8>> {
+pub async fn guided_uavs(c: &Client) -> Result<Vec<u8>, FleetError> {
     let status = c.status().await?;
     Ok(status
         .uavs
@@ -34,17 +33,17 @@ pub(super) async fn guided_uavs(c: &Client) -> Result<Vec<u8>> {
 }
 
 /// Answers, UAV id → the JSON line printed for it.
-pub(super) type Answers = std::collections::BTreeMap<u64, serde_json::Value>;
+pub type Answers = std::collections::BTreeMap<u64, serde_json::Value>;
 
 /// Polls the supervisor's status until `answer_of(uav, what it waits for)` gives each waiting
 /// UAV's answer, or `wait` seconds pass; the UAVs still waiting then get `timed_out`.
-pub(super) async fn poll_answers<T: Copy>(
+pub async fn poll_answers<T: Copy>(
     c: &Client,
     mut waiting: std::collections::BTreeMap<u64, T>,
     wait: f64,
     answer_of: impl Fn(&UavStatus, T) -> Option<serde_json::Value>,
     timed_out: serde_json::Value,
-) -> Result<Answers> {
+) -> Result<Answers, FleetError> {
     let mut report = Answers::new();
     let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(wait.max(0.1));
     while !waiting.is_empty() && tokio::time::Instant::now() < deadline {
@@ -64,7 +63,7 @@ pub(super) async fn poll_answers<T: Copy>(
 }
 
 /// The command sequence number each addressed UAV's LAEI_ACK will carry (the admin API's `seq`).
-pub(super) fn seq_of(answer: &serde_json::Value) -> std::collections::BTreeMap<u64, u64> {
+pub fn seq_of(answer: &serde_json::Value) -> std::collections::BTreeMap<u64, u64> {
     answer["seq"]
         .as_object()
         .map(|m| {
@@ -76,7 +75,7 @@ pub(super) fn seq_of(answer: &serde_json::Value) -> std::collections::BTreeMap<u
 }
 
 /// A UAV's LAEI_ACK to the mission command of `term` (if the answer names one) and `seq`.
-pub(super) fn command_ack_of(u: &UavStatus, term: Option<u64>, seq: u64) -> Option<&CommandAck> {
+pub fn command_ack_of(u: &UavStatus, term: Option<u64>, seq: u64) -> Option<&CommandAck> {
     u.command_ack
         .as_ref()
         .filter(|a| u64::from(a.seq) == seq && term.is_none_or(|t| u64::from(a.term) == t))
@@ -84,15 +83,15 @@ pub(super) fn command_ack_of(u: &UavStatus, term: Option<u64>, seq: u64) -> Opti
 
 /// Each UAV's own LAEI_ACK for the guidance of the answer's (term, epoch), or none in time. A
 /// failed UAV is not sent guidance: it is reported as such, not waited for.
-pub(super) async fn guidance_answers(
+pub async fn guidance_answers(
     c: &Client,
     answer: &serde_json::Value,
     ids: &[u8],
     what: Guidance,
-) -> Result<Answers> {
+) -> Result<Answers, FleetError> {
     use serde_json::json;
     let (Some(term), Some(epoch)) = (answer["term"].as_u64(), answer["epoch"].as_u64()) else {
-        bail!("the mothership's answer has no term and epoch: {answer}");
+        return Err(FleetError::NoTerm(answer.to_string()));
     };
     let waiting = ids.iter().map(|i| (u64::from(*i), ())).collect();
     let answer_of = |u: &UavStatus, ()| {
@@ -120,40 +119,15 @@ pub(super) async fn guidance_answers(
 }
 
 /// Seconds the console waits for each UAV's own answer to a command.
-pub(super) const COMMAND_WAIT_S: f64 = 3.0;
-
-/// Prints each UAV's answer (`UAV 3: accepted`, or the JSON of the request and the answers) and
-/// fails unless every addressed UAV accepted.
-pub(super) fn print_answers(
-    what: &str,
-    request: &serde_json::Value,
-    report: &Answers,
-    json: bool,
-) -> Result<()> {
-    if json {
-        println!(
-            "{}",
-            serde_json::json!({ "request": request, "uavs": report })
-        );
-    } else {
-        for (id, line) in report {
-            println!("UAV {id}: {}", line["answer"].as_str().unwrap_or("?"));
-        }
-    }
-    let accepted = report.values().filter(|r| r["accepted"] == true).count();
-    if accepted < report.len() {
-        bail!("{what}: {accepted} of {} UAVs accepted", report.len());
-    }
-    Ok(())
-}
+pub const COMMAND_WAIT_S: f64 = 3.0;
 
 /// Each addressed UAV's own answer to a START/HOLD/LAND/RTL: its LAEI_ACK for the command's
 /// (term, sequence), read from the supervisor's status, or none within `wait` seconds.
-pub(super) async fn command_answers(
+pub async fn command_answers(
     c: &Client,
     answer: &serde_json::Value,
     wait: f64,
-) -> Result<Answers> {
+) -> Result<Answers, FleetError> {
     use serde_json::json;
     let term = answer["term"].as_u64();
     let answer_of = |u: &UavStatus, seq| {
@@ -179,7 +153,7 @@ pub(super) async fn command_answers(
 }
 
 /// Phases a UAV is in only after it accepted a launch.
-pub(super) const LAUNCHED: [&str; 5] = [
+pub const LAUNCHED: [&str; 5] = [
     "priming",
     "arming",
     "entering_offboard",
@@ -189,11 +163,11 @@ pub(super) const LAUNCHED: [&str; 5] = [
 
 /// Each addressed UAV's own answer to a launch: held back by the mothership (and why), its
 /// LAEI_ACK (accepted, or refused with its no-go checks), or none within `wait` seconds.
-pub(super) async fn launch_answers(
+pub async fn launch_answers(
     c: &Client,
     answer: &serde_json::Value,
     wait: f64,
-) -> Result<Answers> {
+) -> Result<Answers, FleetError> {
     use serde_json::json;
     let term = answer["term"].as_u64();
     let answer_of = |u: &UavStatus, seq| {

@@ -9,6 +9,7 @@
 
 use crate::soak_plot::{Panel, panels};
 use anyhow::{Context, Result, bail};
+use laei_config::ControllerKind;
 use laei_config::Fleet;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -34,8 +35,8 @@ pub struct SoakArgs {
     #[arg(long, default_value_t = 5.0)]
     pub warmup_min: f64,
     /// Which controller the bridges fly (default: the fleet file's).
-    #[arg(long, value_enum)]
-    pub controller: Option<crate::ControllerArg>,
+    #[arg(long, value_name = "policy|fallback")]
+    pub controller: Option<ControllerKind>,
 }
 
 /// `30m`, `90s`, `1h`, `45` (seconds).
@@ -106,28 +107,14 @@ struct SoakSummary {
     ok: bool,
 }
 
-/// The bridges' `loop stats` lines: (minute index, uav, p99 µs, dropped, setpoints).
-fn loop_stats(log: &Path) -> Vec<(u64, u64, u64)> {
-    let Ok(text) = std::fs::read_to_string(log) else {
+/// A bridge's `--stats` lines (one per minute): (p99 µs, dropped, setpoints).
+fn loop_stats(stats: &Path) -> Vec<(u64, u64, u64)> {
+    let Ok(text) = std::fs::read_to_string(stats) else {
         return Vec::new();
     };
-    let field = |l: &str, k: &str| -> Option<u64> {
-        let at = l.find(&format!("{k}="))? + k.len() + 1;
-        l[at..]
-            .split(|c: char| !c.is_ascii_digit())
-            .next()?
-            .parse()
-            .ok()
-    };
     text.lines()
-        .filter(|l| l.contains("loop stats"))
-        .filter_map(|l| {
-            Some((
-                field(l, "p99_us")?,
-                field(l, "px4_bad_frames")? + field(l, "swarm_rejected")?,
-                field(l, "setpoints")?,
-            ))
-        })
+        .filter_map(|l| serde_json::from_str::<laei_bridge::daemon::LoopStats>(l).ok())
+        .map(|s| (s.p99_us, s.px4_bad_frames + s.swarm_rejected, s.setpoints))
         .collect()
 }
 
@@ -169,11 +156,8 @@ pub async fn run(a: SoakArgs) -> Result<()> {
     let fleet_path = a.out.join("fleet.toml");
     std::fs::write(&fleet_path, fleet.to_toml())
         .with_context(|| format!("write {}", fleet_path.display()))?;
-    let controller = a
-        .controller
-        .map(laei_config::ControllerKind::from)
-        .unwrap_or(fleet.policy.controller);
-    let model = std::path::absolute(crate::model_dir(&a.fleet, &fleet, None)).context("model")?;
+    let controller = a.controller.unwrap_or(fleet.policy.controller);
+    let model = std::path::absolute(fleet.model_dir(&a.fleet, None)).context("model")?;
     let exe = std::env::current_exe().context("own executable")?;
     let started = Instant::now();
 
@@ -203,7 +187,7 @@ pub async fn run(a: SoakArgs) -> Result<()> {
     )
     .await?;
     let admin = sup.admin().context("no admin API")?;
-    let client = crate::fleet_cmd::Client::new(admin.clone(), None);
+    let client = laei_fleet::Client::new(admin.clone(), None);
     let mut bridges = crate::launch::Bridges {
         fleet: &fleet_path,
         relay: relay_addr,
@@ -214,7 +198,7 @@ pub async fn run(a: SoakArgs) -> Result<()> {
         auto_launch: false,
     }
     .spawn(&exe, &ready)?;
-    crate::fleet_cmd::launch_when_go(&client, fleet.uavs.len(), Duration::from_secs(60))
+    laei_fleet::launch_when_go(&client, fleet.uavs.len(), Duration::from_secs(60))
         .await
         .context("the soak's launch")?;
     eprintln!(
@@ -416,13 +400,13 @@ fn write_results(
             flat: growth.is_some_and(|g| g <= 5.0),
         });
     }
-    // Per-minute bridge figures: the k-th `loop stats` line of each bridge is minute k + 1.
+    // Per-minute bridge figures: the k-th `--stats` line of each bridge is minute k + 1.
     let minutes = (end / 60.0).floor() as usize;
     let mut p99 = vec![0.0f64; minutes];
     let mut dropped = vec![0u64; minutes];
     let mut setpoints = vec![0u64; minutes];
     for id in uavs {
-        for (k, (p, d, sp)) in loop_stats(&a.out.join(format!("bridge-{id}.log")))
+        for (k, (p, d, sp)) in loop_stats(&a.out.join(format!("bridge-{id}.stats.jsonl")))
             .into_iter()
             .enumerate()
             .take(minutes)
@@ -598,12 +582,12 @@ mod tests {
     }
 
     #[test]
-    fn loop_stats_lines_are_read_from_a_bridge_log() {
+    fn loop_stats_are_read_from_a_bridges_stats_file() {
         let dir = tempfile::tempdir().expect("tmp");
-        let p = dir.path().join("b.log");
+        let p = dir.path().join("b.stats.jsonl");
         std::fs::write(
             &p,
-            "x INFO loop stats uav=1 ticks=3000 p50_us=80 p99_us=412 max_us=900 setpoints=3000 px4_frames_in=9000 px4_bad_frames=2 swarm_rejected=1\nother line\n",
+            "{\"uav\":1,\"t_s\":60,\"ticks\":3000,\"p50_us\":80,\"p99_us\":412,\"max_us\":900,\"setpoints\":3000,\"px4_frames_in\":9000,\"px4_bad_frames\":2,\"swarm_rejected\":1}\nnot json\n",
         )
         .expect("write");
         assert_eq!(loop_stats(&p), vec![(412, 3, 3000)]);

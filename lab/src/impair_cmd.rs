@@ -1,9 +1,9 @@
 //! Network impairment from the command line: the `--swarm-*` flags of `laei demo` and
 //! `laei relay` (the swarm link through the relay), and `laei impair`, a UDP proxy that impairs
-//! any link (a PX4 link, a supervisor's) both ways. The core is `laei_link::impair`.
+//! any link (a PX4 link, a supervisor's) both ways. The core is [`crate::impair`].
 
+use crate::impair::{ImpairParams, ImpairStats, Impairment};
 use anyhow::{Context, Result, bail};
-use laei_link::impair::{ImpairParams, ImpairStats, Impairment};
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;

@@ -21,7 +21,7 @@ use std::process::Stdio;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use tokio::process::{Child, Command};
 
-use crate::bench::percentile;
+use crate::stats::percentile;
 
 #[derive(clap::Args, Debug)]
 pub struct PeerArgs {
@@ -591,7 +591,8 @@ async fn fly(a: &PeerArgs) -> Result<()> {
             .arg("--fleet")
             .arg(&a.fleet)
             .args(["--px4", &format!("udpout:{}", listen(bridge_uav.id)?)])
-            .args(["--swarm-bind", "127.0.0.1:0", "--auto-launch"]),
+            .args(["--swarm-bind", "127.0.0.1:0", "--auto-launch"])
+            .stdout(std::process::Stdio::null()),
         &a.out.join("bridge.log"),
     )?;
     // The machine's floor: the bridge's runtime and clock at the same rate, with nothing to do.
