@@ -235,65 +235,13 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     if a.kill_mothership && kill_mothership_at.is_none() {
         bail!("--kill-mothership needs --at or --kill-mothership-at");
     }
-    let mut fleet = Fleet::load(&a.fleet)?;
-    // A missing key or token file, named now rather than as a supervisor that never got ready.
-    fleet.check_files(&a.fleet)?;
-    // Copies of the fleet file go into OUT (a seeded scenario, a fresh key): the files it names
-    // are made absolute so every copy still finds them.
-    for file in [
-        &mut fleet.swarm.key_file,
-        &mut fleet.mothership.admin_token_file,
-    ] {
-        if !file.trim().is_empty() {
-            *file = std::path::absolute(laei_config::relative_to(&a.fleet, file))
-                .context("absolute path")?
-                .display()
-                .to_string();
-        }
-    }
+    let mut fleet = load_fleet(&a.fleet)?;
     let px4_cut = a.chaos.px4_cut(&fleet)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
     // An earlier run's readiness is not this one's.
     let _ = std::fs::remove_file(a.out.join(READY_FILE));
     let _lock = OutLock::take(&a.out)?;
-    let fleet_path = match a.seed {
-        Some(seed) => {
-            fleet = laei_sim::random_fleet::random_fleet(&fleet, seed);
-            fleet
-                .validate()
-                .with_context(|| format!("scenario of seed {seed}"))?;
-            let path = a.out.join("fleet.toml");
-            std::fs::write(&path, fleet.to_toml())
-                .with_context(|| format!("write {}", path.display()))?;
-            path
-        }
-        None => a.fleet.clone(),
-    };
-    let fleet_path = if !a.unsigned && fleet.swarm.key_file.is_empty() {
-        let key = std::path::absolute(a.out.join("swarm.key")).context("key path")?;
-        let _ = std::fs::remove_file(&key);
-        laei_proto::SigningKey::write_new(&key)?;
-        fleet.swarm.key_file = key.display().to_string();
-        let path = a.out.join("fleet.toml");
-        std::fs::write(&path, fleet.to_toml())
-            .with_context(|| format!("write {}", path.display()))?;
-        path
-    } else if a.unsigned && (!fleet.swarm.key_file.is_empty() || !fleet.swarm.allow_unsigned) {
-        // Asked for: the bridges and motherships would refuse an unsigned link otherwise.
-        fleet.swarm.key_file.clear();
-        fleet.swarm.allow_unsigned = true;
-        let path = a.out.join("fleet.toml");
-        std::fs::write(&path, fleet.to_toml())
-            .with_context(|| format!("write {}", path.display()))?;
-        path
-    } else {
-        fleet_path
-    };
-    if fleet.swarm.key_file.is_empty() {
-        eprintln!("swarm link UNSIGNED (--unsigned): anyone who can send to it steers the swarm");
-    } else {
-        eprintln!("swarm link signed with {}", fleet.swarm.key_file);
-    }
+    let fleet_path = fleet_for_run(&a, &mut fleet)?;
     let started_unix = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs_f64())
@@ -381,29 +329,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     let mut supervisors = if a.no_mothership {
         None
     } else {
-        let s = crate::demo_supervisors::Supervisors::start(
-            &exe,
-            &fleet_path,
-            &a.out,
-            &relay_addr.to_string(),
-        )
-        .await?;
-        let admins: Vec<String> = s.admins().iter().map(|a| format!("--admin {a}")).collect();
-        if !admins.is_empty() {
-            eprintln!(
-                "motherships up: `laei fleet status {}` shows the swarm (`watch` follows a failover)",
-                admins.join(" ")
-            );
-        }
-        let map = match s.admins().as_slice() {
-            [primary, backup, ..] => Some(format!("http://{primary}/?peer={backup}")),
-            _ => None,
-        };
-        if let Some(url) = &map {
-            eprintln!("fleet map: {url}");
-        }
-        write_ready(&a.out, &s.admins(), map.as_deref())?;
-        Some(s)
+        Some(start_supervisors(&a.out, &exe, &fleet_path, relay_addr).await?)
     };
 
     let mut bridges = crate::launch::Bridges {
@@ -421,27 +347,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     // The operator's part: every UAV go, then one launch through the leading mothership's
     // admin API, exactly as `laei fleet launch` sends it.
     if let Some(admin) = supervisors.as_ref().and_then(|s| s.admin()) {
-        // The fleet file's admin token, if it names one (relative to the file the user named).
-        let token = if fleet.mothership.admin_token_file.trim().is_empty() {
-            None
-        } else {
-            let p = laei_config::relative_to(&a.fleet, &fleet.mothership.admin_token_file);
-            Some(
-                std::fs::read_to_string(&p)
-                    .with_context(|| format!("read the admin token file {}", p.display()))?
-                    .trim()
-                    .to_string(),
-            )
-        };
-        let client = laei_fleet::Client::new(admin, token);
-        let waited = laei_fleet::launch_when_go(&client, fleet.uavs.len(), Duration::from_secs(60))
-            .await
-            .context("the demo's launch")?;
-        eprintln!(
-            "[{:5.1} s] all {} UAVs go after {waited:.1} s: launched (`laei fleet launch`)",
-            started.elapsed().as_secs_f64(),
-            fleet.uavs.len()
-        );
+        launch_as_operator(&a.fleet, &fleet, admin, started).await?;
     }
 
     let pb = ProgressBar::new_spinner();
@@ -485,21 +391,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
             && spray.is_none()
             && t >= at
         {
-            let mut targets = crate::demo_chaos::GarbageTargets::default();
-            targets.udp.extend(ready.vehicles.iter().map(|v| v.listen));
-            if let Ok(r) = bridges_ready.lock() {
-                targets
-                    .udp
-                    .extend(r.values().filter_map(crate::demo_chaos::bridge_px4_port));
-            }
-            targets.udp.push(relay_addr);
-            if let Some(s) = &supervisors {
-                targets.admin.extend(
-                    s.admins()
-                        .iter()
-                        .filter_map(|a| a.parse::<SocketAddr>().ok()),
-                );
-            }
+            let targets = spray_targets(&ready, &bridges_ready, relay_addr, supervisors.as_ref());
             eprintln!(
                 "[{t:5.1} s] spraying garbage at {} UDP sockets and {} admin APIs for {} s",
                 targets.udp.len(),
@@ -515,37 +407,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         }
         poll_exits(&mut bridges, &mut exits);
         let status = control(ready.control, &serde_json::json!({"cmd": "status"})).await?;
-        let vehicles = status["vehicles"].as_array().cloned().unwrap_or_default();
-        let mut done = 0;
-        let mut counts = std::collections::BTreeMap::<String, usize>::new();
-        for v in &vehicles {
-            let id = v["id"].as_u64().unwrap_or(0) as u32;
-            let armed = v["armed"].as_bool().unwrap_or(false);
-            let dead = v["killed"].as_bool().unwrap_or(false);
-            if armed {
-                flown.insert(id);
-            }
-            let mode = v["mode"].as_str().unwrap_or("?").to_string();
-            *counts
-                .entry(if dead {
-                    "killed".into()
-                } else if armed {
-                    mode
-                } else {
-                    "disarmed".into()
-                })
-                .or_default() += 1;
-            if dead || (flown.contains(&id) && !armed) {
-                done += 1;
-            }
-        }
-        let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
-        let msg = format!(
-            "{} | collisions {} | {done}/{} done",
-            summary.join(", "),
-            status["collisions"],
-            vehicles.len()
-        );
+        let (done, total, msg) = progress(&status, &mut flown);
         pb.set_message(msg.clone());
         pb.tick();
         if pb.is_hidden() && last_log.elapsed() > Duration::from_secs(5) {
@@ -556,7 +418,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
             .iter()
             .enumerate()
             .all(|(i, e)| e.is_some() || killed.contains(&bridges[i].0));
-        if (done == vehicles.len() && !vehicles.is_empty()) || all_exited {
+        if (done == total && total > 0) || all_exited {
             break;
         }
         if Instant::now() > deadline {
@@ -565,31 +427,10 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         }
     }
     pb.finish_and_clear();
-    // The mock sees the disarm first; give each bridge a few seconds to notice and exit itself.
-    let grace = Instant::now() + Duration::from_secs(5);
-    while Instant::now() < grace && !timed_out {
-        poll_exits(&mut bridges, &mut exits);
-        if exits
-            .iter()
-            .enumerate()
-            .all(|(i, e)| e.is_some() || killed.contains(&bridges[i].0))
-        {
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(100)).await;
+    if !timed_out {
+        await_exits(&mut bridges, &mut exits, &killed).await;
     }
-
-    let final_status = control(ready.control, &serde_json::json!({"cmd": "status"})).await?;
-    let report_json = control(ready.control, &serde_json::json!({"cmd": "report"})).await?;
-    let report: WorldReport = serde_json::from_value(report_json).context("mock report")?;
-    let _ = control(ready.control, &serde_json::json!({"cmd": "shutdown"})).await;
-    let _ = tokio::time::timeout(Duration::from_secs(5), mock.wait()).await;
-    for (i, (_, child)) in bridges.iter_mut().enumerate() {
-        if exits[i].is_none() {
-            let _ = child.start_kill();
-            let _ = child.wait().await;
-        }
-    }
+    let (final_status, report) = end_world(ready.control, &mut mock, &mut bridges, &exits).await?;
 
     if let (Some(hold), Some(s)) = (a.hold_open, supervisors.as_ref())
         && hold > 0.0
@@ -627,35 +468,11 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         )),
         None => None,
     };
-    let journal_audit = match (&supervision, a.kill_mothership) {
-        (Some(s), true) => s.primary_killed_at_unix.map(|k| {
-            let log = wire_log
-                .lock()
-                .map(|mut g| std::mem::take(&mut *g))
-                .unwrap_or_default();
-            crate::demo_journal::audit(
-                &log,
-                fleet.mothership.primary_sysid,
-                k,
-                &a.out.join("primary.journal.at-kill.json"),
-                s.backup.as_ref(),
-            )
-        }),
-        _ => None,
+    let journal_audit = if a.kill_mothership {
+        journal_audit(supervision.as_ref(), &wire_log, &fleet, &a.out)
+    } else {
+        None
     };
-    if let Some(j) = &journal_audit {
-        println!(
-            "journal audit: acknowledged epoch {} before the kill; journal epoch {:?}, backup took over at epoch {:?}; {}",
-            j.acked_epoch,
-            j.journal_epoch,
-            j.backup_epoch,
-            if j.ok {
-                "nothing lost".to_string()
-            } else {
-                format!("LOST: {}", j.losses.join("; "))
-            }
-        );
-    }
     let ok = ok
         && journal_audit.as_ref().is_none_or(|j| j.ok)
         && garbage_json
@@ -684,30 +501,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     if timed_out {
         println!("timed out after {:.0} s", a.timeout);
     }
-    let mut shown = fleet.clone();
-    for (u, g) in shown.uavs.iter_mut().zip(&final_goals) {
-        u.goal = [g.x, g.y];
-    }
-    let notes = crate::plot::Notes {
-        fleet_goals: fleet.uavs.iter().map(|u| u.goal).collect(),
-        lines: supervision
-            .as_ref()
-            .map(|s| {
-                s.events
-                    .iter()
-                    .filter(|e| !e.contains("pairwise"))
-                    .cloned()
-                    .collect()
-            })
-            .unwrap_or_default(),
-    };
-    crate::plot::trajectories(
-        &shown,
-        &notes,
-        &report,
-        &a.out.join("trajectories.svg"),
-        &a.out.join("trajectories.png"),
-    )?;
+    draw_trajectories(&fleet, &final_goals, supervision.as_ref(), &report, &a.out)?;
     let summary = Summary {
         fleet: fleet_path.display().to_string(),
         controller: controller.to_string(),
@@ -723,20 +517,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         killed: killed.iter().copied().collect(),
         supervision,
         final_goals: final_goals.iter().map(|g| [g.x, g.y]).collect(),
-        swarm_impairment: (!impair.is_clear()).then(|| {
-            let st = relay_stats.lock().map(|g| *g).unwrap_or_default();
-            serde_json::json!({
-                "loss": impair.loss,
-                "latency_ms": impair.latency.as_secs_f64() * 1e3,
-                "jitter_ms": impair.jitter.as_secs_f64() * 1e3,
-                "duplicate": impair.duplicate,
-                "reorder": impair.reorder,
-                "cut": impair.cut.map(|(a, l)| [a.as_secs_f64(), l.as_secs_f64()]),
-                "cut_supervisors_only": a.impair.swarm_cut_supervisors,
-                "received": st.received, "lost": st.lost, "cut_dropped": st.cut,
-                "duplicated": st.duplicated, "reordered": st.reordered, "delivered": st.delivered,
-            })
-        }),
+        swarm_impairment: impairment_json(&impair, a.impair.swarm_cut_supervisors, &relay_stats),
         px4_cut: px4_cut_json,
         garbage: garbage_json,
         journal_audit,
@@ -756,6 +537,328 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// The fleet file, its named files checked, with those names made absolute so every copy of the
+/// file written into OUT (a seeded scenario, a fresh key) still finds them.
+fn load_fleet(path: &Path) -> Result<Fleet> {
+    let mut fleet = Fleet::load(path)?;
+    // A missing key or token file, named now rather than as a supervisor that never got ready.
+    fleet.check_files(path)?;
+    for file in [
+        &mut fleet.swarm.key_file,
+        &mut fleet.mothership.admin_token_file,
+    ] {
+        if !file.trim().is_empty() {
+            *file = std::path::absolute(laei_config::relative_to(path, file))
+                .context("absolute path")?
+                .display()
+                .to_string();
+        }
+    }
+    Ok(fleet)
+}
+
+/// The fleet file the run flies: the one named, or a copy in OUT with the seed's scenario, a
+/// fresh swarm key (signed by default) or the link unsigned (`--unsigned`).
+fn fleet_for_run(a: &DemoArgs, fleet: &mut Fleet) -> Result<PathBuf> {
+    let fleet_path = match a.seed {
+        Some(seed) => {
+            *fleet = laei_sim::random_fleet::random_fleet(fleet, seed);
+            fleet
+                .validate()
+                .with_context(|| format!("scenario of seed {seed}"))?;
+            let path = a.out.join("fleet.toml");
+            std::fs::write(&path, fleet.to_toml())
+                .with_context(|| format!("write {}", path.display()))?;
+            path
+        }
+        None => a.fleet.clone(),
+    };
+    let fleet_path = if !a.unsigned && fleet.swarm.key_file.is_empty() {
+        let key = std::path::absolute(a.out.join("swarm.key")).context("key path")?;
+        let _ = std::fs::remove_file(&key);
+        laei_proto::SigningKey::write_new(&key)?;
+        fleet.swarm.key_file = key.display().to_string();
+        let path = a.out.join("fleet.toml");
+        std::fs::write(&path, fleet.to_toml())
+            .with_context(|| format!("write {}", path.display()))?;
+        path
+    } else if a.unsigned && (!fleet.swarm.key_file.is_empty() || !fleet.swarm.allow_unsigned) {
+        // Asked for: the bridges and motherships would refuse an unsigned link otherwise.
+        fleet.swarm.key_file.clear();
+        fleet.swarm.allow_unsigned = true;
+        let path = a.out.join("fleet.toml");
+        std::fs::write(&path, fleet.to_toml())
+            .with_context(|| format!("write {}", path.display()))?;
+        path
+    } else {
+        fleet_path
+    };
+    if fleet.swarm.key_file.is_empty() {
+        eprintln!("swarm link UNSIGNED (--unsigned): anyone who can send to it steers the swarm");
+    } else {
+        eprintln!("swarm link signed with {}", fleet.swarm.key_file);
+    }
+    Ok(fleet_path)
+}
+
+/// The primary and backup motherships, announced to the person (the console command, the fleet
+/// map) and in `OUT/ready.json` to scripts.
+async fn start_supervisors(
+    out: &Path,
+    exe: &Path,
+    fleet_path: &Path,
+    relay: SocketAddr,
+) -> Result<crate::demo_supervisors::Supervisors> {
+    let s = crate::demo_supervisors::Supervisors::start(exe, fleet_path, out, &relay.to_string())
+        .await?;
+    let admins: Vec<String> = s.admins().iter().map(|a| format!("--admin {a}")).collect();
+    if !admins.is_empty() {
+        eprintln!(
+            "motherships up: `laei fleet status {}` shows the swarm (`watch` follows a failover)",
+            admins.join(" ")
+        );
+    }
+    let map = match s.admins().as_slice() {
+        [primary, backup, ..] => Some(format!("http://{primary}/?peer={backup}")),
+        _ => None,
+    };
+    if let Some(url) = &map {
+        eprintln!("fleet map: {url}");
+    }
+    write_ready(out, &s.admins(), map.as_deref())?;
+    Ok(s)
+}
+
+/// The operator's part: every UAV go, then one launch through the leading mothership's admin
+/// API, exactly as `laei fleet launch` sends it.
+async fn launch_as_operator(
+    fleet_path: &Path,
+    fleet: &Fleet,
+    admin: String,
+    started: Instant,
+) -> Result<()> {
+    // The fleet file's admin token, if it names one (relative to the file the user named).
+    let token = if fleet.mothership.admin_token_file.trim().is_empty() {
+        None
+    } else {
+        let p = laei_config::relative_to(fleet_path, &fleet.mothership.admin_token_file);
+        Some(
+            std::fs::read_to_string(&p)
+                .with_context(|| format!("read the admin token file {}", p.display()))?
+                .trim()
+                .to_string(),
+        )
+    };
+    let client = laei_fleet::Client::new(admin, token);
+    let waited = laei_fleet::launch_when_go(&client, fleet.uavs.len(), Duration::from_secs(60))
+        .await
+        .context("the demo's launch")?;
+    eprintln!(
+        "[{:5.1} s] all {} UAVs go after {waited:.1} s: launched (`laei fleet launch`)",
+        started.elapsed().as_secs_f64(),
+        fleet.uavs.len()
+    );
+    Ok(())
+}
+
+/// The watcher's line from the mock's status: how many vehicles are in each mode, collisions,
+/// and how many are done (killed, or flown and disarmed again); `flown` collects every vehicle
+/// seen armed. Returns (done, vehicles, line).
+fn progress(status: &serde_json::Value, flown: &mut HashSet<u32>) -> (usize, usize, String) {
+    let vehicles = status["vehicles"].as_array().cloned().unwrap_or_default();
+    let mut done = 0;
+    let mut counts = std::collections::BTreeMap::<String, usize>::new();
+    for v in &vehicles {
+        let id = v["id"].as_u64().unwrap_or(0) as u32;
+        let armed = v["armed"].as_bool().unwrap_or(false);
+        let dead = v["killed"].as_bool().unwrap_or(false);
+        if armed {
+            flown.insert(id);
+        }
+        let mode = v["mode"].as_str().unwrap_or("?").to_string();
+        *counts
+            .entry(if dead {
+                "killed".into()
+            } else if armed {
+                mode
+            } else {
+                "disarmed".into()
+            })
+            .or_default() += 1;
+        if dead || (flown.contains(&id) && !armed) {
+            done += 1;
+        }
+    }
+    let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
+    let msg = format!(
+        "{} | collisions {} | {done}/{} done",
+        summary.join(", "),
+        status["collisions"],
+        vehicles.len()
+    );
+    (done, vehicles.len(), msg)
+}
+
+/// Every socket of the run the garbage goes to: the mock's vehicles, each bridge's PX4 side (from
+/// its READY line), the relay, and the supervisors' admin APIs.
+fn spray_targets(
+    mock: &laei_mock_px4::Ready,
+    bridges: &crate::launch::ReadyBridges,
+    relay: SocketAddr,
+    supervisors: Option<&crate::demo_supervisors::Supervisors>,
+) -> crate::demo_chaos::GarbageTargets {
+    let mut targets = crate::demo_chaos::GarbageTargets::default();
+    targets.udp.extend(mock.vehicles.iter().map(|v| v.listen));
+    if let Ok(r) = bridges.lock() {
+        targets
+            .udp
+            .extend(r.values().filter_map(crate::demo_chaos::bridge_px4_port));
+    }
+    targets.udp.push(relay);
+    if let Some(s) = supervisors {
+        targets.admin.extend(
+            s.admins()
+                .iter()
+                .filter_map(|a| a.parse::<SocketAddr>().ok()),
+        );
+    }
+    targets
+}
+
+/// The mock sees the disarm first: gives each bridge (but the killed ones) up to 5 s to notice
+/// and exit by itself.
+async fn await_exits(
+    bridges: &mut [(u32, Child)],
+    exits: &mut [Option<i32>],
+    killed: &HashSet<u32>,
+) {
+    let grace = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < grace {
+        poll_exits(bridges, exits);
+        if exits
+            .iter()
+            .enumerate()
+            .all(|(i, e)| e.is_some() || killed.contains(&bridges[i].0))
+        {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+/// The mock's last status and its ground-truth report; then the mock is shut down and every
+/// bridge still running is killed.
+async fn end_world(
+    control_addr: SocketAddr,
+    mock: &mut Child,
+    bridges: &mut [(u32, Child)],
+    exits: &[Option<i32>],
+) -> Result<(serde_json::Value, WorldReport)> {
+    let final_status = control(control_addr, &serde_json::json!({"cmd": "status"})).await?;
+    let report_json = control(control_addr, &serde_json::json!({"cmd": "report"})).await?;
+    let report: WorldReport = serde_json::from_value(report_json).context("mock report")?;
+    let _ = control(control_addr, &serde_json::json!({"cmd": "shutdown"})).await;
+    let _ = tokio::time::timeout(Duration::from_secs(5), mock.wait()).await;
+    for (i, (_, child)) in bridges.iter_mut().enumerate() {
+        if exits[i].is_none() {
+            let _ = child.start_kill();
+            let _ = child.wait().await;
+        }
+    }
+    Ok((final_status, report))
+}
+
+/// What the relay did to the swarm link, for the summary (`None` on a clear link).
+fn impairment_json(
+    impair: &crate::impair::ImpairParams,
+    cut_supervisors_only: bool,
+    relay_stats: &crate::impair_cmd::SharedStats,
+) -> Option<serde_json::Value> {
+    (!impair.is_clear()).then(|| {
+        let st = relay_stats.lock().map(|g| *g).unwrap_or_default();
+        serde_json::json!({
+            "loss": impair.loss,
+            "latency_ms": impair.latency.as_secs_f64() * 1e3,
+            "jitter_ms": impair.jitter.as_secs_f64() * 1e3,
+            "duplicate": impair.duplicate,
+            "reorder": impair.reorder,
+            "cut": impair.cut.map(|(a, l)| [a.as_secs_f64(), l.as_secs_f64()]),
+            "cut_supervisors_only": cut_supervisors_only,
+            "received": st.received, "lost": st.lost, "cut_dropped": st.cut,
+            "duplicated": st.duplicated, "reordered": st.reordered, "delivered": st.delivered,
+        })
+    })
+}
+
+/// After a `--kill-mothership`: the audit of the journal the kill left against what the UAVs
+/// acknowledged on the wire before it (printed, and for the summary).
+fn journal_audit(
+    supervision: Option<&crate::demo_supervisors::SupervisionSummary>,
+    wire_log: &crate::demo_journal::SharedWireLog,
+    fleet: &Fleet,
+    out: &Path,
+) -> Option<crate::demo_journal::Audit> {
+    let s = supervision?;
+    let killed_at = s.primary_killed_at_unix?;
+    let log = wire_log
+        .lock()
+        .map(|mut g| std::mem::take(&mut *g))
+        .unwrap_or_default();
+    let j = crate::demo_journal::audit(
+        &log,
+        fleet.mothership.primary_sysid,
+        killed_at,
+        &out.join("primary.journal.at-kill.json"),
+        s.backup.as_ref(),
+    );
+    println!(
+        "journal audit: acknowledged epoch {} before the kill; journal epoch {:?}, backup took over at epoch {:?}; {}",
+        j.acked_epoch,
+        j.journal_epoch,
+        j.backup_epoch,
+        if j.ok {
+            "nothing lost".to_string()
+        } else {
+            format!("LOST: {}", j.losses.join("; "))
+        }
+    );
+    Some(j)
+}
+
+/// `trajectories.svg`/`.png`: the flown paths against the goals each UAV ended with, the fleet
+/// file's goals beside them, the supervisor's events (not its pairwise passes) as notes.
+fn draw_trajectories(
+    fleet: &Fleet,
+    final_goals: &[laei_transforms::VmasPos],
+    supervision: Option<&crate::demo_supervisors::SupervisionSummary>,
+    report: &WorldReport,
+    out: &Path,
+) -> Result<()> {
+    let mut shown = fleet.clone();
+    for (u, g) in shown.uavs.iter_mut().zip(final_goals) {
+        u.goal = [g.x, g.y];
+    }
+    let notes = crate::plot::Notes {
+        fleet_goals: fleet.uavs.iter().map(|u| u.goal).collect(),
+        lines: supervision
+            .map(|s| {
+                s.events
+                    .iter()
+                    .filter(|e| !e.contains("pairwise"))
+                    .cloned()
+                    .collect()
+            })
+            .unwrap_or_default(),
+    };
+    crate::plot::trajectories(
+        &shown,
+        &notes,
+        report,
+        &out.join("trajectories.svg"),
+        &out.join("trajectories.png"),
+    )
 }
 
 /// Each UAV's last assignment, from its bridge's summary (the fleet file's goal without one).
