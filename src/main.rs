@@ -21,10 +21,11 @@ use std::path::{Path, PathBuf};
 #[command(
     name = "laei",
     version,
-    about = "LAEI UAV swarm: companion bridge, mock PX4, loopback demo"
+    about = "LAEI UAV swarm: companion bridge, mothership, operator console (and, in a lab build, the mock PX4, the loopback demo and the evaluation)"
 )]
 struct Cli {
-    /// Log filter (tracing EnvFilter syntax), e.g. `info`, `laei_bridge=debug`.
+    /// Log filter: a level, and TARGET=LEVEL pairs, comma-separated, e.g. `info`,
+    /// `warn,laei_bridge=debug`.
     #[arg(long, global = true, default_value = "info", env = "LAEI_LOG")]
     log: String,
     /// Write the log to this file instead of stderr, rotated by size (FILE.1, FILE.2, …).
@@ -140,9 +141,17 @@ fn quiet_broken_pipe() {
 /// ([`logfile::RotatingFile`]) so a flood cannot fill the companion computer's disk. The guard
 /// flushes what is queued at exit.
 fn init_logging(cli: &Cli) -> Result<tracing_appender::non_blocking::WorkerGuard> {
-    let filter = tracing_subscriber::EnvFilter::try_new(&cli.log)
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     use std::io::IsTerminal;
+    use tracing_subscriber::layer::SubscriberExt;
+    use tracing_subscriber::util::SubscriberInitExt;
+    // Targets and levels only (no span or field filters): no regex engine in a vehicle's binary.
+    let filter: tracing_subscriber::filter::Targets = cli.log.parse().with_context(|| {
+        format!(
+            "--log {:?}: expected a level and TARGET=LEVEL pairs, comma-separated (e.g. \
+             warn,laei_bridge=debug)",
+            cli.log
+        )
+    })?;
     let (writer, guard, ansi) = match &cli.log_file {
         Some(path) => {
             let file = logfile::RotatingFile::open(
@@ -159,11 +168,14 @@ fn init_logging(cli: &Cli) -> Result<tracing_appender::non_blocking::WorkerGuard
             (w, g, std::io::stderr().is_terminal())
         }
     };
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(writer)
-        .with_ansi(ansi)
-        .with_target(false)
+    tracing_subscriber::registry()
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_writer(writer)
+                .with_ansi(ansi)
+                .with_target(false),
+        )
+        .with(filter)
         .init();
     Ok(guard)
 }
