@@ -163,71 +163,17 @@ pub fn run(a: EvalArgs) -> Result<()> {
             failure: true,
         });
     }
-    let pb = ProgressBar::new(jobs.len() as u64);
-    pb.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} ({elapsed}, eta {eta})")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
     let threads = a
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
     let started = std::time::Instant::now();
-    let next = Mutex::new(0usize);
-    let results: Mutex<Vec<(usize, Episode)>> = Mutex::new(Vec::new());
-    let failure: Mutex<Option<anyhow::Error>> = Mutex::new(None);
-    std::thread::scope(|s| {
-        for _ in 0..threads {
-            s.spawn(|| {
-                loop {
-                    let k = {
-                        let Ok(mut n) = next.lock() else { return };
-                        let k = *n;
-                        *n += 1;
-                        k
-                    };
-                    let Some(job) = jobs.get(k) else { return };
-                    if failure.lock().map(|f| f.is_some()).unwrap_or(true) {
-                        return;
-                    }
-                    let scn = &scenarios[job.scenario];
-                    let opts = EpisodeOptions {
-                        max_steps: a.max_steps,
-                        sensing_r: a.sensing_r,
-                        failure: job.failure.then_some((fail_index, a.fail_step)),
-                    };
-                    let outcome =
-                        make(&job.method, &laei, &ppo, a.sensing_r, remote).and_then(|mut m| {
-                            episode::run(scn, m.as_mut(), &opts)
-                                .with_context(|| format!("{} on {}", job.method, scn.name))
-                        });
-                    match outcome {
-                        Ok(ep) => {
-                            if let Ok(mut r) = results.lock() {
-                                r.push((k, ep));
-                            }
-                        }
-                        Err(e) => {
-                            if let Ok(mut f) = failure.lock() {
-                                *f = Some(e);
-                            }
-                            return;
-                        }
-                    }
-                    pb.set_message(format!("{} on {}", job.method, scn.name));
-                    pb.inc(1);
-                }
-            });
-        }
-    });
-    pb.finish_and_clear();
-    if let Some(e) = failure.into_inner().ok().flatten() {
-        return Err(e);
-    }
-    let mut all = results
-        .into_inner()
-        .map_err(|_| anyhow::anyhow!("a worker panicked"))?;
-    all.sort_by_key(|(k, _)| *k);
+    let policies = Policies {
+        laei: &laei,
+        ppo: &ppo,
+        remote,
+    };
+    let all = fly_jobs(&a, &scenarios, &jobs, &policies, fail_index, threads)?;
     let wall = started.elapsed().as_secs_f64();
     let mut runs: Vec<Episode> = Vec::new();
     let mut failed_runs: Vec<Episode> = Vec::new();
@@ -543,6 +489,87 @@ fn edge_markdown(t: &RemoteStats) -> String {
         t.max_abs_diff,
         t.mismatches
     )
+}
+
+/// The models every job flies with, and the edge device if LAEI's inference goes to one.
+struct Policies<'a> {
+    laei: &'a Model,
+    ppo: &'a Model,
+    remote: Option<std::net::SocketAddr>,
+}
+
+/// Flies every job on `threads` worker threads (a progress bar on the terminal); the episodes in
+/// job order, or the first error.
+fn fly_jobs(
+    a: &EvalArgs,
+    scenarios: &[Scenario],
+    jobs: &[Job],
+    p: &Policies<'_>,
+    fail_index: usize,
+    threads: usize,
+) -> Result<Vec<(usize, Episode)>> {
+    let pb = ProgressBar::new(jobs.len() as u64);
+    pb.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} ({elapsed}, eta {eta})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let next = Mutex::new(0usize);
+    let results: Mutex<Vec<(usize, Episode)>> = Mutex::new(Vec::new());
+    let failure: Mutex<Option<anyhow::Error>> = Mutex::new(None);
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| {
+                loop {
+                    let k = {
+                        let Ok(mut n) = next.lock() else { return };
+                        let k = *n;
+                        *n += 1;
+                        k
+                    };
+                    let Some(job) = jobs.get(k) else { return };
+                    if failure.lock().map(|f| f.is_some()).unwrap_or(true) {
+                        return;
+                    }
+                    let scn = &scenarios[job.scenario];
+                    let opts = EpisodeOptions {
+                        max_steps: a.max_steps,
+                        sensing_r: a.sensing_r,
+                        failure: job.failure.then_some((fail_index, a.fail_step)),
+                    };
+                    let outcome = make(&job.method, p.laei, p.ppo, a.sensing_r, p.remote).and_then(
+                        |mut m| {
+                            episode::run(scn, m.as_mut(), &opts)
+                                .with_context(|| format!("{} on {}", job.method, scn.name))
+                        },
+                    );
+                    match outcome {
+                        Ok(ep) => {
+                            if let Ok(mut r) = results.lock() {
+                                r.push((k, ep));
+                            }
+                        }
+                        Err(e) => {
+                            if let Ok(mut f) = failure.lock() {
+                                *f = Some(e);
+                            }
+                            return;
+                        }
+                    }
+                    pb.set_message(format!("{} on {}", job.method, scn.name));
+                    pb.inc(1);
+                }
+            });
+        }
+    });
+    pb.finish_and_clear();
+    if let Some(e) = failure.into_inner().ok().flatten() {
+        return Err(e);
+    }
+    let mut all = results
+        .into_inner()
+        .map_err(|_| anyhow::anyhow!("a worker panicked"))?;
+    all.sort_by_key(|(k, _)| *k);
+    Ok(all)
 }
 
 fn verdicts(rows: &[Row]) -> Vec<String> {

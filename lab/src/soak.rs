@@ -341,30 +341,14 @@ type Series = Vec<(String, Points)>;
 /// Turns one process's samples into points.
 type SeriesOf = dyn Fn(&[&Sample]) -> Points;
 
-#[allow(clippy::too_many_arguments)]
-fn write_results(
-    a: &SoakArgs,
-    duration: Duration,
-    uavs: &[u32],
-    samples: Vec<Sample>,
-    mission_times: Vec<f64>,
-    mock_dropped: &[(f64, u64)],
-    collisions: u64,
-    detections: u64,
-) -> Result<()> {
-    let mut csv = String::from("t_s,process,cpu_s,rss_kib\n");
-    let mut by_proc: BTreeMap<String, Vec<&Sample>> = BTreeMap::new();
-    for s in &samples {
-        csv.push_str(&format!(
-            "{:.1},{},{:.3},{}\n",
-            s.t_s, s.process, s.cpu_s, s.rss_kib
-        ));
-        by_proc.entry(s.process.clone()).or_default().push(s);
-    }
-    std::fs::write(a.out.join("soak.csv"), csv).context("write soak.csv")?;
-    let warm = a.warmup_min * 60.0;
-    let end = duration.as_secs_f64();
-    let judged = end >= warm + 120.0;
+/// Each process's RSS growth from the minute after warm-up to the last minute, and its mean CPU
+/// (a run too short to judge has no "after warm-up" figure and is never "flat").
+fn rss_verdicts(
+    by_proc: &BTreeMap<String, Vec<&Sample>>,
+    warm: f64,
+    end: f64,
+    judged: bool,
+) -> Vec<ProcessVerdict> {
     let mean = |v: &[f64]| {
         if v.is_empty() {
             0.0
@@ -373,7 +357,7 @@ fn write_results(
         }
     };
     let mut verdicts = Vec::new();
-    for (name, ss) in &by_proc {
+    for (name, ss) in by_proc {
         let window = |from: f64, to: f64| -> Vec<f64> {
             ss.iter()
                 .filter(|s| s.t_s >= from && s.t_s < to)
@@ -400,13 +384,24 @@ fn write_results(
             flat: growth.is_some_and(|g| g <= 5.0),
         });
     }
+    verdicts
+}
+
+/// Per minute: the worst bridge's loop p99 (ms), the messages dropped (the bridges' refused frames
+/// plus the mock's drops) and the setpoints all bridges sent.
+fn per_minute(
+    out: &Path,
+    uavs: &[u32],
+    end: f64,
+    mock_dropped: &[(f64, u64)],
+) -> (Vec<f64>, Vec<u64>, Vec<u64>) {
     // Per-minute bridge figures: the k-th `--stats` line of each bridge is minute k + 1.
     let minutes = (end / 60.0).floor() as usize;
     let mut p99 = vec![0.0f64; minutes];
     let mut dropped = vec![0u64; minutes];
     let mut setpoints = vec![0u64; minutes];
     for id in uavs {
-        for (k, (p, d, sp)) in loop_stats(&a.out.join(format!("bridge-{id}.stats.jsonl")))
+        for (k, (p, d, sp)) in loop_stats(&out.join(format!("bridge-{id}.stats.jsonl")))
             .into_iter()
             .enumerate()
             .take(minutes)
@@ -427,6 +422,97 @@ fn write_results(
     for (k, d) in dropped.iter_mut().enumerate() {
         *d += mock_at((k + 1) as f64 * 60.0).saturating_sub(mock_at(k as f64 * 60.0));
     }
+    (p99, dropped, setpoints)
+}
+
+/// `soak.png`/`.svg`: RSS and CPU per process (one bridge for all), the worst bridge's loop p99
+/// and the drops, per minute.
+fn draw(
+    out: &Path,
+    by_proc: &BTreeMap<String, Vec<&Sample>>,
+    p99: &[f64],
+    dropped: &[u64],
+) -> Result<()> {
+    let series = |f: &SeriesOf| -> Series {
+        by_proc
+            .iter()
+            .filter(|(n, _)| !n.starts_with("bridge-") || n.as_str() == "bridge-1")
+            .map(|(n, ss)| (n.clone(), f(ss)))
+            .collect()
+    };
+    let rss = series(&|ss| {
+        ss.iter()
+            .map(|s| (s.t_s / 60.0, s.rss_kib as f64 / 1024.0))
+            .collect()
+    });
+    let cpu = series(&|ss| {
+        ss.windows(2)
+            .map(|w| {
+                let dt = (w[1].t_s - w[0].t_s).max(1e-6);
+                (w[1].t_s / 60.0, (w[1].cpu_s - w[0].cpu_s) / dt * 100.0)
+            })
+            .collect()
+    });
+    let per_min = |v: &[f64]| {
+        v.iter()
+            .enumerate()
+            .map(|(k, y)| ((k + 1) as f64, *y))
+            .collect()
+    };
+    panels(
+        &out.join("soak"),
+        "minutes",
+        &[
+            Panel {
+                title: "RSS (MiB)".into(),
+                series: rss,
+            },
+            Panel {
+                title: "CPU (%)".into(),
+                series: cpu,
+            },
+            Panel {
+                title: "bridge loop latency p99, worst bridge (ms)".into(),
+                series: vec![("p99".into(), per_min(p99))],
+            },
+            Panel {
+                title: "dropped messages per minute".into(),
+                series: vec![(
+                    "dropped".into(),
+                    per_min(&dropped.iter().map(|d| *d as f64).collect::<Vec<_>>()),
+                )],
+            },
+        ],
+    )?;
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_results(
+    a: &SoakArgs,
+    duration: Duration,
+    uavs: &[u32],
+    samples: Vec<Sample>,
+    mission_times: Vec<f64>,
+    mock_dropped: &[(f64, u64)],
+    collisions: u64,
+    detections: u64,
+) -> Result<()> {
+    let mut csv = String::from("t_s,process,cpu_s,rss_kib\n");
+    let mut by_proc: BTreeMap<String, Vec<&Sample>> = BTreeMap::new();
+    for s in &samples {
+        csv.push_str(&format!(
+            "{:.1},{},{:.3},{}\n",
+            s.t_s, s.process, s.cpu_s, s.rss_kib
+        ));
+        by_proc.entry(s.process.clone()).or_default().push(s);
+    }
+    std::fs::write(a.out.join("soak.csv"), csv).context("write soak.csv")?;
+    let warm = a.warmup_min * 60.0;
+    let end = duration.as_secs_f64();
+    let judged = end >= warm + 120.0;
+    let verdicts = rss_verdicts(&by_proc, warm, end, judged);
+    let (p99, dropped, setpoints) = per_minute(&a.out, uavs, end, mock_dropped);
     let flat = judged.then(|| !verdicts.is_empty() && verdicts.iter().all(|v| v.flat));
     // The last minute every bridge has reported (its stats line may come after the soak's end).
     let last_minute_setpoints = setpoints.iter().rev().take(2).copied().max().unwrap_or(0);
@@ -456,57 +542,7 @@ fn write_results(
     std::fs::write(a.out.join("summary.md"), &md).context("write summary.md")?;
     println!("{md}");
 
-    let series = |f: &SeriesOf| -> Series {
-        by_proc
-            .iter()
-            .filter(|(n, _)| !n.starts_with("bridge-") || n.as_str() == "bridge-1")
-            .map(|(n, ss)| (n.clone(), f(ss)))
-            .collect()
-    };
-    let rss = series(&|ss| {
-        ss.iter()
-            .map(|s| (s.t_s / 60.0, s.rss_kib as f64 / 1024.0))
-            .collect()
-    });
-    let cpu = series(&|ss| {
-        ss.windows(2)
-            .map(|w| {
-                let dt = (w[1].t_s - w[0].t_s).max(1e-6);
-                (w[1].t_s / 60.0, (w[1].cpu_s - w[0].cpu_s) / dt * 100.0)
-            })
-            .collect()
-    });
-    let per_min = |v: &[f64]| {
-        v.iter()
-            .enumerate()
-            .map(|(k, y)| ((k + 1) as f64, *y))
-            .collect()
-    };
-    panels(
-        &a.out.join("soak"),
-        "minutes",
-        &[
-            Panel {
-                title: "RSS (MiB)".into(),
-                series: rss,
-            },
-            Panel {
-                title: "CPU (%)".into(),
-                series: cpu,
-            },
-            Panel {
-                title: "bridge loop latency p99, worst bridge (ms)".into(),
-                series: vec![("p99".into(), per_min(&p99))],
-            },
-            Panel {
-                title: "dropped messages per minute".into(),
-                series: vec![(
-                    "dropped".into(),
-                    per_min(&dropped.iter().map(|d| *d as f64).collect::<Vec<_>>()),
-                )],
-            },
-        ],
-    )?;
+    draw(&a.out, &by_proc, &p99, &dropped)?;
     println!(
         "wrote {} (soak.csv, summary.json/.md, soak.png/.svg, logs)",
         a.out.display()
