@@ -149,20 +149,15 @@ async fn run_inner(a: FleetArgs) -> Result<()> {
     } else {
         vec!["127.0.0.1:8750".into(), "127.0.0.1:8751".into()]
     };
-    let token_file = a.token_file.clone().or_else(|| {
-        fleet.as_ref().and_then(|f| {
-            (!f.mothership.admin_token_file.trim().is_empty())
-                .then(|| laei_config::relative_to(&a.fleet, &f.mothership.admin_token_file))
-        })
-    });
-    let token = match token_file {
-        Some(p) => Some(
-            std::fs::read_to_string(&p)
+    let token = match (&a.token_file, &fleet) {
+        (Some(p), _) => Some(
+            std::fs::read_to_string(p)
                 .with_context(|| format!("read the token file {}", p.display()))?
                 .trim()
                 .to_string(),
         ),
-        None => None,
+        (None, Some(f)) => f.admin_token(&a.fleet)?,
+        (None, None) => None,
     };
     let clients: Vec<Client> = addrs
         .into_iter()

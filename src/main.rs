@@ -104,17 +104,6 @@ struct BridgeArgs {
     model: Option<PathBuf>,
 }
 
-/// Loads the learned policy, or says clearly why it cannot fly.
-fn load_policy(dir: &Path) -> Result<laei_policy::Policy> {
-    laei_policy::Policy::load_dir(dir).with_context(|| {
-        format!(
-            "cannot load the policy from {} ({})",
-            dir.display(),
-            laei_policy::NO_POLICY_HINT
-        )
-    })
-}
-
 /// `laei fleet status | head -1`: once the reader has closed the pipe, printing to stdout fails
 /// and `println!` panics. The reader had what it wanted: exit quietly, as a Unix tool killed by
 /// SIGPIPE would, instead of a panic message and status 101. Every other panic is reported as
@@ -230,7 +219,7 @@ async fn run_bridge(a: BridgeArgs) -> Result<()> {
     let bridge = match controller {
         ControllerKind::Policy => {
             let dir = fleet.model_dir(&a.fleet, a.model.as_deref());
-            let policy = load_policy(&dir)?;
+            let policy = laei_policy::Policy::load_for_flight(&dir)?;
             // The policy acts once per training step: a control rate off it flies another policy.
             fleet
                 .check_rate_against_policy(policy.metadata().physics.dt)

@@ -142,14 +142,7 @@ pub async fn run(a: MothershipArgs) -> Result<()> {
                 .with_context(|| format!("bind the admin API on {admin_addr}"))?,
         )
     };
-    let admin_token = if fleet.mothership.admin_token_file.trim().is_empty() {
-        None
-    } else {
-        let p = laei_config::relative_to(&a.fleet, &fleet.mothership.admin_token_file);
-        let t = std::fs::read_to_string(&p)
-            .with_context(|| format!("read the admin token file {}", p.display()))?;
-        Some(t.trim().to_string())
-    };
+    let admin_token = fleet.admin_token(&a.fleet)?;
     let journal = a.journal.clone().unwrap_or_else(|| {
         laei_config::relative_to(
             &a.fleet,

@@ -28,7 +28,7 @@ pub async fn run(a: PolicyServeArgs) -> Result<()> {
             fleet.model_dir(&a.fleet, None)
         }
     };
-    let policy = crate::load_policy(&dir)?;
+    let policy = laei_policy::Policy::load_for_flight(&dir)?;
     let socket = tokio::net::UdpSocket::bind(&a.bind)
         .await
         .with_context(|| format!("cannot listen on {}", a.bind))?;

@@ -61,6 +61,17 @@ impl StepLimits {
     }
 }
 
+impl StepLimits {
+    /// The same limits under another η (the supervisor's guidance changes `v_max` and `α_safe`).
+    pub fn with_eta(mut self, eta: &Guidance) -> Self {
+        self.safety.v_max = eta.v_max;
+        self.safety.alpha_safe = eta.alpha_safe;
+        self.approach.v_max = eta.v_max;
+        self.approach.alpha_safe = eta.alpha_safe;
+        self
+    }
+}
+
 /// The learned controller's setpoint: its command `policy_cmd` for the vehicle at `pos` measured
 /// at `vel`, replaced by the terminal approach near a clear goal, then filtered.
 #[must_use]

@@ -246,6 +246,28 @@ impl Fleet {
         }
     }
 
+    /// The admin API's bearer token (`[mothership] admin_token_file`, resolved against the fleet
+    /// file, surrounding whitespace trimmed), or none when the fleet file names no file.
+    pub fn admin_token(&self, fleet_path: &Path) -> Result<Option<String>, ConfigError> {
+        let file = &self.mothership.admin_token_file;
+        if file.trim().is_empty() {
+            return Ok(None);
+        }
+        let path = relative_to(fleet_path, file);
+        let text = std::fs::read_to_string(&path).map_err(|source| ConfigError::File {
+            field: "mothership.admin_token_file".into(),
+            value: file.clone(),
+            path: path.display().to_string(),
+            problem: if source.kind() == std::io::ErrorKind::NotFound {
+                "does not exist"
+            } else {
+                "cannot be read"
+            },
+            source,
+        })?;
+        Ok(Some(text.trim().to_string()))
+    }
+
     /// The swarm link's key file (`[swarm] key_file`, resolved against the fleet file), or none
     /// when the fleet file says `allow_unsigned = true` and names none. An empty `key_file`
     /// without `allow_unsigned` is refused: anyone who can send to the swarm port could lead the

@@ -233,3 +233,24 @@ fn mission_hash_ignores_local_wiring_and_sees_the_mission() {
     tuned.guidance.alpha_safe += 0.01;
     assert_ne!(tuned.mission_hash(), h);
 }
+
+#[test]
+fn the_admin_token_is_read_beside_the_fleet_file_or_its_absence_named() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let fleet_path = dir.path().join("fleet.toml");
+    let mut fleet = Fleet::load(&fixture("valid-example.toml")).expect("fixture");
+    fleet.mothership.admin_token_file = String::new();
+    assert_eq!(fleet.admin_token(&fleet_path).expect("none named"), None);
+    fleet.mothership.admin_token_file = "admin.token".into();
+    let err = fleet.admin_token(&fleet_path).expect_err("missing");
+    let msg = chain(&err);
+    assert!(
+        msg.contains("mothership.admin_token_file") && msg.contains("does not exist"),
+        "{msg}"
+    );
+    std::fs::write(dir.path().join("admin.token"), "  s3cret\n").expect("write");
+    assert_eq!(
+        fleet.admin_token(&fleet_path).expect("read"),
+        Some("s3cret".to_string())
+    );
+}

@@ -181,16 +181,10 @@ pub async fn launch_answers(
         let detail = if launched {
             "launched: priming, then ARM once PX4's pre-arm checks pass".to_string()
         } else {
-            let failing: Vec<&str> = u
-                .checks
-                .iter()
-                .filter(|(_, v)| *v == "no-go")
-                .map(|(k, _)| k.as_str())
-                .collect();
             format!(
                 "refused by the UAV: {} ({})",
                 ack.result,
-                failing.join(", ")
+                crate::launch::no_go_checks(u).join(", ")
             )
         };
         Some(json!({ "launched": launched, "answer": detail }))

@@ -5,6 +5,15 @@ use crate::{Client, FleetError};
 use laei_mothership::status::UavStatus;
 use std::time::Duration;
 
+/// The checks a UAV reports no-go, by name.
+pub fn no_go_checks(u: &UavStatus) -> Vec<&str> {
+    u.checks
+        .iter()
+        .filter(|(_, v)| *v == "no-go")
+        .map(|(k, _)| k.as_str())
+        .collect()
+}
+
 /// What a harness does in the operator's place: waits until every UAV of the fleet reports go
 /// (within `within`), then launches them all through the admin API, as `laei fleet launch`
 /// does, and checks that each UAV accepted. Returns the seconds it waited for go.
@@ -62,12 +71,7 @@ pub fn go_column(u: &UavStatus) -> String {
     if u.go {
         return "go".into();
     }
-    let failing: Vec<&str> = u
-        .checks
-        .iter()
-        .filter(|(_, v)| *v == "no-go")
-        .map(|(k, _)| k.as_str())
-        .collect();
+    let failing = no_go_checks(u);
     if failing.is_empty() {
         "-".into()
     } else {

@@ -238,9 +238,9 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     let mut fleet = load_fleet(&a.fleet)?;
     let px4_cut = a.chaos.px4_cut(&fleet)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
-    // An earlier run's readiness is not this one's.
-    let _ = std::fs::remove_file(a.out.join(READY_FILE));
     let _lock = OutLock::take(&a.out)?;
+    // An earlier run's readiness is not this one's (removed only once OUT is ours).
+    let _ = std::fs::remove_file(a.out.join(READY_FILE));
     let fleet_path = fleet_for_run(&a, &mut fleet)?;
     let started_unix = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -252,7 +252,7 @@ pub async fn run(a: DemoArgs) -> Result<()> {
     let model =
         std::path::absolute(fleet.model_dir(&a.fleet, a.model.as_deref())).context("model path")?;
     if controller == ControllerKind::Policy {
-        crate::load_policy(&model)?;
+        laei_policy::Policy::load_for_flight(&model)?;
     }
     let exe = std::env::current_exe().context("own executable")?;
     let started = Instant::now();
@@ -639,19 +639,7 @@ async fn launch_as_operator(
     admin: String,
     started: Instant,
 ) -> Result<()> {
-    // The fleet file's admin token, if it names one (relative to the file the user named).
-    let token = if fleet.mothership.admin_token_file.trim().is_empty() {
-        None
-    } else {
-        let p = laei_config::relative_to(fleet_path, &fleet.mothership.admin_token_file);
-        Some(
-            std::fs::read_to_string(&p)
-                .with_context(|| format!("read the admin token file {}", p.display()))?
-                .trim()
-                .to_string(),
-        )
-    };
-    let client = laei_fleet::Client::new(admin, token);
+    let client = laei_fleet::Client::new(admin, fleet.admin_token(fleet_path)?);
     let waited = laei_fleet::launch_when_go(&client, fleet.uavs.len(), Duration::from_secs(60))
         .await
         .context("the demo's launch")?;

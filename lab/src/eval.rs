@@ -105,8 +105,8 @@ pub fn run(a: EvalArgs) -> Result<()> {
             .parent()
             .map_or_else(|| PathBuf::from("ppo"), |p| p.join("ppo"))
     });
-    let laei = crate::load_policy(&laei_dir)?.model();
-    let ppo = crate::load_policy(&ppo_dir)?.model();
+    let laei = laei_policy::Policy::load_for_flight(&laei_dir)?.model();
+    let ppo = laei_policy::Policy::load_for_flight(&ppo_dir)?.model();
     if !(a.sensing_r.is_finite() && a.sensing_r > 0.0) {
         bail!("--sensing-r must be a positive number, not {}", a.sensing_r);
     }

@@ -121,14 +121,3 @@ pub async fn run(cmd: LabCmd) -> Result<()> {
         }
     }
 }
-
-/// Loads the learned policy, or says clearly why it cannot fly.
-fn load_policy(dir: &std::path::Path) -> Result<laei_policy::Policy> {
-    laei_policy::Policy::load_dir(dir).with_context(|| {
-        format!(
-            "cannot load the policy from {} ({})",
-            dir.display(),
-            laei_policy::NO_POLICY_HINT
-        )
-    })
-}

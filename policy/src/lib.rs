@@ -15,10 +15,6 @@ pub mod model;
 pub mod observation;
 pub mod serve;
 
-/// What to do when no policy loads (said after the reason).
-pub const NO_POLICY_HINT: &str = "train one with training/train.sh, or fly the deterministic \
-     controller with --controller fallback";
-
 pub use metadata::Metadata;
 pub use model::{Action, Model, Policy};
 pub use observation::{Body, Disc, ObservationBuilder};
@@ -60,4 +56,16 @@ pub enum PolicyError {
     NonFinite(Vec<f32>),
     #[error("observation has {got} values, the model takes {want}")]
     ObservationLength { got: usize, want: usize },
+    /// [`Policy::load_for_flight`]: the model a command was to fly does not load; says what to
+    /// do instead, the reason is the source.
+    #[error(
+        "cannot load the policy from {} (train one with training/train.sh, or fly the \
+         deterministic controller with --controller fallback)",
+        dir.display()
+    )]
+    NotFlyable {
+        dir: PathBuf,
+        #[source]
+        source: Box<PolicyError>,
+    },
 }

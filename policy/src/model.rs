@@ -111,6 +111,15 @@ impl Policy {
         Self::load(&dir.join("policy.onnx"), &dir.join("metadata.json"))
     }
 
+    /// [`Policy::load_dir`] for a command about to fly it: a failure also says how to fly
+    /// without it ([`PolicyError::NotFlyable`]).
+    pub fn load_for_flight(dir: &Path) -> Result<Self, PolicyError> {
+        Self::load_dir(dir).map_err(|source| PolicyError::NotFlyable {
+            dir: dir.to_path_buf(),
+            source: Box::new(source),
+        })
+    }
+
     pub fn load(onnx: &Path, metadata: &Path) -> Result<Self, PolicyError> {
         let meta = Metadata::load(metadata)?;
         let bytes = std::fs::read(onnx).map_err(|source| PolicyError::Read {

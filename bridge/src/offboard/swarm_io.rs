@@ -115,7 +115,7 @@ impl Bridge {
     #[must_use = "the outputs are what the core asks its shell to do: deliver every one"]
     pub fn on_swarm(&mut self, now: Duration, from: u8, msg: &ld::MavMessage) -> Vec<Output> {
         let mut out = Vec::new();
-        let own = u8::try_from(self.cfg.id).unwrap_or(0);
+        let own = self.swarm_id();
         match msg {
             ld::MavMessage::LAEI_UAV_STATE(s) if s.uav_id == from && from != own => {
                 match SwarmState::from_mavlink(s) {
@@ -227,7 +227,7 @@ impl Bridge {
         outcome: &Outcome,
         out: &mut Vec<Output>,
     ) {
-        let own = u8::try_from(self.cfg.id).unwrap_or(0);
+        let own = self.swarm_id();
         if let Some(ack) = crate::wire::guidance_ack(own, msgid, term, epoch, outcome) {
             out.push(Output::Swarm(ack));
         }
@@ -242,7 +242,7 @@ impl Bridge {
     }
 
     fn ack(&self, msgid: u32, term: u32, epoch: u32, result: LaeiAckResult) -> Output {
-        let own = u8::try_from(self.cfg.id).unwrap_or(0);
+        let own = self.swarm_id();
         Output::Swarm(crate::wire::ack(own, msgid, term, epoch, result))
     }
 
@@ -408,7 +408,7 @@ impl Bridge {
         let checks = self.checklist(now);
         let report = crate::wire::StateReport {
             now,
-            uav_id: u8::try_from(self.cfg.id).unwrap_or(0),
+            uav_id: self.swarm_id(),
             pos,
             vel,
             assignment: a,
@@ -426,6 +426,14 @@ impl Bridge {
             fleet_hash: self.cfg.fleet_hash,
         };
         Some(report.to_mavlink())
+    }
+}
+
+impl Bridge {
+    /// This UAV's system id on the swarm link (its fleet id; ids past 255 are refused by
+    /// `validate()`).
+    fn swarm_id(&self) -> u8 {
+        u8::try_from(self.cfg.id).unwrap_or(0)
     }
 }
 

@@ -23,16 +23,6 @@ use laei_policy::{Model, dynamics};
 use laei_transforms::{VmasPos, VmasVel};
 use std::time::Duration;
 
-/// What [`StepLimits`] are derived from, besides η (which the supervisor may change per UAV).
-#[derive(Debug, Clone, Copy)]
-struct FleetLimits {
-    control: laei_config::Control,
-    time_scale: f64,
-    scale_m: f64,
-    bounds: [f64; 4],
-    uav_radius: f64,
-}
-
 #[derive(Debug)]
 pub struct Learned {
     name: &'static str,
@@ -41,7 +31,8 @@ pub struct Learned {
     onboard: Vec<Onboard>,
     goals: Vec<VmasPos>,
     eta: Guidance,
-    fleet_limits: Option<FleetLimits>,
+    /// LAEI's step limits under the scenario's η (each step puts the η in force on them).
+    limits: Option<StepLimits>,
     sup: Option<SupervisedLoop>,
     failures: u64,
     notes: Vec<String>,
@@ -68,7 +59,7 @@ impl Learned {
             onboard: Vec::new(),
             goals: Vec::new(),
             eta: Guidance::default(),
-            fleet_limits: None,
+            limits: None,
             sup: None,
             failures: 0,
             notes: Vec::new(),
@@ -105,12 +96,16 @@ impl Method for Learned {
             Some(a) => Some(RemotePolicy::connect(a)?),
             None => None,
         };
-        self.fleet_limits = self.supervised.then(|| FleetLimits {
-            control: scn.fleet.control,
-            time_scale: scn.fleet.transform.time_scale,
-            scale_m: scn.fleet.transform.scale_m,
-            bounds: scn.bounds(),
-            uav_radius: scn.uav_radius(),
+        self.limits = self.supervised.then(|| {
+            let t = &scn.fleet.transform;
+            StepLimits::new(
+                &scn.fleet.control,
+                t.time_scale,
+                t.scale_m,
+                scn.bounds(),
+                scn.uav_radius(),
+                &self.eta,
+            )
         });
         Ok(())
     }
@@ -178,16 +173,8 @@ impl Method for Learned {
             // LAEI's onboard layer after the policy is the bridge's own (laei_bridge::pipeline:
             // terminal approach, tracking safety filter, limits from `[control]` and the η in
             // force); PPO is the policy alone.
-            let cmd = match &self.fleet_limits {
-                Some(f) => {
-                    let lim = StepLimits::new(
-                        &f.control,
-                        f.time_scale,
-                        f.scale_m,
-                        f.bounds,
-                        f.uav_radius,
-                        &eta,
-                    );
+            let cmd = match self.limits {
+                Some(lim) => {
                     pipeline::learned_setpoint(
                         cmd,
                         me.pos,
@@ -195,7 +182,7 @@ impl Method for Learned {
                         self.goals[i],
                         &others,
                         obstacles,
-                        &lim,
+                        &lim.with_eta(&eta),
                     )
                     .0
                 }
