@@ -113,80 +113,9 @@ pub async fn run(
     opts: DaemonOptions,
     stop: impl std::future::Future<Output = ()>,
 ) -> Result<RunSummary, BridgeError> {
-    // Read on the setpoint tick, not per PX4 burst: most of the bridge's CPU was wake-ups.
-    // On a udpin link the first peer that speaks as PX4's autopilot is the only one heard.
-    let mut link = Link::open_paced_pinned(
-        &opts.px4,
-        laei_link::transport::AutopilotId {
-            system_id: bridge.config().px4_sysid,
-            component_id: 1,
-        },
-    )
-    .await?;
-    let swarm = UdpSocket::bind(&opts.swarm_bind)
-        .await
-        .map_err(|source| BridgeError::Socket {
-            what: format!("swarm socket {}", opts.swarm_bind),
-            source,
-        })?;
-    swarm
-        .set_broadcast(true)
-        .map_err(|source| BridgeError::Socket {
-            what: "SO_BROADCAST".into(),
-            source,
-        })?;
-    let mut endpoints: Vec<SocketAddr> = Vec::new();
-    for e in &opts.swarm_endpoints {
-        let addr = tokio::net::lookup_host(e)
-            .await
-            .ok()
-            .and_then(|mut a| a.next())
-            .ok_or_else(|| BridgeError::Socket {
-                what: format!("swarm endpoint {e}"),
-                source: std::io::Error::other("does not resolve"),
-            })?;
-        endpoints.push(addr);
-    }
-    let id = bridge.config().id;
-    tracing::info!(
-        uav = id,
-        px4 = %opts.px4,
-        local = ?link.local_addr(),
-        swarm = ?swarm.local_addr().ok(),
-        receive_buffer = ?link.receive_buffer(),
-        "bridge up; waiting for PX4 (system {}); {}",
-        bridge.config().px4_sysid,
-        if bridge.config().auto_launch {
-            "it launches itself once its checklist is go (--auto-launch)"
-        } else {
-            "on the ground until the leading mothership sends a launch (laei fleet launch)"
-        }
-    );
-    if let Some(tx) = &opts.ready {
-        let _ = tx.send(BridgeReady {
-            uav: id,
-            px4: opts.px4.to_string(),
-            px4_local: link.local_addr(),
-            swarm: swarm.local_addr().ok(),
-        });
-    }
-    let mut enc = Encoder::new(bridge.config().px4_sysid, ONBOARD_COMPONENT);
-    let signing = opts.swarm_key.is_some();
-    let mut codec = Codec::new(
-        u8::try_from(id).unwrap_or(0),
-        BRIDGE_COMPONENT,
-        opts.swarm_key.clone(),
-    )
-    .with_clock_window(bridge.config().clock_window);
-    let mut refusals = laei_proto::RefusalLog::default();
-    let mut streams = laei_proto::StreamState::open(opts.swarm_state.clone(), &mut codec);
-    if signing {
-        tracing::info!(
-            uav = id,
-            "swarm link signed; unsigned, forged and replayed messages are refused"
-        );
-    }
-    let start = Instant::now();
+    let mut shell = Shell::open(&bridge, &opts).await?;
+    shell.announce(&bridge, &opts);
+    let mut streams = laei_proto::StreamState::open(opts.swarm_state.clone(), &mut shell.codec);
     let period = Duration::from_secs_f64(1.0 / bridge.config().control.setpoint_rate_hz);
     let timer_err = |source| BridgeError::Socket {
         what: "setpoint timer".into(),
@@ -195,73 +124,200 @@ pub async fn run(
     let mut timer = Ticker::new(period).map_err(timer_err)?;
     let mut buf = vec![0u8; 2048];
     let mut warned_silent = false;
-    let (mut run_hist, mut period_hist) =
-        (LatencyHistogram::default(), LatencyHistogram::default());
-    let mut next_stats = Instant::now() + STATS_PERIOD;
-    let mut period_base = (0u64, 0u64, 0u64, 0u64);
+    let mut stats = StatsPeriod::new();
     tokio::pin!(stop);
     loop {
         let mut due: Option<Instant> = None;
         let outputs = tokio::select! {
             _ = &mut stop => break,
             scheduled = timer.tick() => {
-                let scheduled = scheduled.map_err(timer_err)?;
-                due = Some(scheduled);
-                // What PX4 sent since the last tick, read and handled now, then the tick: one
-                // wake-up per setpoint period on a UDP link.
-                link.pace();
-                let now = start.elapsed();
-                let mut outs = Vec::new();
-                handle_queued(&mut bridge, &mut link, now, &mut outs);
+                due = Some(scheduled.map_err(timer_err)?);
+                let now = shell.start.elapsed();
+                let outs = shell.on_tick(&mut bridge, now);
                 if !warned_silent && now > Duration::from_secs(5) && bridge.px4().mode.is_none() {
                     warned_silent = true;
-                    tracing::warn!(uav = id, "no heartbeat from PX4 system {} on {} yet; still trying", bridge.config().px4_sysid, opts.px4);
+                    tracing::warn!(uav = shell.id, "no heartbeat from PX4 system {} on {} yet; still trying", bridge.config().px4_sysid, opts.px4);
                 }
-                outs.extend(bridge.tick(now));
                 outs
             }
             // TCP and serial links (a paced UDP link's frames are read on the tick above).
-            frame = link.recv() => {
+            frame = shell.link.recv() => {
                 let Some(frame) = frame else { return Err(BridgeError::LinkClosed) };
-                let now = start.elapsed();
+                let now = shell.start.elapsed();
                 let mut outs = bridge.on_mavlink(now, &frame.header, &frame.msg);
                 // The rest of a burst in the same turn of the loop.
-                handle_queued(&mut bridge, &mut link, now, &mut outs);
+                handle_queued(&mut bridge, &mut shell.link, now, &mut outs);
                 outs
             }
-            r = swarm.recv_from(&mut buf) => {
-                let mut outs = Vec::new();
-                if let Ok((n, peer)) = r {
-                    for frame in codec.decode(&buf[..n], signing_timestamp_now()) {
-                        match frame {
-                            Ok(f) => {
-                                let from = u8::try_from(f.header.system_id).unwrap_or(0);
-                                outs.extend(bridge.on_swarm(start.elapsed(), from, &f.msg));
-                            }
-                            Err(e) => {
-                                if let Some(n) = refusals.note(start.elapsed(), e.reason()) {
-                                    let more = laei_proto::refusals::more_since(n);
-                                    if e.is_auth() {
-                                        tracing::warn!(uav = id, %peer, "refused swarm message: {e}{more}");
-                                    } else {
-                                        tracing::debug!(uav = id, %peer, "dropped swarm bytes: {e}{more}");
-                                    }
-                                }
-                            }
+            r = shell.swarm.recv_from(&mut buf) => match r {
+                Ok((n, peer)) => shell.on_swarm_datagram(&mut bridge, buf.get(..n).unwrap_or_default(), peer),
+                Err(_) => Vec::new(),
+            },
+        };
+        streams.maybe_save(&shell.codec);
+        shell.deliver(outputs);
+        if let Some(due) = due {
+            stats.after_tick(due, &shell, &bridge, opts.stats.as_ref());
+        }
+        if opts.exit_after_landing && (bridge.finished() || bridge.yielded_and_down()) {
+            break;
+        }
+    }
+    streams.save_now(&shell.codec);
+    Ok(shell.summary(&bridge, &stats.run_hist))
+}
+
+/// The daemon's sockets and encoders around the [`Bridge`] core.
+struct Shell {
+    id: u32,
+    start: Instant,
+    link: Link,
+    swarm: UdpSocket,
+    endpoints: Vec<SocketAddr>,
+    enc: Encoder,
+    codec: Codec,
+    refusals: laei_proto::RefusalLog,
+}
+
+impl Shell {
+    /// Opens the PX4 link, binds the swarm socket and resolves the swarm endpoints.
+    async fn open(bridge: &Bridge, opts: &DaemonOptions) -> Result<Self, BridgeError> {
+        // Read on the setpoint tick, not per PX4 burst: most of the bridge's CPU was wake-ups.
+        // On a udpin link the first peer that speaks as PX4's autopilot is the only one heard.
+        let link = Link::open_paced_pinned(
+            &opts.px4,
+            laei_link::transport::AutopilotId {
+                system_id: bridge.config().px4_sysid,
+                component_id: 1,
+            },
+        )
+        .await?;
+        let swarm =
+            UdpSocket::bind(&opts.swarm_bind)
+                .await
+                .map_err(|source| BridgeError::Socket {
+                    what: format!("swarm socket {}", opts.swarm_bind),
+                    source,
+                })?;
+        swarm
+            .set_broadcast(true)
+            .map_err(|source| BridgeError::Socket {
+                what: "SO_BROADCAST".into(),
+                source,
+            })?;
+        let mut endpoints: Vec<SocketAddr> = Vec::new();
+        for e in &opts.swarm_endpoints {
+            let addr = tokio::net::lookup_host(e)
+                .await
+                .ok()
+                .and_then(|mut a| a.next())
+                .ok_or_else(|| BridgeError::Socket {
+                    what: format!("swarm endpoint {e}"),
+                    source: std::io::Error::other("does not resolve"),
+                })?;
+            endpoints.push(addr);
+        }
+        let id = bridge.config().id;
+        let codec = Codec::new(
+            u8::try_from(id).unwrap_or(0),
+            BRIDGE_COMPONENT,
+            opts.swarm_key.clone(),
+        )
+        .with_clock_window(bridge.config().clock_window);
+        Ok(Self {
+            id,
+            start: Instant::now(),
+            link,
+            swarm,
+            endpoints,
+            enc: Encoder::new(bridge.config().px4_sysid, ONBOARD_COMPONENT),
+            codec,
+            refusals: laei_proto::RefusalLog::default(),
+        })
+    }
+
+    /// Logs where the sockets are and what the bridge waits for, and sends the READY report.
+    fn announce(&self, bridge: &Bridge, opts: &DaemonOptions) {
+        tracing::info!(
+            uav = self.id,
+            px4 = %opts.px4,
+            local = ?self.link.local_addr(),
+            swarm = ?self.swarm.local_addr().ok(),
+            receive_buffer = ?self.link.receive_buffer(),
+            "bridge up; waiting for PX4 (system {}); {}",
+            bridge.config().px4_sysid,
+            if bridge.config().auto_launch {
+                "it launches itself once its checklist is go (--auto-launch)"
+            } else {
+                "on the ground until the leading mothership sends a launch (laei fleet launch)"
+            }
+        );
+        if let Some(tx) = &opts.ready {
+            let _ = tx.send(BridgeReady {
+                uav: self.id,
+                px4: opts.px4.to_string(),
+                px4_local: self.link.local_addr(),
+                swarm: self.swarm.local_addr().ok(),
+            });
+        }
+        if opts.swarm_key.is_some() {
+            tracing::info!(
+                uav = self.id,
+                "swarm link signed; unsigned, forged and replayed messages are refused"
+            );
+        }
+    }
+
+    /// The setpoint tick: what PX4 sent since the last tick, read and handled now, then the
+    /// bridge's tick (one wake-up per setpoint period on a UDP link).
+    fn on_tick(&mut self, bridge: &mut Bridge, now: Duration) -> Vec<Output> {
+        self.link.pace();
+        let mut outs = Vec::new();
+        handle_queued(bridge, &mut self.link, now, &mut outs);
+        outs.extend(bridge.tick(now));
+        outs
+    }
+
+    /// One swarm datagram: each frame that passes the codec goes to the bridge; refusals are
+    /// logged at most once per kind per interval.
+    fn on_swarm_datagram(
+        &mut self,
+        bridge: &mut Bridge,
+        bytes: &[u8],
+        peer: SocketAddr,
+    ) -> Vec<Output> {
+        let mut outs = Vec::new();
+        for frame in self.codec.decode(bytes, signing_timestamp_now()) {
+            match frame {
+                Ok(f) => {
+                    let from = u8::try_from(f.header.system_id).unwrap_or(0);
+                    outs.extend(bridge.on_swarm(self.start.elapsed(), from, &f.msg));
+                }
+                Err(e) => {
+                    if let Some(n) = self.refusals.note(self.start.elapsed(), e.reason()) {
+                        let more = laei_proto::refusals::more_since(n);
+                        if e.is_auth() {
+                            tracing::warn!(uav = self.id, %peer, "refused swarm message: {e}{more}");
+                        } else {
+                            tracing::debug!(uav = self.id, %peer, "dropped swarm bytes: {e}{more}");
                         }
                     }
                 }
-                outs
             }
-        };
-        streams.maybe_save(&codec);
+        }
+        outs
+    }
+
+    /// Puts the core's outputs on the sockets and in the log.
+    fn deliver(&mut self, outputs: Vec<Output>) {
+        let id = self.id;
         for o in outputs {
             match o {
-                Output::Mavlink(m) => link.send(enc.encode(&m)),
+                Output::Mavlink(m) => self.link.send(self.enc.encode(&m)),
                 Output::Swarm(s) => {
-                    let bytes = codec.encode(&s, signing_timestamp_now());
-                    for e in &endpoints {
-                        let _ = swarm.try_send_to(&bytes, *e);
+                    let bytes = self.codec.encode(&s, signing_timestamp_now());
+                    for e in &self.endpoints {
+                        let _ = self.swarm.try_send_to(&bytes, *e);
                     }
                 }
                 Output::Event(Event::Guidance(GuidanceEvent::Refused {
@@ -277,7 +333,7 @@ pub async fn run(
                     ..
                 })) => {
                     // Counted in the guidance stats; logged at most once per kind per interval.
-                    if let Some(n) = refusals.note(start.elapsed(), what) {
+                    if let Some(n) = self.refusals.note(self.start.elapsed(), what) {
                         let more = laei_proto::refusals::more_since(n);
                         tracing::warn!(uav = id, "ignored {what} from {from}: {reason}{more}");
                     }
@@ -285,95 +341,128 @@ pub async fn run(
                 Output::Event(ev) => log_event(id, &ev),
             }
         }
-        if let Some(due) = due {
-            let now = Instant::now();
-            run_hist.record(now.saturating_duration_since(due));
-            period_hist.record(now.saturating_duration_since(due));
-            if now >= next_stats {
-                next_stats = now + STATS_PERIOD;
-                let stats = link.stats();
-                let c = bridge.counters();
-                let counters = (
-                    c.setpoints,
-                    laei_link::LinkStats::get(&stats.frames_in),
-                    laei_link::LinkStats::get(&stats.bad_frames),
-                    bridge.neighbors().rejected()
-                        + bridge.neighbors().unknown()
-                        + codec.stats().rejected_total(),
-                );
-                let p = LatencySummary::from(&period_hist);
-                let ls = LoopStats {
-                    uav: id,
-                    t_s: start.elapsed().as_secs(),
-                    ticks: p.samples,
-                    p50_us: p.p50_us,
-                    p99_us: p.p99_us,
-                    max_us: p.max_us,
-                    setpoints: counters.0 - period_base.0,
-                    px4_frames_in: counters.1 - period_base.1,
-                    px4_bad_frames: counters.2 - period_base.2,
-                    swarm_rejected: counters.3 - period_base.3,
-                };
-                tracing::info!(
-                    uav = id,
-                    ticks = ls.ticks,
-                    p50_us = ls.p50_us,
-                    p99_us = ls.p99_us,
-                    max_us = ls.max_us,
-                    setpoints = ls.setpoints,
-                    px4_frames_in = ls.px4_frames_in,
-                    px4_bad_frames = ls.px4_bad_frames,
-                    swarm_rejected = ls.swarm_rejected,
-                    "loop stats"
-                );
-                if let Some(tx) = &opts.stats {
-                    let _ = tx.send(ls);
-                }
-                period_base = counters;
-                period_hist.clear();
-            }
-        }
-        if opts.exit_after_landing && (bridge.finished() || bridge.yielded_and_down()) {
-            break;
+    }
+
+    /// Swarm frames and peer states refused so far (damaged, failing signature checks, unknown).
+    fn swarm_rejected(&self, bridge: &Bridge) -> u64 {
+        bridge.neighbors().rejected()
+            + bridge.neighbors().unknown()
+            + self.codec.stats().rejected_total()
+    }
+
+    /// What the run did, for [`run`]'s caller.
+    fn summary(&self, bridge: &Bridge, run_hist: &LatencyHistogram) -> RunSummary {
+        let stats = self.link.stats();
+        let c = bridge.counters();
+        RunSummary {
+            id: self.id,
+            final_phase: bridge.phase().name().to_string(),
+            yielded_reason: bridge.yield_reason().map(|r| r.to_string()),
+            yield_kind: bridge.yield_reason().map(|r| {
+                format!("{:?}", r.wire())
+                    .trim_start_matches("LAEI_YIELD_REASON_")
+                    .to_ascii_lowercase()
+            }),
+            arm_requests: c.arm_requests,
+            setpoints_sent: c.setpoints,
+            safety_interventions: c.safety_interventions,
+            px4_frames_in: laei_link::LinkStats::get(&stats.frames_in),
+            px4_garbage_bytes: laei_link::LinkStats::get(&stats.garbage_bytes),
+            px4_bad_frames: laei_link::LinkStats::get(&stats.bad_frames),
+            px4_foreign_datagrams: laei_link::LinkStats::get(&stats.foreign_datagrams),
+            swarm_rejected: self.swarm_rejected(bridge),
+            swarm_auth_rejected: self.codec.stats().auth_rejected(),
+            guidance: bridge.guidance().stats(),
+            final_term: bridge.guidance().assignment().term,
+            final_epoch: bridge.guidance().assignment().epoch,
+            final_goal: [bridge.goal().x, bridge.goal().y],
+            controller: bridge.controller_name().to_string(),
+            policy_steps: c.policy_steps,
+            policy_failures: c.policy_failures,
+            muted_streams: bridge
+                .muted_streams()
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            loop_latency: LatencySummary::from(run_hist),
         }
     }
-    let stats = link.stats();
-    let c = bridge.counters();
-    streams.save_now(&codec);
-    Ok(RunSummary {
-        id,
-        final_phase: bridge.phase().name().to_string(),
-        yielded_reason: bridge.yield_reason().map(|r| r.to_string()),
-        yield_kind: bridge.yield_reason().map(|r| {
-            format!("{:?}", r.wire())
-                .trim_start_matches("LAEI_YIELD_REASON_")
-                .to_ascii_lowercase()
-        }),
-        arm_requests: c.arm_requests,
-        setpoints_sent: c.setpoints,
-        safety_interventions: c.safety_interventions,
-        px4_frames_in: laei_link::LinkStats::get(&stats.frames_in),
-        px4_garbage_bytes: laei_link::LinkStats::get(&stats.garbage_bytes),
-        px4_bad_frames: laei_link::LinkStats::get(&stats.bad_frames),
-        px4_foreign_datagrams: laei_link::LinkStats::get(&stats.foreign_datagrams),
-        swarm_rejected: bridge.neighbors().rejected()
-            + bridge.neighbors().unknown()
-            + codec.stats().rejected_total(),
-        swarm_auth_rejected: codec.stats().auth_rejected(),
-        guidance: bridge.guidance().stats(),
-        final_term: bridge.guidance().assignment().term,
-        final_epoch: bridge.guidance().assignment().epoch,
-        final_goal: [bridge.goal().x, bridge.goal().y],
-        controller: bridge.controller_name().to_string(),
-        policy_steps: c.policy_steps,
-        policy_failures: c.policy_failures,
-        muted_streams: bridge
-            .muted_streams()
-            .iter()
-            .map(|s| s.to_string())
-            .collect(),
-        loop_latency: LatencySummary::from(&run_hist),
-    })
+}
+
+/// The loop's latency over the run and over the current [`STATS_PERIOD`], and the counters at
+/// the period's start.
+struct StatsPeriod {
+    run_hist: LatencyHistogram,
+    period_hist: LatencyHistogram,
+    next: Instant,
+    /// Setpoints, PX4 frames in, PX4 bad frames, swarm refusals at the period's start.
+    base: (u64, u64, u64, u64),
+}
+
+impl StatsPeriod {
+    fn new() -> Self {
+        Self {
+            run_hist: LatencyHistogram::default(),
+            period_hist: LatencyHistogram::default(),
+            next: Instant::now() + STATS_PERIOD,
+            base: (0, 0, 0, 0),
+        }
+    }
+
+    /// Records a setpoint tick that was `due` and, at the end of a period, logs and sends its
+    /// [`LoopStats`].
+    fn after_tick(
+        &mut self,
+        due: Instant,
+        shell: &Shell,
+        bridge: &Bridge,
+        tx: Option<&tokio::sync::mpsc::UnboundedSender<LoopStats>>,
+    ) {
+        let now = Instant::now();
+        self.run_hist.record(now.saturating_duration_since(due));
+        self.period_hist.record(now.saturating_duration_since(due));
+        if now < self.next {
+            return;
+        }
+        self.next = now + STATS_PERIOD;
+        let stats = shell.link.stats();
+        let counters = (
+            bridge.counters().setpoints,
+            laei_link::LinkStats::get(&stats.frames_in),
+            laei_link::LinkStats::get(&stats.bad_frames),
+            shell.swarm_rejected(bridge),
+        );
+        let p = LatencySummary::from(&self.period_hist);
+        let ls = LoopStats {
+            uav: shell.id,
+            t_s: shell.start.elapsed().as_secs(),
+            ticks: p.samples,
+            p50_us: p.p50_us,
+            p99_us: p.p99_us,
+            max_us: p.max_us,
+            setpoints: counters.0 - self.base.0,
+            px4_frames_in: counters.1 - self.base.1,
+            px4_bad_frames: counters.2 - self.base.2,
+            swarm_rejected: counters.3 - self.base.3,
+        };
+        tracing::info!(
+            uav = ls.uav,
+            ticks = ls.ticks,
+            p50_us = ls.p50_us,
+            p99_us = ls.p99_us,
+            max_us = ls.max_us,
+            setpoints = ls.setpoints,
+            px4_frames_in = ls.px4_frames_in,
+            px4_bad_frames = ls.px4_bad_frames,
+            swarm_rejected = ls.swarm_rejected,
+            "loop stats"
+        );
+        if let Some(tx) = tx {
+            let _ = tx.send(ls);
+        }
+        self.base = counters;
+        self.period_hist.clear();
+    }
 }
 
 /// Hands the bridge every PX4 frame the link has already received.
