@@ -9,8 +9,9 @@
 //! * Fallback (the deterministic navigator) and a failed inference (a zero command): the safety
 //!   filter alone.
 //!
-//! The limits come from the fleet's `[control]`, the transform's scales and the current η, in
-//! VMAS units ([`StepLimits::new`]).
+//! The limits come from the vehicle's [`Plant`] (on the bridge PX4's, from the fleet's `[control]`
+//! and the transform's scales; in `laei eval` the evaluation world's point mass) and the current η,
+//! in VMAS units ([`StepLimits::new`], [`StepLimits::for_plant`]).
 
 use crate::controller::{CircleObstacle, Neighbor};
 use crate::safety::{self, Interventions, SafetyLimits};
@@ -25,10 +26,54 @@ pub struct StepLimits {
     pub approach: Approach,
 }
 
+/// What the filter and the terminal approach must know of the vehicle they command, in VMAS
+/// units: how hard it brakes, how long until a new setpoint takes hold, and its velocity loop's
+/// time constant. The bridge's is PX4's, as `[control]` describes it ([`Plant::from_control`]);
+/// `laei eval`'s is the evaluation world's point mass ([`Plant::point_mass`]). The pipeline is the
+/// same code for both; only the plant it is told about differs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plant {
+    /// Braking deceleration the filter may count on (units/s²).
+    pub brake_accel: f64,
+    /// Time at the commanded speed before braking starts (s).
+    pub reaction: f64,
+    /// Velocity-loop time constant (s); 0 for a vehicle that reaches its setpoint in one step.
+    pub lag: f64,
+    /// Control period (s).
+    pub period: f64,
+}
+
+impl Plant {
+    /// PX4 as `[control]` gives it (metres and seconds), with the transform's `time_scale` (real
+    /// seconds per VMAS second) and `scale_m` (metres per VMAS unit).
+    pub fn from_control(control: &Control, time_scale: f64, scale_m: f64) -> Self {
+        let ts = time_scale;
+        Self {
+            brake_accel: control.brake_mps2 * ts * ts / scale_m,
+            reaction: control.reaction_s / ts,
+            lag: control.velocity_lag_s / ts,
+            period: 1.0 / (control.rate_hz * ts),
+        }
+    }
+
+    /// The training world's point mass (VMAS physics, `laei eval`'s world): a setpoint is reached
+    /// in one step `dt` where the force allows (no velocity-loop lag), the command takes hold
+    /// within that step (reaction `dt`), and it can always brake at its force limit
+    /// `u_range·u_multiplier/mass` (drag only helps; it is not counted).
+    pub fn point_mass(dt: f64, mass: f64, u_range: f64, u_multiplier: f64) -> Self {
+        Self {
+            brake_accel: u_range * u_multiplier / mass,
+            reaction: dt,
+            lag: 0.0,
+            period: dt,
+        }
+    }
+}
+
 impl StepLimits {
     /// From `[control]` (metres and seconds), the transform's `time_scale` (real seconds per VMAS
     /// second) and `scale_m` (metres per VMAS unit), the mission's bounds and UAV radius (VMAS),
-    /// and the η in force.
+    /// and the η in force: the bridge's limits for PX4.
     pub fn new(
         control: &Control,
         time_scale: f64,
@@ -37,25 +82,32 @@ impl StepLimits {
         uav_radius: f64,
         eta: &Guidance,
     ) -> Self {
-        let ts = time_scale;
-        let brake_accel = control.brake_mps2 * ts * ts / scale_m;
-        let lag = control.velocity_lag_s / ts;
+        Self::for_plant(
+            &Plant::from_control(control, time_scale, scale_m),
+            bounds,
+            uav_radius,
+            eta,
+        )
+    }
+
+    /// The limits for `plant`, the mission's bounds and UAV radius (VMAS), and the η in force.
+    pub fn for_plant(plant: &Plant, bounds: [f64; 4], uav_radius: f64, eta: &Guidance) -> Self {
         Self {
             safety: SafetyLimits {
                 v_max: eta.v_max,
                 alpha_safe: eta.alpha_safe,
                 bounds,
                 uav_radius,
-                brake_accel,
-                reaction: control.reaction_s / ts,
-                lag,
+                brake_accel: plant.brake_accel,
+                reaction: plant.reaction,
+                lag: plant.lag,
             },
             approach: Approach {
                 alpha_safe: eta.alpha_safe,
                 v_max: eta.v_max,
-                period: 1.0 / (control.rate_hz * ts),
-                lag,
-                brake_accel,
+                period: plant.period,
+                lag: plant.lag,
+                brake_accel: plant.brake_accel,
             },
         }
     }

@@ -84,60 +84,23 @@ pub async fn run(
     opts: MothershipOptions,
     stop: impl std::future::Future<Output = ()>,
 ) -> Result<MothershipSummary, DaemonError> {
-    let sock_err = |what: &str| {
-        let what = what.to_string();
-        move |source| DaemonError::Socket { what, source }
-    };
     opts.swarm
         .set_nonblocking(true)
         .map_err(sock_err("swarm socket"))?;
     let swarm = UdpSocket::from_std(opts.swarm).map_err(sock_err("swarm socket"))?;
     let _ = swarm.set_broadcast(true);
     let mut journal = Journal::new(&opts.journal);
-    let resumed = journal.load()?;
-    let resumed_from_journal = resumed.is_some();
-    let cfg = opts.config;
-    let mut sup = match resumed {
-        Some(snap) => {
-            tracing::info!(
-                "resuming from {}: term {}, epoch {}, failed {:?}",
-                journal.path().display(),
-                snap.term,
-                snap.epoch,
-                snap.failed
-            );
-            Supervisor::resume(cfg, snap)
-        }
-        None => Supervisor::new(cfg),
-    };
+    let (mut sup, resumed_from_journal) = resume(&mut journal, opts.config)?;
     journal.store(&sup.snapshot())?;
     let fingerprint = opts.key.as_ref().map(SigningKey::fingerprint);
     let mut codec = Codec::new(sup.sysid(), SUPERVISOR_COMPONENT, opts.key)
         .with_clock_window(sup.config().clock_window);
-    let mut refusals = laei_proto::RefusalLog::default();
     // Beside the journal: the signed streams' last timestamps, so a restart reopens no replays.
     let mut streams =
         laei_proto::StreamState::open(Some(opts.journal.with_extension("streams")), &mut codec);
-    let mut echoes: std::collections::VecDeque<u64> = std::collections::VecDeque::new();
-    // The last journal write failed (its error): guidance is withheld until one succeeds.
-    let mut journal_failure: Option<String> = None;
-    let mut withheld = 0u64;
     let (tx, mut rx) = mpsc::channel::<(AdminRequest, oneshot::Sender<AdminReply>)>(32);
     if let Some(listener) = opts.admin {
-        let addr = listener.local_addr().map_err(sock_err("admin listener"))?;
-        if !addr.ip().is_loopback() && opts.admin_token.is_none() {
-            return Err(DaemonError::AdminNeedsToken(addr));
-        }
-        listener
-            .set_nonblocking(true)
-            .map_err(sock_err("admin listener"))?;
-        let listener = TcpListener::from_std(listener).map_err(sock_err("admin listener"))?;
-        let router = admin::router(tx.clone(), opts.admin_token.clone());
-        tracing::info!("admin API on http://{addr}");
-        tokio::spawn(async move {
-            crate::admin_serve::serve(listener, router, crate::admin_serve::ServeLimits::default())
-                .await;
-        });
+        serve_admin(listener, opts.admin_token.clone(), tx.clone())?;
     }
     tracing::info!(
         sysid = sup.sysid(),
@@ -152,79 +115,61 @@ pub async fn run(
         Some(p) => Some(EventsLog::open(p)?),
         None => None,
     };
-    let start = Instant::now();
+    let mut shell = Shell {
+        start: Instant::now(),
+        swarm,
+        endpoints: opts.endpoints,
+        codec,
+        fingerprint,
+        refusals: laei_proto::RefusalLog::default(),
+        echoes: std::collections::VecDeque::new(),
+        journal,
+        journal_failure: None,
+        withheld: 0,
+        events_log,
+        events: Vec::new(),
+        timing: crate::timing::TimingStats::default(),
+        live: crate::map::LiveFeed::new(),
+    };
     let mut timer = tokio::time::interval(TICK);
     timer.set_missed_tick_behavior(MissedTickBehavior::Skip);
     let mut buf = vec![0u8; 2048];
-    let mut events = Vec::new();
     let mut next_gcs_heartbeat = Duration::ZERO;
-    let mut pending_reply = None;
-    let mut timing = crate::timing::TimingStats::default();
-    // The fleet map's streams: recent events and the status at 10 Hz while one is open.
-    let mut live = crate::map::LiveFeed::new();
     let mut last_tick: Option<std::time::Instant> = None;
     tokio::pin!(stop);
     loop {
-        let now = start.elapsed();
+        let now = shell.start.elapsed();
         let work: Work;
         let began: std::time::Instant;
+        let mut pending_reply = None;
         let outputs = tokio::select! {
             _ = &mut stop => break,
             _ = timer.tick() => {
                 work = Work::Tick;
                 began = std::time::Instant::now();
                 if let Some(prev) = last_tick.replace(began) {
-                    timing.tick_period.record(began.duration_since(prev));
+                    shell.timing.tick_period.record(began.duration_since(prev));
                 }
-                let mut o = sup.tick(start.elapsed());
-                timing.tick.record(began.elapsed());
+                let mut o = sup.tick(shell.start.elapsed());
+                shell.timing.tick.record(began.elapsed());
                 if now >= next_gcs_heartbeat {
                     next_gcs_heartbeat = now + Duration::from_secs(1);
                     o.push(Output::Send(gcs_heartbeat(sup.active())));
                 }
                 o
             }
-            r = swarm.recv_from(&mut buf) => {
+            r = shell.swarm.recv_from(&mut buf) => {
                 work = Work::Message;
                 began = std::time::Instant::now();
-                let mut o = Vec::new();
-                if let Ok((n, peer)) = r
-                    // Our own datagram coming back (a broadcast endpoint): not a message, and
-                    // not an impersonation of our system id either.
-                    && !echoes.contains(&datagram_hash(&buf[..n]))
-                {
-                    for f in codec.decode(&buf[..n], signing_timestamp_now()) {
-                        match f {
-                            Ok(f) => {
-                                let from = u8::try_from(f.header.system_id).unwrap_or(0);
-                                o.extend(sup.on_message(start.elapsed(), from, &f.msg));
-                            }
-                            Err(e) => {
-                                if let Some(n) = refusals.note(start.elapsed(), e.reason()) {
-                                    let more = laei_proto::refusals::more_since(n);
-                                    if e.is_auth() {
-                                        tracing::warn!(%peer, "refused swarm message: {e}{more}");
-                                    } else {
-                                        tracing::debug!(%peer, "dropped swarm bytes: {e}{more}");
-                                    }
-                                }
-                            }
-                        }
-                    }
+                match r {
+                    Ok((n, peer)) => shell.on_datagram(&mut sup, buf.get(..n).unwrap_or_default(), peer),
+                    Err(_) => Vec::new(),
                 }
-                o
             }
             Some((req, reply)) = rx.recv() => {
                 work = Work::Admin;
                 began = std::time::Instant::now();
-                let now = start.elapsed();
-                let (answer, o) = match req {
-                    AdminRequest::Watch => {
-                        let s = fleet_status(&sup, now, codec.signing(), fingerprint.clone(), codec.stats());
-                        (AdminReply::Watch(Box::new(live.watch(&s))), Vec::new())
-                    }
-                    req => handle(&mut sup, now, req, codec.signing(), fingerprint.clone(), codec.stats()),
-                };
+                let (answer, o) = shell.on_admin(&mut sup, req);
                 // Answered only once what it changed is journalled and sent (below).
                 pending_reply = Some((reply, answer));
                 o
@@ -234,126 +179,279 @@ pub async fn run(
         let recovery = outputs
             .iter()
             .any(|o| matches!(o, Output::Event(SupervisorEvent::Recovery { .. })));
-        streams.maybe_save(&codec);
+        streams.maybe_save(&shell.codec);
+        let round_journal_failed = shell.deliver(outputs).await;
+        if let Some((reply, answer)) = pending_reply {
+            let _ = reply.send(shell.answer_after(answer, round_journal_failed));
+        }
+        // Retry the journal with the current state; guidance resumes once it is written (the
+        // supervisor resends what was not acknowledged).
+        if shell.journal_failure.is_some() && matches!(work, Work::Tick) {
+            shell.retry_journal(&sup).await;
+        }
+        shell.record_round(work, began.elapsed(), compute, recovery);
+        // After the round's timing: the map's status is not the supervisor's work.
+        if matches!(work, Work::Tick) && shell.live.status_due(now) {
+            let s = shell.status(&sup, now);
+            shell.live.status(now, &s);
+        }
+    }
+    streams.save_now(&shell.codec);
+    Ok(shell.summary(&sup, resumed_from_journal))
+}
+
+/// A socket error naming what could not be opened.
+fn sock_err(what: &str) -> impl FnOnce(std::io::Error) -> DaemonError {
+    let what = what.to_string();
+    move |source| DaemonError::Socket { what, source }
+}
+
+/// The supervisor, resumed from the journal when it holds a snapshot (and whether it did).
+fn resume(journal: &mut Journal, cfg: SupervisorConfig) -> Result<(Supervisor, bool), DaemonError> {
+    Ok(match journal.load()? {
+        Some(snap) => {
+            tracing::info!(
+                "resuming from {}: term {}, epoch {}, failed {:?}",
+                journal.path().display(),
+                snap.term,
+                snap.epoch,
+                snap.failed
+            );
+            (Supervisor::resume(cfg, snap), true)
+        }
+        None => (Supervisor::new(cfg), false),
+    })
+}
+
+/// Serves the admin API on `listener` (refused off loopback without a token); its requests
+/// come to the loop through `tx`.
+fn serve_admin(
+    listener: std::net::TcpListener,
+    token: Option<String>,
+    tx: mpsc::Sender<(AdminRequest, oneshot::Sender<AdminReply>)>,
+) -> Result<(), DaemonError> {
+    let addr = listener.local_addr().map_err(sock_err("admin listener"))?;
+    if !addr.ip().is_loopback() && token.is_none() {
+        return Err(DaemonError::AdminNeedsToken(addr));
+    }
+    listener
+        .set_nonblocking(true)
+        .map_err(sock_err("admin listener"))?;
+    let listener = TcpListener::from_std(listener).map_err(sock_err("admin listener"))?;
+    let router = admin::router(tx, token);
+    tracing::info!("admin API on http://{addr}");
+    tokio::spawn(async move {
+        crate::admin_serve::serve(listener, router, crate::admin_serve::ServeLimits::default())
+            .await;
+    });
+    Ok(())
+}
+
+/// The daemon's sockets, journal and records around the [`Supervisor`] core.
+struct Shell {
+    start: Instant,
+    swarm: UdpSocket,
+    endpoints: Vec<SocketAddr>,
+    codec: Codec,
+    fingerprint: Option<String>,
+    refusals: laei_proto::RefusalLog,
+    /// Hashes of the last datagrams sent, to know our own broadcasts when they come back.
+    echoes: std::collections::VecDeque<u64>,
+    journal: Journal,
+    /// The last journal write failed (its error): guidance is withheld until one succeeds.
+    journal_failure: Option<String>,
+    withheld: u64,
+    events_log: Option<EventsLog>,
+    events: Vec<TimedEvent>,
+    timing: crate::timing::TimingStats,
+    /// The fleet map's streams: recent events and the status at 10 Hz while one is open.
+    live: crate::map::LiveFeed,
+}
+
+impl Shell {
+    /// One swarm datagram: each frame that passes the codec goes to the supervisor; refusals
+    /// are logged at most once per kind per interval.
+    fn on_datagram(&mut self, sup: &mut Supervisor, bytes: &[u8], peer: SocketAddr) -> Vec<Output> {
+        let mut o = Vec::new();
+        // Our own datagram coming back (a broadcast endpoint): not a message, and not an
+        // impersonation of our system id either.
+        if self.echoes.contains(&datagram_hash(bytes)) {
+            return o;
+        }
+        for f in self.codec.decode(bytes, signing_timestamp_now()) {
+            match f {
+                Ok(f) => {
+                    let from = u8::try_from(f.header.system_id).unwrap_or(0);
+                    o.extend(sup.on_message(self.start.elapsed(), from, &f.msg));
+                }
+                Err(e) => {
+                    if let Some(n) = self.refusals.note(self.start.elapsed(), e.reason()) {
+                        let more = laei_proto::refusals::more_since(n);
+                        if e.is_auth() {
+                            tracing::warn!(%peer, "refused swarm message: {e}{more}");
+                        } else {
+                            tracing::debug!(%peer, "dropped swarm bytes: {e}{more}");
+                        }
+                    }
+                }
+            }
+        }
+        o
+    }
+
+    /// One admin request: its answer (sent once the round is journalled and sent) and what it
+    /// changed.
+    fn on_admin(&mut self, sup: &mut Supervisor, req: AdminRequest) -> (AdminReply, Vec<Output>) {
+        let now = self.start.elapsed();
+        match req {
+            AdminRequest::Watch => {
+                let s = self.status(sup, now);
+                (AdminReply::Watch(Box::new(self.live.watch(&s))), Vec::new())
+            }
+            req => handle(
+                sup,
+                now,
+                req,
+                self.codec.signing(),
+                self.fingerprint.clone(),
+                self.codec.stats(),
+            ),
+        }
+    }
+
+    /// The fleet's status now.
+    fn status(&self, sup: &Supervisor, now: Duration) -> FleetStatus {
+        fleet_status(
+            sup,
+            now,
+            self.codec.signing(),
+            self.fingerprint.clone(),
+            self.codec.stats(),
+        )
+    }
+
+    /// Journals, sends and records the core's outputs, in order; whether a journal write of
+    /// this round failed.
+    async fn deliver(&mut self, outputs: Vec<Output>) -> bool {
         let mut round_journal_failed = false;
         for o in outputs {
             match o {
                 // Persist first: nothing that is sent can be lost by a crash after it.
-                Output::Journal(snap) => match journal.store_off_thread(snap).await {
-                    Ok(()) => journal_failure = None,
+                Output::Journal(snap) => match self.journal.store_off_thread(snap).await {
+                    Ok(()) => self.journal_failure = None,
                     Err(e) => {
                         round_journal_failed = true;
-                        if journal_failure.is_none() {
+                        if self.journal_failure.is_none() {
                             tracing::error!(
                                 "{e}; no guidance is sent until the journal can be written"
                             );
                         }
-                        journal_failure = Some(e.to_string());
+                        self.journal_failure = Some(e.to_string());
                     }
                 },
                 // Guidance that is not journalled is not sent (a crash would lose it).
-                Output::Send(m) if journal_failure.is_some() && is_guidance(&m) => {
-                    withheld += 1;
+                Output::Send(m) if self.journal_failure.is_some() && is_guidance(&m) => {
+                    self.withheld += 1;
                 }
                 Output::Send(m) => {
-                    let bytes = codec.encode(&m, signing_timestamp_now());
-                    if echoes.len() == ECHO_MEMORY {
-                        echoes.pop_front();
+                    let bytes = self.codec.encode(&m, signing_timestamp_now());
+                    if self.echoes.len() == ECHO_MEMORY {
+                        self.echoes.pop_front();
                     }
-                    echoes.push_back(datagram_hash(&bytes));
-                    for e in &opts.endpoints {
-                        let _ = swarm.try_send_to(&bytes, *e);
+                    self.echoes.push_back(datagram_hash(&bytes));
+                    for e in &self.endpoints {
+                        let _ = self.swarm.try_send_to(&bytes, *e);
                     }
                 }
                 Output::Event(e) => {
                     log_event(&e);
                     let timed = TimedEvent {
-                        t: start.elapsed().as_secs_f64(),
+                        t: self.start.elapsed().as_secs_f64(),
                         unix_s: unix_now(),
                         event: e,
                     };
-                    if let Some(w) = &events_log {
+                    if let Some(w) = &self.events_log {
                         w.write(&timed);
                     }
-                    live.event(&timed);
-                    events.push(timed);
+                    self.live.event(&timed);
+                    self.events.push(timed);
                 }
             }
         }
-        if let Some((reply, answer)) = pending_reply.take() {
-            let answer = match (
-                journal_failure.as_ref().filter(|_| round_journal_failed),
-                answer,
-            ) {
-                (Some(e), AdminReply::Ok(_)) => AdminReply::Err(
-                    503,
-                    format!(
-                        "not sent: the journal cannot be written ({e}); it goes out once the journal can be written again"
-                    ),
+        round_journal_failed
+    }
+
+    /// An admin answer as it may go out: a success whose round could not be journalled is a 503.
+    fn answer_after(&self, answer: AdminReply, round_journal_failed: bool) -> AdminReply {
+        match (
+            self.journal_failure
+                .as_ref()
+                .filter(|_| round_journal_failed),
+            answer,
+        ) {
+            (Some(e), AdminReply::Ok(_)) => AdminReply::Err(
+                503,
+                format!(
+                    "not sent: the journal cannot be written ({e}); it goes out once the journal can be written again"
                 ),
-                (_, a) => a,
-            };
-            let _ = reply.send(answer);
+            ),
+            (_, a) => a,
         }
-        // Retry the journal with the current state; guidance resumes once it is written (the
-        // supervisor resends what was not acknowledged).
-        if journal_failure.is_some() && matches!(work, Work::Tick) {
-            match journal.store_off_thread(sup.snapshot()).await {
-                Ok(()) => {
-                    tracing::warn!(
-                        "the journal can be written again; guidance resumes ({withheld} message(s) were withheld)"
-                    );
-                    journal_failure = None;
-                }
-                Err(e) => journal_failure = Some(e.to_string()),
+    }
+
+    /// Writes the current state to the journal after a failed write.
+    async fn retry_journal(&mut self, sup: &Supervisor) {
+        match self.journal.store_off_thread(sup.snapshot()).await {
+            Ok(()) => {
+                tracing::warn!(
+                    "the journal can be written again; guidance resumes ({} message(s) were withheld)",
+                    self.withheld
+                );
+                self.journal_failure = None;
             }
+            Err(e) => self.journal_failure = Some(e.to_string()),
         }
-        let round = began.elapsed();
+    }
+
+    /// Records how long the round took (and a recovery's compute time).
+    fn record_round(&mut self, work: Work, round: Duration, compute: Duration, recovery: bool) {
         match work {
-            Work::Tick => timing.round.record(round),
-            Work::Message => timing.message.record(round),
-            Work::Admin => timing.admin.record(round),
+            Work::Tick => self.timing.round.record(round),
+            Work::Message => self.timing.message.record(round),
+            Work::Admin => self.timing.admin.record(round),
         }
         if recovery {
-            timing.recoveries.push(crate::timing::RecoveryTiming {
+            self.timing.recoveries.push(crate::timing::RecoveryTiming {
                 unix_s: unix_now(),
                 compute_us: compute.as_secs_f64() * 1e6,
                 round_us: round.as_secs_f64() * 1e6,
             });
         }
-        // After the round's timing: the map's status is not the supervisor's work.
-        if matches!(work, Work::Tick) && live.status_due(now) {
-            let s = fleet_status(
-                &sup,
-                now,
-                codec.signing(),
-                fingerprint.clone(),
-                codec.stats(),
-            );
-            live.status(now, &s);
+    }
+
+    /// What the run did, for [`run`]'s caller.
+    fn summary(self, sup: &Supervisor, resumed_from_journal: bool) -> MothershipSummary {
+        let stats = self.codec.stats();
+        MothershipSummary {
+            sysid: sup.sysid(),
+            role: sup.role(),
+            active_at_end: sup.active(),
+            term: sup.term(),
+            epoch: sup.epoch(),
+            resumed_from_journal,
+            journal_writes: self.journal.writes(),
+            stats: sup.stats(),
+            swarm_accepted: stats.accepted,
+            swarm_rejected: stats
+                .rejected
+                .iter()
+                .map(|(k, v)| (k.to_string(), *v))
+                .collect(),
+            swarm_auth_rejected: stats.auth_rejected(),
+            timing: self.timing.summary(),
+            events: self.events,
         }
     }
-    let stats = codec.stats();
-    streams.save_now(&codec);
-    Ok(MothershipSummary {
-        sysid: sup.sysid(),
-        role: sup.role(),
-        active_at_end: sup.active(),
-        term: sup.term(),
-        epoch: sup.epoch(),
-        resumed_from_journal,
-        journal_writes: journal.writes(),
-        stats: sup.stats(),
-        events,
-        swarm_accepted: stats.accepted,
-        swarm_rejected: stats
-            .rejected
-            .iter()
-            .map(|(k, v)| (k.to_string(), *v))
-            .collect(),
-        swarm_auth_rejected: stats.auth_rejected(),
-        timing: timing.summary(),
-    })
 }
 
 /// What one turn of the loop did, for its timing.
@@ -632,6 +730,9 @@ fn log_event(e: &SupervisorEvent) {
         } => tracing::info!(
             "pairwise exchange: {swaps} swap(s), total distance {cost_before:.3} -> {cost_after:.3}"
         ),
+        SupervisorEvent::StallSwap { stalled, parked } => {
+            tracing::info!("UAV {stalled} stalled beside UAV {parked} on its goal: they swap goals")
+        }
         SupervisorEvent::TookOver { term, silent_s, .. } => {
             tracing::warn!("no active supervisor for {silent_s:.1} s: taking over with term {term}")
         }

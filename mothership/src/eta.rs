@@ -16,6 +16,7 @@
 //! | R3 final approach | `progress ≥ 0.9` | `τ_reassign ×2` (no late goal churn), `v_max ×0.8` |
 //! | R4 swarm lost UAVs | `failures_in_swarm ≥ 1` | `ρ_recover + 0.2·failures`, `τ_reassign ×0.5` (take over orphaned goals readily) |
 //! | R5 recovering | `recovering` | `ρ_recover = max(ρ_recover, 0.8)`, `v_max ×0.85`, `α_safe ×1.2` (stable degraded operation) |
+//! | R6 squeeze | `stalled`: short of its goal, no progress for 3 s, no parked neighbour to swap goals with (`supervisor::stall`) | `α_safe ×0.6`, `v_max ×0.5` (through a gap the full margin closes, slowly; undone once it moves) |
 //! | clamp | always | each entry into `[min, max]` of [`EtaBounds`] |
 //!
 //! Default bounds: `α_safe ∈ [0.05, 0.6]`, `α_avoid ∈ [0, 5]`, `v_max ∈ [0.05, 1]`,
@@ -57,6 +58,8 @@ pub struct UavContext {
     pub failures_in_swarm: usize,
     /// A recovery plan is being executed.
     pub recovering: bool,
+    /// Short of its goal and not getting closer, with no parked neighbour to swap goals with.
+    pub stalled: bool,
 }
 
 impl Default for UavContext {
@@ -67,6 +70,7 @@ impl Default for UavContext {
             progress: 0.0,
             failures_in_swarm: 0,
             recovering: false,
+            stalled: false,
         }
     }
 }
@@ -159,6 +163,11 @@ pub fn recommend_with_bounds(base: &Eta, ctx: &UavContext, bounds: &EtaBounds) -
         e.v_max *= 0.85;
         e.alpha_safe *= 1.2;
     }
+    // R6 squeeze.
+    if ctx.stalled {
+        e.alpha_safe *= 0.6;
+        e.v_max *= 0.5;
+    }
     let (lo, hi) = (bounds.min, bounds.max);
     Ok(Eta {
         alpha_safe: e.alpha_safe.clamp(lo.alpha_safe, hi.alpha_safe),
@@ -236,6 +245,15 @@ mod tests {
         assert!(fail.rho_recover > b.rho_recover && fail.tau_reassign < b.tau_reassign);
         assert_eq!(fail.v_max, b.v_max);
 
+        let squeeze = rec(UavContext {
+            stalled: true,
+            ..Default::default()
+        });
+        assert!(squeeze.alpha_safe < b.alpha_safe && squeeze.v_max < b.v_max);
+        assert_eq!(
+            (squeeze.alpha_avoid, squeeze.tau_comm, squeeze.tau_reassign),
+            (b.alpha_avoid, b.tau_comm, b.tau_reassign)
+        );
         let recov = rec(UavContext {
             recovering: true,
             ..Default::default()
@@ -288,14 +306,14 @@ mod tests {
     proptest! {
         #[test]
         fn results_stay_within_bounds(
-            q in 0.0..=1.0f64, n in 0usize..50, prog in 0.0..=1.0f64, f in 0usize..10, rc in any::<bool>(),
+            q in 0.0..=1.0f64, n in 0usize..50, prog in 0.0..=1.0f64, f in 0usize..10, rc in any::<bool>(), st in any::<bool>(),
             scale in 0.01..100.0f64,
         ) {
             let base = Eta {
                 alpha_safe: 0.15 * scale, alpha_avoid: scale, v_max: 0.3 * scale,
                 tau_comm: 2.0 * scale, tau_reassign: 0.05 * scale, rho_recover: (0.1 * scale).min(1.0),
             };
-            let ctx = UavContext { link_quality: q, neighbours_within_2_alpha: n, progress: prog, failures_in_swarm: f, recovering: rc };
+            let ctx = UavContext { link_quality: q, neighbours_within_2_alpha: n, progress: prog, failures_in_swarm: f, recovering: rc, stalled: st };
             let e = recommend(&base, &ctx).expect("valid");
             let bd = EtaBounds::default();
             for ((v, lo), hi) in e.to_array().into_iter().zip(bd.min.to_array()).zip(bd.max.to_array()) {

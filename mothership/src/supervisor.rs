@@ -30,6 +30,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::time::Duration;
 
 mod requests;
+pub mod stall;
 mod types;
 pub use requests::LaunchPlan;
 
@@ -67,6 +68,10 @@ pub struct Supervisor {
     resumed: bool,
     rng: ChaCha8Rng,
     stats: SupervisorStats,
+    /// Who has stopped getting closer to its goal, and the pairs a stall swap holds.
+    stalls: stall::StallWatch,
+    /// Stalled UAVs with no parked neighbour to swap with (η rule R6), at the last round.
+    squeezed: BTreeSet<u8>,
 }
 
 fn heartbeat_state(active: bool) -> LaeiSupervisorState {
@@ -140,6 +145,8 @@ impl Supervisor {
             heard_again: None,
             resumed: false,
             stats: SupervisorStats::default(),
+            stalls: stall::StallWatch::default(),
+            squeezed: BTreeSet::new(),
             cfg,
         }
     }
@@ -544,6 +551,7 @@ impl Supervisor {
         }
         if now >= self.next_reassign {
             self.next_reassign = now + Duration::from_secs_f64(self.cfg.ms.reassign_period_s);
+            self.resolve_stalls(now, &mut out);
             self.refine(now, &mut out);
             self.apply_eta_rules(now, &mut out);
         }
@@ -758,9 +766,10 @@ impl Supervisor {
         }
     }
 
-    /// One pairwise-exchange pass over the operational UAVs.
+    /// One pairwise-exchange pass over the operational UAVs (but a pair a stall swap holds).
     fn refine(&mut self, now: Duration, out: &mut Vec<Output>) {
-        let ops = self.operational();
+        let mut ops = self.operational();
+        ops.retain(|(u, _)| !self.stalls.held(*u, now));
         if ops.len() < 2 {
             return;
         }
@@ -807,6 +816,74 @@ impl Supervisor {
         }
     }
 
+    /// Finds the stalled UAVs (see [`stall`]): each swaps goals with the nearest parked
+    /// neighbour if it has one, else it is left to η rule R6.
+    fn resolve_stalls(&mut self, now: Duration, out: &mut Vec<Output>) {
+        let ops = self.operational();
+        let radius = self.cfg.goal_radius;
+        let dist = |s: &Self, u: u8, p: VmasPos| {
+            s.goals
+                .get(&u)
+                .map_or(f64::INFINITY, |g| p.distance(g.vmas()))
+        };
+        let stalled: Vec<(u8, VmasPos)> = ops
+            .iter()
+            .filter(|(u, p)| {
+                let d = dist(self, *u, *p);
+                self.stalls.observe(now, *u, d, radius)
+            })
+            .copied()
+            .collect();
+        self.squeezed.clear();
+        let near = stall::PARKED_NEAR * self.cfg.base_eta.alpha_safe;
+        for (u, p) in stalled {
+            if self.stalls.held(u, now) {
+                continue;
+            }
+            let partner = ops
+                .iter()
+                .filter(|(v, q)| {
+                    *v != u
+                        && !self.stalls.held(*v, now)
+                        && dist(self, *v, *q) <= radius
+                        && p.distance(*q) <= near
+                })
+                .min_by(|a, b| p.distance(a.1).total_cmp(&p.distance(b.1)))
+                .map(|(v, _)| *v);
+            let Some(v) = partner else {
+                self.squeezed.insert(u);
+                continue;
+            };
+            let (Some(gu), Some(gv)) = (self.goals.get(&u).copied(), self.goals.get(&v).copied())
+            else {
+                continue;
+            };
+            self.goals.insert(u, gv);
+            self.goals.insert(v, gu);
+            for (id, g) in [(u, gv), (v, gu)] {
+                if let Some((_, q)) = ops.iter().find(|(w, _)| *w == id)
+                    && let Some(r) = self.uavs.get_mut(&id)
+                {
+                    r.assigned_distance = q.distance(g.vmas());
+                }
+                self.stalls.reset(id);
+                self.stalls.hold(id, now + stall::SWAP_HOLD);
+            }
+            self.epoch = self.epoch.saturating_add(1);
+            self.stats.reassignments += 1;
+            out.push(Output::Journal(self.snapshot()));
+            out.push(Output::Event(SupervisorEvent::StallSwap {
+                stalled: u,
+                parked: v,
+            }));
+            // Everyone hears the new epoch (an assignment is acknowledged per epoch).
+            let ids: Vec<u8> = ops.iter().map(|(w, _)| *w).collect();
+            for w in ids {
+                self.send_guidance(now, w, out);
+            }
+        }
+    }
+
     fn apply_eta_rules(&mut self, now: Duration, out: &mut Vec<Output>) {
         let changed = self.apply_eta_rules_inner(now);
         if changed.is_empty() {
@@ -850,6 +927,7 @@ impl Supervisor {
                 progress,
                 failures_in_swarm: self.failed.len(),
                 recovering,
+                stalled: self.squeezed.contains(id),
             };
             let Ok(next) = eta::recommend(&self.cfg.base_eta, &ctx) else {
                 continue;

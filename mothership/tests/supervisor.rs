@@ -440,3 +440,60 @@ fn a_failed_uav_heard_healthy_again_is_offered_and_reinstated_with_a_goal_of_its
     // Not failed any more: refused.
     assert!(s.reinstate(ms(6100), 3).is_err());
 }
+
+#[test]
+fn a_uav_stalled_beside_a_parked_neighbour_swaps_goals_with_it_and_the_swap_is_held() {
+    let f = fleet();
+    let mut s = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Primary));
+    let goals: Vec<(u8, laei_transforms::VmasPos)> =
+        s.goals().iter().map(|(u, g)| (*u, g.vmas())).collect();
+    let (stalled, parked) = (goals[0].0, goals[1].0);
+    let (g_stalled, g_parked) = (goals[0].1, goals[1].1);
+    // Held 0.15 short of the parked UAV, towards its own goal: every other UAV is on its goal.
+    let dir = (g_stalled - g_parked) * (1.0 / g_stalled.distance(g_parked));
+    let stuck = g_parked + dir * 0.15;
+    let mut out = Vec::new();
+    for k in 0..=150u64 {
+        let t = ms(k * 100);
+        for (u, g) in &goals {
+            // After the swap the two fly to their new goals.
+            let at = match s.goals().get(u).map(|g| g.vmas()) {
+                Some(now) if *u == stalled && now == g_parked => g_parked,
+                Some(now) if *u == parked && now == g_stalled => g_stalled,
+                _ if *u == stalled => stuck,
+                _ => *g,
+            };
+            let msg = state(*u, at.x as f32, at.y as f32, flying(), 90);
+            out.extend(s.on_message(t, *u, &msg).into_iter().map(|o| (t, o)));
+        }
+        out.extend(s.tick(t).into_iter().map(|o| (t, o)));
+    }
+    let ev = events(&out);
+    let swaps: Vec<_> = ev
+        .iter()
+        .filter_map(|(t, e)| match e {
+            SupervisorEvent::StallSwap { stalled, parked } => Some((*t, *stalled, *parked)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(swaps.len(), 1, "one swap: {ev:?}");
+    let (t, a, b) = swaps[0];
+    assert_eq!((a, b), (stalled, parked));
+    assert!(
+        t >= ms(3000) && t <= ms(5000),
+        "after 3 s without progress: {t:?}"
+    );
+    assert_eq!(s.goals().get(&stalled).map(|g| g.vmas()), Some(g_parked));
+    assert_eq!(s.goals().get(&parked).map(|g| g.vmas()), Some(g_stalled));
+    assert!(
+        !ev.iter()
+            .any(|(_, e)| matches!(e, SupervisorEvent::Reassigned { .. })),
+        "the pairwise exchange does not undo it: {ev:?}"
+    );
+    // Journalled before the guidance that carries it.
+    let swap_at = out
+        .iter()
+        .position(|(_, o)| matches!(o, Output::Event(SupervisorEvent::StallSwap { .. })))
+        .expect("swap event");
+    assert!(matches!(out[swap_at - 1].1, Output::Journal(_)));
+}

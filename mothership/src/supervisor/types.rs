@@ -70,6 +70,12 @@ pub enum SupervisorEvent {
         cost_before: f64,
         cost_after: f64,
     },
+    /// `stalled` had stopped short of its goal beside `parked`, which was on its own: they
+    /// swapped goals (`supervisor::stall`).
+    StallSwap {
+        stalled: u8,
+        parked: u8,
+    },
     TookOver {
         term: u32,
         silent_s: f64,

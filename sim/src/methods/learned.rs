@@ -8,7 +8,11 @@
 //!   ([`super::supervised`]: reassignment, η rules, failure detection and recovery, over the swarm
 //!   link's messages), then the bridge's own step after the policy
 //!   ([`laei_bridge::pipeline::learned_setpoint`]: the terminal approach and the tracking safety
-//!   filter, with the limits the bridge derives from `[control]` and η).
+//!   filter). The pipeline is told about the vehicle it flies: on the bridge PX4 as `[control]`
+//!   describes it (velocity-loop lag, braking); here the evaluation world's point mass, which
+//!   reaches a setpoint in one step ([`Plant::point_mass`] from the scenario's physics). So the
+//!   filter keeps the reserves of the plant it commands, and no reserve for a lag this world
+//!   does not have.
 
 use super::remote::{RemotePolicy, RemoteStats};
 use super::supervised::SupervisedLoop;
@@ -16,7 +20,7 @@ use super::{Method, View};
 use crate::SimError;
 use crate::scenario::Scenario;
 use laei_bridge::learned::Learned as Onboard;
-use laei_bridge::pipeline::{self, StepLimits};
+use laei_bridge::pipeline::{self, Plant, StepLimits};
 use laei_config::Guidance;
 use laei_policy::observation::Body;
 use laei_policy::{Model, dynamics};
@@ -97,15 +101,9 @@ impl Method for Learned {
             None => None,
         };
         self.limits = self.supervised.then(|| {
-            let t = &scn.fleet.transform;
-            StepLimits::new(
-                &scn.fleet.control,
-                t.time_scale,
-                t.scale_m,
-                scn.bounds(),
-                scn.uav_radius(),
-                &self.eta,
-            )
+            let p = &scn.physics;
+            let plant = Plant::point_mass(p.dt, p.mass, p.u_range, p.u_multiplier);
+            StepLimits::for_plant(&plant, scn.bounds(), scn.uav_radius(), &self.eta)
         });
         Ok(())
     }
@@ -171,8 +169,8 @@ impl Method for Learned {
                 }
             };
             // LAEI's onboard layer after the policy is the bridge's own (laei_bridge::pipeline:
-            // terminal approach, tracking safety filter, limits from `[control]` and the η in
-            // force); PPO is the policy alone.
+            // terminal approach, tracking safety filter, limits from this world's plant and the η
+            // in force); PPO is the policy alone.
             let cmd = match self.limits {
                 Some(lim) => {
                     pipeline::learned_setpoint(
