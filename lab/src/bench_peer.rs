@@ -13,15 +13,16 @@
 
 use anyhow::{Context, Result, bail};
 use laei_config::Fleet;
-use laei_transforms::{NedPos, Transform, VmasVel};
+use laei_transforms::{NedPos, Transform};
 use mavlink::dialects::common::MavMessage;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
-use std::process::Stdio;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
-use tokio::process::{Child, Command};
 
 use crate::stats::percentile;
+use processes::{Peer, Running};
+
+mod processes;
 
 #[derive(clap::Args, Debug)]
 pub struct PeerArgs {
@@ -358,67 +359,6 @@ pub(crate) fn markdown_table(sides: &[Side]) -> String {
     s
 }
 
-/// Kills a child's whole process group on drop (the MAVSDK script's `mavsdk_server` with it).
-#[derive(Debug)]
-struct Group {
-    child: Child,
-    pgid: Option<u32>,
-}
-
-impl Group {
-    fn spawn(cmd: &mut Command, log: &Path) -> Result<Self> {
-        let file =
-            std::fs::File::create(log).with_context(|| format!("create {}", log.display()))?;
-        let err = file.try_clone()?;
-        cmd.stdout(Stdio::from(file))
-            .stderr(Stdio::from(err))
-            // A laei child exits with this process (src/launch.rs); a script ignores the pipe.
-            .stdin(Stdio::piped())
-            .env(crate::launch::EXIT_WITH_PARENT, "1")
-            .process_group(0)
-            .kill_on_drop(true);
-        let mut child = cmd.spawn().context("spawn")?;
-        crate::launch::hold_stdin(&mut child)?;
-        let pgid = child.id();
-        Ok(Self { child, pgid })
-    }
-
-    fn pid(&self) -> Option<u32> {
-        self.pgid
-    }
-
-    fn signal(&self, sig: &str) {
-        if let Some(g) = self.pgid {
-            let _ = std::process::Command::new("kill")
-                .args([sig, "--", &format!("-{g}")])
-                .stdout(Stdio::null())
-                .stderr(Stdio::null())
-                .status();
-        }
-    }
-
-    /// SIGTERM to the group, then SIGKILL after `grace`.
-    async fn stop(&mut self, grace: Duration) {
-        self.signal("-TERM");
-        if tokio::time::timeout(grace, self.child.wait())
-            .await
-            .is_err()
-        {
-            self.signal("-KILL");
-            let _ = self.child.wait().await;
-        }
-        // Whatever of the group outlived its leader.
-        self.signal("-KILL");
-        self.pgid = None;
-    }
-}
-
-impl Drop for Group {
-    fn drop(&mut self) {
-        self.signal("-KILL");
-    }
-}
-
 fn load_avg() -> String {
     std::fs::read_to_string("/proc/loadavg")
         .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
@@ -441,27 +381,6 @@ fn kernel() -> String {
     std::fs::read_to_string("/proc/sys/kernel/osrelease")
         .map(|s| s.trim().to_string())
         .unwrap_or_default()
-}
-
-async fn python_versions(python: &Path) -> (String, String) {
-    let out = Command::new(python)
-        .args([
-            "-c",
-            "import importlib.metadata as m, platform; print(m.version('mavsdk'), platform.python_version())",
-        ])
-        .output()
-        .await;
-    match out {
-        Ok(o) if o.status.success() => {
-            let s = String::from_utf8_lossy(&o.stdout);
-            let mut it = s.split_whitespace();
-            (
-                it.next().unwrap_or("?").to_string(),
-                it.next().unwrap_or("?").to_string(),
-            )
-        }
-        _ => ("?".into(), "?".into()),
-    }
 }
 
 /// The vehicle of `status` with fleet id `id`.
@@ -506,39 +425,11 @@ pub async fn run(a: PeerArgs) -> Result<()> {
     }
 }
 
-/// One MAVSDK side: its Python, what it runs, its vehicle.
-#[derive(Debug)]
-struct Peer {
-    uav: u32,
-    index: usize,
-    python: PathBuf,
-    mavsdk: String,
-    python_version: String,
-    group: Option<Group>,
-    servers: Vec<u32>,
-}
-
+/// Flies the bench: every side started and armed in OFFBOARD, the window measured, every process
+/// stopped, then the summary printed and written.
 async fn fly(a: &PeerArgs) -> Result<()> {
     let exe = std::env::current_exe()?;
-    let fleet = Fleet::load(&a.fleet)?;
-    anyhow::ensure!(!a.python.is_empty(), "no --python for a MAVSDK side");
-    anyhow::ensure!(
-        fleet.uavs.len() == 1 + a.python.len(),
-        "{} has {} UAVs; the peer bench flies one bridge and one UAV per --python ({})",
-        a.fleet.display(),
-        fleet.uavs.len(),
-        a.python.len()
-    );
-    anyhow::ensure!(a.script.exists(), "no MAVSDK script {}", a.script.display());
-    std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
-    // Nothing of an earlier run may pass for this one's.
-    for u in &fleet.uavs {
-        let _ = std::fs::remove_file(a.out.join(format!("vehicle-{}.tlog", u.id)));
-    }
-    for f in ["summary.json", "summary.md"] {
-        let _ = std::fs::remove_file(a.out.join(f));
-    }
-    let bridge_uav = &fleet.uavs[0];
+    let fleet = load_fleet(a)?;
     let rate = fleet.control.setpoint_rate_hz;
     let world = Transform::new(
         fleet.transform.scale_m,
@@ -548,211 +439,22 @@ async fn fly(a: &PeerArgs) -> Result<()> {
         fleet.transform.altitude_m,
         fleet.transform.time_scale,
     )?;
-    let reach_m = world.len_to_m(fleet.mission.goal_radius);
-    let mut peers = Vec::new();
-    for (k, python) in a.python.iter().enumerate() {
-        let (mavsdk, python_version) = python_versions(python).await;
-        peers.push(Peer {
-            uav: fleet.uavs[k + 1].id,
-            index: k + 1,
-            python: python.clone(),
-            mavsdk,
-            python_version,
-            group: None,
-            servers: Vec::new(),
-        });
-    }
+    let mut peers = Peer::all(a, &fleet).await;
     let load_before = load_avg();
 
-    let mut mock_cmd = Command::new(&exe);
-    mock_cmd
-        .args(["--log", "warn", "mock-px4", "--listen-base", "0"])
-        .args(["--remote-base", "0", "--fleet"])
-        .arg(&a.fleet)
-        .arg("--tlog-dir")
-        .arg(&a.out)
-        .stdout(Stdio::piped());
-    let mut mock = crate::launch::spawn_logged(&mut mock_cmd, &a.out.join("mock-px4.log"))?;
-    let ready: laei_mock_px4::Ready =
-        crate::launch::read_ready(&mut mock, Duration::from_secs(30)).await?;
-    let listen = |id: u32| {
-        ready
-            .vehicles
-            .iter()
-            .find(|v| v.id == id)
-            .map(|v| v.listen)
-            .with_context(|| format!("mock has no vehicle {id}"))
-    };
-
-    let mut bridge = Group::spawn(
-        Command::new(&exe)
-            .args(["--log", "warn", "bridge", "--uav"])
-            .arg(bridge_uav.id.to_string())
-            .arg("--fleet")
-            .arg(&a.fleet)
-            .args(["--px4", &format!("udpout:{}", listen(bridge_uav.id)?)])
-            .args(["--swarm-bind", "127.0.0.1:0", "--auto-launch"])
-            .stdout(std::process::Stdio::null()),
-        &a.out.join("bridge.log"),
-    )?;
-    // The machine's floor: the bridge's runtime and clock at the same rate, with nothing to do.
-    let mut floor = Group::spawn(
-        Command::new(&exe)
-            .args(["--log", "warn", "bench", "floor", "--hz"])
-            .arg(rate.to_string()),
-        &a.out.join("floor.log"),
-    )?;
-    // The script lands when its own --duration is up; the window ends well before.
-    let script_s = a.ready_timeout + a.seconds + 30.0;
-    for p in &mut peers {
-        let uav = &fleet.uavs[p.index];
-        let tf = fleet.transform_for(p.index)?;
-        let goal = tf.to_ned(uav.goal());
-        let v_max = tf
-            .vel_to_ned(VmasVel::new(fleet.guidance.v_max, 0.0))
-            .horizontal_speed();
-        p.group = Some(Group::spawn(
-            Command::new(&p.python)
-                .arg("-u")
-                .arg(&a.script)
-                .args(["--connect", &format!("udpout://{}", listen(uav.id)?)])
-                .args(["--rate", &rate.to_string()])
-                .args(["--goal-north", &goal.north.to_string()])
-                .args(["--goal-east", &goal.east.to_string()])
-                .args(["--alt", &(-goal.down).to_string()])
-                .args(["--v-max", &v_max.to_string()])
-                .args(["--climb-mps", &fleet.control.climb_mps.to_string()])
-                .args(["--prime-s", &fleet.control.prime_s.to_string()])
-                .args(["--duration", &script_s.to_string()]),
-            &a.out.join(format!("mavsdk-{}.log", uav.id)),
-        )?);
-    }
-    let bridge_pid = bridge.pid().context("bridge pid")?;
-
+    let mut running = Running::start(a, &exe, &fleet, &mut peers).await?;
     // Every vehicle armed in OFFBOARD: the window starts.
-    let t_ready = Instant::now();
-    loop {
-        if let Ok(Some(s)) = bridge.child.try_wait() {
-            bail!("the bridge exited with {s} (see bridge.log)");
-        }
-        for p in &mut peers {
-            if let Some(g) = &mut p.group
-                && let Ok(Some(s)) = g.child.try_wait()
-            {
-                bail!(
-                    "the MAVSDK script of UAV {} exited with {s} (see mavsdk-{}.log)",
-                    p.uav,
-                    p.uav
-                );
-            }
-        }
-        let st = crate::demo::control(ready.control, &serde_json::json!({"cmd": "status"})).await?;
-        if fleet.uavs.iter().all(|u| in_offboard(&st, u.id)) {
-            break;
-        }
-        if t_ready.elapsed().as_secs_f64() > a.ready_timeout {
-            bail!(
-                "not every vehicle was armed in OFFBOARD within {} s: {st}",
-                a.ready_timeout
-            );
-        }
-        tokio::time::sleep(Duration::from_millis(200)).await;
-    }
-    let ready_s = t_ready.elapsed().as_secs_f64();
-    let floor_pid = floor.pid().context("floor pid")?;
-    let mut trackers = vec![
-        vec![Tracker::new("laei bridge", bridge_pid)],
-        vec![Tracker::new("laei bench floor", floor_pid)],
-    ];
-    for p in &mut peers {
-        let pid = p
-            .group
-            .as_ref()
-            .and_then(Group::pid)
-            .context("script pid")?;
-        p.servers = children(pid);
-        let native = p.mavsdk.starts_with(|c: char| c >= '4');
-        anyhow::ensure!(
-            native || !p.servers.is_empty(),
-            "the MAVSDK {} script (pid {pid}) has no mavsdk_server child",
-            p.mavsdk
-        );
-        let mut t = vec![Tracker::new("python (MAVSDK script)", pid)];
-        t.extend(p.servers.iter().map(|s| Tracker::new(&proc_name(*s), *s)));
-        trackers.push(t);
-    }
+    let ready_s = running.wait_for_offboard(a, &fleet, &mut peers).await?;
+    let trackers = running.trackers(&mut peers)?;
     eprintln!(
         "all armed in OFFBOARD after {ready_s:.1} s; measuring {:.0} s…",
         a.seconds
     );
-    let from_us = unix_us();
-    let t0 = Instant::now();
-    let sample_all = |trackers: &mut Vec<Vec<Tracker>>| {
-        for t in trackers.iter_mut().flatten() {
-            t.sample();
-        }
-    };
-    sample_all(&mut trackers);
-    let period = Duration::from_secs_f64(a.sample_s);
-    let mut next = t0 + period;
-    let window = Duration::from_secs_f64(a.seconds);
-    while t0.elapsed() < window {
-        tokio::time::sleep_until((next.min(t0 + window)).into()).await;
-        next += period;
-        sample_all(&mut trackers);
-    }
-    let wall = t0.elapsed().as_secs_f64();
-    let to_us = unix_us();
-    let status = crate::demo::control(ready.control, &serde_json::json!({"cmd": "status"})).await?;
+    let window = measure(a, trackers, running.ready.control).await?;
     let load_after = load_avg();
-    let _ = crate::demo::control(ready.control, &serde_json::json!({"cmd": "shutdown"})).await;
-    let _ = tokio::time::timeout(Duration::from_secs(5), mock.wait()).await;
-    bridge.stop(Duration::from_secs(3)).await;
-    floor.stop(Duration::from_secs(3)).await;
-    for p in &mut peers {
-        if let Some(g) = &mut p.group {
-            g.stop(Duration::from_secs(3)).await;
-        }
-    }
+    running.stop(&mut peers).await;
 
-    let nominal_ms = 1000.0 / rate;
-    let wire = |id: u32| -> Result<WireStats> {
-        let times = setpoint_times(&a.out.join(format!("vehicle-{id}.tlog")), from_us, to_us)?;
-        wire_stats(&times, nominal_ms)
-            .with_context(|| format!("UAV {id}: only {} setpoints in the window", times.len()))
-    };
-    let uses = |t: &[Tracker]| t.iter().map(|t| t.result(wall)).collect::<Result<Vec<_>>>();
-    let bridge_use = uses(&trackers[0])?;
-    let floor_use = uses(&trackers[1])?.remove(0);
-    let mut sides = vec![Side {
-        side: "laei bridge (policy + safety filter)".into(),
-        uav: bridge_uav.id,
-        total: bridge_use[0].clone(),
-        processes: bridge_use,
-        wire: wire(bridge_uav.id)?,
-        outcome: outcome(
-            &status,
-            bridge_uav.id,
-            world.to_ned(bridge_uav.goal()),
-            reach_m,
-        ),
-    }];
-    for (p, t) in peers.iter().zip(&trackers[2..]) {
-        let u = uses(t)?;
-        sides.push(Side {
-            side: format!("MAVSDK-Python {}", flavour(&p.mavsdk)),
-            uav: p.uav,
-            total: total("MAVSDK total", &u),
-            processes: u,
-            wire: wire(p.uav)?,
-            outcome: outcome(
-                &status,
-                p.uav,
-                world.to_ned(fleet.uavs[p.index].goal()),
-                reach_m,
-            ),
-        });
-    }
+    let (floor, sides) = sides(a, &fleet, &peers, &window, &world)?;
     let mut targets = Vec::new();
     for (p, side) in peers.iter().zip(&sides[1..]) {
         for mut t in self::targets(&sides[0].total, &side.total) {
@@ -761,8 +463,8 @@ async fn fly(a: &PeerArgs) -> Result<()> {
         }
     }
     let summary = Summary {
-        date_unix_s: to_us / 1_000_000,
-        window_s: wall,
+        date_unix_s: window.to_us / 1_000_000,
+        window_s: window.wall,
         setpoint_rate_hz: rate,
         machine: Machine {
             cpus: std::thread::available_parallelism()
@@ -785,7 +487,7 @@ async fn fly(a: &PeerArgs) -> Result<()> {
                 .map(|p| p.python_version.clone())
                 .unwrap_or_default(),
         },
-        floor: floor_use,
+        floor,
         sides,
         targets,
     };
@@ -798,6 +500,138 @@ async fn fly(a: &PeerArgs) -> Result<()> {
     std::fs::write(a.out.join("summary.md"), md)?;
     eprintln!("wrote {}/summary.json and summary.md", a.out.display());
     Ok(())
+}
+
+/// The fleet, checked against the arguments (one bridge and one UAV per `--python`, the script
+/// there), with OUT created and cleared of an earlier run's tlogs and summaries.
+fn load_fleet(a: &PeerArgs) -> Result<Fleet> {
+    let fleet = Fleet::load(&a.fleet)?;
+    anyhow::ensure!(!a.python.is_empty(), "no --python for a MAVSDK side");
+    anyhow::ensure!(
+        fleet.uavs.len() == 1 + a.python.len(),
+        "{} has {} UAVs; the peer bench flies one bridge and one UAV per --python ({})",
+        a.fleet.display(),
+        fleet.uavs.len(),
+        a.python.len()
+    );
+    anyhow::ensure!(a.script.exists(), "no MAVSDK script {}", a.script.display());
+    std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
+    // Nothing of an earlier run may pass for this one's.
+    for u in &fleet.uavs {
+        let _ = std::fs::remove_file(a.out.join(format!("vehicle-{}.tlog", u.id)));
+    }
+    for f in ["summary.json", "summary.md"] {
+        let _ = std::fs::remove_file(a.out.join(f));
+    }
+    Ok(fleet)
+}
+
+/// The measured window: the /proc trackers of each side (the bridge, the floor, then each
+/// MAVSDK side), its span and the mock's status at its end.
+#[derive(Debug)]
+struct Window {
+    trackers: Vec<Vec<Tracker>>,
+    /// Its start and end, Unix µs.
+    from_us: u64,
+    to_us: u64,
+    /// Its length, s.
+    wall: f64,
+    status: serde_json::Value,
+}
+
+/// Samples every tracker each `--sample-s` for `--seconds`, then asks the mock (at `control`)
+/// where every vehicle is.
+async fn measure(
+    a: &PeerArgs,
+    mut trackers: Vec<Vec<Tracker>>,
+    control: std::net::SocketAddr,
+) -> Result<Window> {
+    let from_us = unix_us();
+    let t0 = Instant::now();
+    let sample_all = |trackers: &mut Vec<Vec<Tracker>>| {
+        for t in trackers.iter_mut().flatten() {
+            t.sample();
+        }
+    };
+    sample_all(&mut trackers);
+    let period = Duration::from_secs_f64(a.sample_s);
+    let mut next = t0 + period;
+    let window = Duration::from_secs_f64(a.seconds);
+    while t0.elapsed() < window {
+        tokio::time::sleep_until((next.min(t0 + window)).into()).await;
+        next += period;
+        sample_all(&mut trackers);
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    let to_us = unix_us();
+    let status = crate::demo::control(control, &serde_json::json!({"cmd": "status"})).await?;
+    Ok(Window {
+        trackers,
+        from_us,
+        to_us,
+        wall,
+        status,
+    })
+}
+
+/// The floor's use over the window, and each side's: its processes, its setpoints on the wire
+/// (from the mock's tlogs) and where its vehicle ended; the bridge first.
+fn sides(
+    a: &PeerArgs,
+    fleet: &Fleet,
+    peers: &[Peer],
+    w: &Window,
+    world: &Transform,
+) -> Result<(ProcUse, Vec<Side>)> {
+    let bridge_uav = &fleet.uavs[0];
+    let reach_m = world.len_to_m(fleet.mission.goal_radius);
+    let nominal_ms = 1000.0 / fleet.control.setpoint_rate_hz;
+    let wire = |id: u32| -> Result<WireStats> {
+        let times = setpoint_times(
+            &a.out.join(format!("vehicle-{id}.tlog")),
+            w.from_us,
+            w.to_us,
+        )?;
+        wire_stats(&times, nominal_ms)
+            .with_context(|| format!("UAV {id}: only {} setpoints in the window", times.len()))
+    };
+    let uses = |t: &[Tracker]| {
+        t.iter()
+            .map(|t| t.result(w.wall))
+            .collect::<Result<Vec<_>>>()
+    };
+    let bridge_use = uses(&w.trackers[0])?;
+    let floor_use = uses(&w.trackers[1])?.remove(0);
+    let mut sides = vec![Side {
+        side: "laei bridge (policy + safety filter)".into(),
+        uav: bridge_uav.id,
+        total: bridge_use[0].clone(),
+        processes: bridge_use,
+        wire: wire(bridge_uav.id)?,
+        outcome: outcome(
+            &w.status,
+            bridge_uav.id,
+            world.to_ned(bridge_uav.goal()),
+            reach_m,
+        ),
+    }];
+    for (p, t) in peers.iter().zip(&w.trackers[2..]) {
+        let u = uses(t)?;
+        sides.push(Side {
+            side: format!("MAVSDK-Python {}", flavour(&p.mavsdk)),
+            uav: p.uav,
+            total: total("MAVSDK total", &u),
+            processes: u,
+            wire: wire(p.uav)?,
+            outcome: outcome(
+                &w.status,
+                p.uav,
+                world.to_ned(fleet.uavs[p.index].goal()),
+                reach_m,
+            ),
+        });
+    }
+    Ok((floor_use, sides))
 }
 
 /// How a MAVSDK-Python version is built: up to 3.x a gRPC client of `mavsdk_server`, from 4.0

@@ -4,7 +4,6 @@
 //! `summary.json`.
 
 use anyhow::{Context, Result, bail};
-use indicatif::{ProgressBar, ProgressStyle};
 use laei_config::{ControllerKind, Fleet};
 use laei_mock_px4::WorldReport;
 use serde::Serialize;
@@ -13,8 +12,13 @@ use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
-use tokio::net::{TcpStream, UdpSocket};
+use tokio::net::TcpStream;
 use tokio::process::Child;
+
+mod watch;
+mod world;
+
+use world::World;
 
 #[derive(clap::Args, Debug)]
 pub struct DemoArgs {
@@ -158,62 +162,6 @@ impl Drop for OutLock {
     }
 }
 
-/// Records the exit codes of bridges that have exited since the last look.
-fn poll_exits(bridges: &mut [(u32, Child)], exits: &mut [Option<i32>]) {
-    for ((_, child), exit) in bridges.iter_mut().zip(exits.iter_mut()) {
-        if exit.is_none()
-            && let Ok(Some(status)) = child.try_wait()
-        {
-            *exit = Some(status.code().unwrap_or(-1));
-        }
-    }
-}
-
-/// A rogue on the swarm link: a high-term supervisor heartbeat and, for every UAV, a
-/// reassignment to the geofence's corner, once unsigned and once signed with a key of its own.
-async fn send_rogue_guidance(fleet: &Fleet, relay: SocketAddr) -> Result<()> {
-    use laei_proto::dialect as ld;
-    let sock = UdpSocket::bind("127.0.0.1:0").await?;
-    let forged = {
-        let mut k = [0x5au8; 32];
-        k[0] = 1;
-        laei_proto::SigningKey::from_bytes(k)
-    };
-    let [x0, y0, ..] = fleet.mission.bounds;
-    for key in [None, Some(forged)] {
-        let mut codec = laei_proto::Codec::new(66, laei_proto::SUPERVISOR_COMPONENT, key);
-        let ts = laei_proto::signing_timestamp_now();
-        let mut msgs = vec![ld::MavMessage::LAEI_SUPERVISOR_HEARTBEAT(
-            ld::LAEI_SUPERVISOR_HEARTBEAT_DATA {
-                term: 1000,
-                epoch: 1000,
-                failed: [0; 32],
-                supervisor_id: 66,
-                role: ld::LaeiSupervisorRole::LAEI_SUPERVISOR_ROLE_PRIMARY,
-                state: ld::LaeiSupervisorState::LAEI_SUPERVISOR_STATE_ACTIVE,
-                recoveries: 0,
-                fleet_hash: 0,
-            },
-        )];
-        for u in &fleet.uavs {
-            msgs.push(ld::MavMessage::LAEI_GOAL_ASSIGNMENT(
-                ld::LAEI_GOAL_ASSIGNMENT_DATA {
-                    term: 1000,
-                    epoch: 1000,
-                    goal_x: x0 as f32,
-                    goal_y: y0 as f32,
-                    target_uav: u8::try_from(u.id).unwrap_or(0),
-                    goal_id: 99,
-                },
-            ));
-        }
-        for m in &msgs {
-            sock.send_to(&codec.encode(m, ts), relay).await?;
-        }
-    }
-    Ok(())
-}
-
 pub(crate) async fn control(
     addr: SocketAddr,
     request: &serde_json::Value,
@@ -228,299 +176,162 @@ pub(crate) async fn control(
     serde_json::from_str(&line).with_context(|| format!("mock answered {line:?}"))
 }
 
+/// Flies the demo: the run prepared, the world started, the flight watched, then the results
+/// judged and written.
 pub async fn run(a: DemoArgs) -> Result<()> {
-    let impair = a.impair.params()?;
-    a.chaos.check()?;
-    let kill_mothership_at = a.kill_mothership_at.or(a.at);
-    if a.kill_mothership && kill_mothership_at.is_none() {
-        bail!("--kill-mothership needs --at or --kill-mothership-at");
-    }
-    let mut fleet = load_fleet(&a.fleet)?;
-    let px4_cut = a.chaos.px4_cut(&fleet)?;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
-    let _lock = OutLock::take(&a.out)?;
-    // An earlier run's readiness is not this one's (removed only once OUT is ours).
-    let _ = std::fs::remove_file(a.out.join(READY_FILE));
-    let fleet_path = fleet_for_run(&a, &mut fleet)?;
-    let started_unix = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs_f64())
-        .unwrap_or(0.0);
-    let controller = a.controller.unwrap_or(fleet.policy.controller);
-    // Resolved against the fleet file the user named (a seeded fleet is written elsewhere), and
-    // loaded once here so a bad model fails before anything flies.
-    let model =
-        std::path::absolute(fleet.model_dir(&a.fleet, a.model.as_deref())).context("model path")?;
-    if controller == ControllerKind::Policy {
-        laei_policy::Policy::load_for_flight(&model)?;
-    }
-    let exe = std::env::current_exe().context("own executable")?;
-    let started = Instant::now();
+    let s = Setup::prepare(&a)?;
+    let mut world = World::start(&a, &s).await?;
+    let watched = watch::watch(&a, &s, &mut world).await?;
+    finish(&a, &s, world, watched).await
+}
 
-    // The mock world, on free ports so the demo never collides with a running PX4 SITL; the
-    // vehicles' GCS links as PX4 SITL has them (18570 + i → 14550) so QGroundControl sees the
-    // swarm (a taken port falls back to a free one).
-    let mut mock_cmd =
-        crate::launch::mock_command_gcs(&exe, &fleet_path, a.gcs_base, &a.gcs_remote);
-    mock_cmd
-        .arg("--tlog-dir")
-        .arg(&a.out)
-        .arg("--report")
-        .arg(a.out.join("world.json"));
-    if let (Some(id), Some(at)) = (a.kill_uav, a.at) {
-        fleet
-            .uav(id)
-            .with_context(|| format!("--kill-uav {id}: no such UAV in the fleet"))?;
-        mock_cmd.arg("--kill").arg(format!("{id}@{at}"));
-    }
-    if let Some(cut) = &px4_cut {
-        mock_cmd
-            .arg("--cut")
-            .arg(crate::demo_chaos::ChaosArgs::mock_cut_arg(cut));
-    }
-    let (mut mock, ready) = crate::launch::start_mock(
-        &mut mock_cmd,
-        &a.out.join("mock-px4.log"),
-        Duration::from_secs(20),
-    )
-    .await?;
-    let gcs_ports: Vec<String> = ready
-        .vehicles
-        .iter()
-        .map(|v| format!("{}:{}", v.sysid, v.gcs.port()))
-        .collect();
-    match ready.vehicles.first().and_then(|v| v.gcs_remote) {
-        Some(to) => eprintln!(
-            "GCS links (sysid:port) {}, streaming to {to}: QGroundControl on UDP {} sees the swarm",
-            gcs_ports.join(" "),
-            to.port()
-        ),
-        None => eprintln!("GCS links (sysid:port) {}", gcs_ports.join(" ")),
-    }
+/// What a run flies, settled before anything starts: the fleet file flown (the one named, or a
+/// copy in OUT), the controller and its model, the faults asked for, and OUT locked.
+struct Setup {
+    fleet: Fleet,
+    fleet_path: PathBuf,
+    controller: ControllerKind,
+    model: PathBuf,
+    exe: PathBuf,
+    /// What the relay does to the swarm link.
+    impair: crate::impair::ImpairParams,
+    px4_cut: Option<crate::demo_chaos::Px4Cut>,
+    kill_mothership_at: Option<f64>,
+    /// The UAVs `--kill-uav` kills (their bridges need not exit).
+    killed: HashSet<u32>,
+    started: Instant,
+    started_unix: f64,
+    /// Held for the whole run; dropped last.
+    _lock: OutLock,
+}
 
-    let relay_sock = UdpSocket::bind("127.0.0.1:0")
-        .await
-        .context("swarm relay")?;
-    let relay_addr = relay_sock.local_addr()?;
-    let relay_stats = crate::impair_cmd::SharedStats::default();
-    let cut_only = a.impair.swarm_cut_supervisors.then(|| {
-        vec![
-            fleet.mothership.primary_sysid,
-            fleet.mothership.backup_sysid,
-        ]
-    });
-    let wire_log = crate::demo_journal::SharedWireLog::default();
-    let tap = if a.kill_mothership {
-        let (tx, rx) = tokio::sync::mpsc::unbounded_channel();
-        let key =
-            laei_proto::SigningKey::load_swarm_key(fleet.swarm_key_path(&fleet_path)?.as_deref())?;
-        tokio::spawn(crate::demo_journal::tap(rx, key, wire_log.clone()));
-        Some(tx)
-    } else {
-        None
-    };
-    tokio::spawn(crate::impair_cmd::relay(
-        relay_sock,
-        impair,
-        cut_only,
-        relay_stats.clone(),
-        tap,
-    ));
-    let mut supervisors = if a.no_mothership {
-        None
-    } else {
-        Some(start_supervisors(&a.out, &exe, &fleet_path, relay_addr).await?)
-    };
+impl Setup {
+    /// Checks the arguments, loads the fleet, takes OUT, writes the fleet file flown and loads
+    /// the model once, so that a bad one fails before anything flies.
+    fn prepare(a: &DemoArgs) -> Result<Self> {
+        let impair = a.impair.params()?;
+        a.chaos.check()?;
+        let kill_mothership_at = a.kill_mothership_at.or(a.at);
+        if a.kill_mothership && kill_mothership_at.is_none() {
+            bail!("--kill-mothership needs --at or --kill-mothership-at");
+        }
+        let mut fleet = load_fleet(&a.fleet)?;
+        let px4_cut = a.chaos.px4_cut(&fleet)?;
+        std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
+        let lock = OutLock::take(&a.out)?;
+        // An earlier run's readiness is not this one's (removed only once OUT is ours).
+        let _ = std::fs::remove_file(a.out.join(READY_FILE));
+        let fleet_path = fleet_for_run(a, &mut fleet)?;
+        let started_unix = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs_f64())
+            .unwrap_or(0.0);
+        let controller = a.controller.unwrap_or(fleet.policy.controller);
+        // Resolved against the fleet file the user named (a seeded fleet is written elsewhere),
+        // and loaded once here so a bad model fails before anything flies.
+        let model = std::path::absolute(fleet.model_dir(&a.fleet, a.model.as_deref()))
+            .context("model path")?;
+        if controller == ControllerKind::Policy {
+            laei_policy::Policy::load_for_flight(&model)?;
+        }
+        let exe = std::env::current_exe().context("own executable")?;
+        let started = Instant::now();
+        Ok(Self {
+            fleet,
+            fleet_path,
+            controller,
+            model,
+            exe,
+            impair,
+            px4_cut,
+            kill_mothership_at,
+            killed: a.kill_uav.into_iter().collect(),
+            started,
+            started_unix,
+            _lock: lock,
+        })
+    }
+}
 
-    let mut bridges = crate::launch::Bridges {
-        fleet: &fleet_path,
-        relay: relay_addr,
-        controller,
-        model: &model,
-        out: &a.out,
-        exit_after_landing: true,
-        // Without a supervisor nobody could launch them.
-        auto_launch: supervisors.is_none(),
-    }
-    .spawn(&exe, &ready)?;
-    let bridges_ready = crate::launch::watch_ready(&mut bridges);
-    // The operator's part: every UAV go, then one launch through the leading mothership's
-    // admin API, exactly as `laei fleet launch` sends it.
-    if let Some(admin) = supervisors.as_ref().and_then(|s| s.admin()) {
-        launch_as_operator(&a.fleet, &fleet, admin, started).await?;
-    }
+/// After the flight: the world ended, the motherships held open (`--hold-open`) and stopped, the
+/// results judged, printed, drawn and written to `summary.json`; an error if the mission failed.
+async fn finish(a: &DemoArgs, s: &Setup, mut w: World, watched: watch::Watched) -> Result<()> {
+    let watch::Watched {
+        exits,
+        timed_out,
+        spray,
+    } = watched;
+    let (final_status, report) =
+        end_world(w.ready.control, &mut w.mock, &mut w.bridges, &exits).await?;
 
-    let pb = ProgressBar::new_spinner();
-    pb.set_style(
-        ProgressStyle::with_template("{spinner} {elapsed:>4} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_spinner()),
-    );
-    let killed: HashSet<u32> = a.kill_uav.into_iter().collect();
-    let mut flown: HashSet<u32> = HashSet::new();
-    let mut exits: Vec<Option<i32>> = vec![None; bridges.len()];
-    let deadline = Instant::now() + Duration::from_secs_f64(a.timeout);
-    let mut last_log = Instant::now();
-    let mut timed_out = false;
-    let mut rogue_sent = false;
-    let mut spray: Option<tokio::task::JoinHandle<crate::demo_chaos::GarbageSent>> = None;
-    loop {
-        tokio::time::sleep(Duration::from_millis(500)).await;
-        let t = started.elapsed().as_secs_f64();
-        if let (Some(s), Some(at)) = (supervisors.as_mut(), kill_mothership_at) {
-            if a.kill_mothership && s.killed_at.is_none() && t >= at {
-                s.kill_primary(t).await;
-                eprintln!("[{t:5.1} s] killed the primary mothership (SIGKILL)");
-            }
-            if let (Some(after), Some(k)) = (a.restart_mothership_after, s.killed_at)
-                && s.restarted_at.is_none()
-                && t >= k + after
-            {
-                s.restart_primary(t).await?;
-                eprintln!("[{t:5.1} s] restarted the primary mothership on its journal");
-            }
-        }
-        if let Some(at) = a.rogue_at
-            && !rogue_sent
-            && t >= at
-        {
-            rogue_sent = true;
-            send_rogue_guidance(&fleet, relay_addr).await?;
-            eprintln!("[{t:5.1} s] a rogue endpoint sent unsigned and forged reassignments");
-        }
-        if let Some(at) = a.chaos.garbage_at
-            && spray.is_none()
-            && t >= at
-        {
-            let targets = spray_targets(&ready, &bridges_ready, relay_addr, supervisors.as_ref());
-            eprintln!(
-                "[{t:5.1} s] spraying garbage at {} UDP sockets and {} admin APIs for {} s",
-                targets.udp.len(),
-                targets.admin.len(),
-                a.chaos.garbage_for
-            );
-            spray = Some(tokio::spawn(crate::demo_chaos::spray(
-                targets,
-                a.chaos.garbage_for,
-                a.chaos.garbage_rate,
-                7,
-            )));
-        }
-        poll_exits(&mut bridges, &mut exits);
-        let status = control(ready.control, &serde_json::json!({"cmd": "status"})).await?;
-        let (done, total, msg) = progress(&status, &mut flown);
-        pb.set_message(msg.clone());
-        pb.tick();
-        if pb.is_hidden() && last_log.elapsed() > Duration::from_secs(5) {
-            eprintln!("[{:5.1} s] {msg}", started.elapsed().as_secs_f64());
-            last_log = Instant::now();
-        }
-        let all_exited = exits
-            .iter()
-            .enumerate()
-            .all(|(i, e)| e.is_some() || killed.contains(&bridges[i].0));
-        if (done == total && total > 0) || all_exited {
-            break;
-        }
-        if Instant::now() > deadline {
-            timed_out = true;
-            break;
-        }
-    }
-    pb.finish_and_clear();
-    if !timed_out {
-        await_exits(&mut bridges, &mut exits, &killed).await;
-    }
-    let (final_status, report) = end_world(ready.control, &mut mock, &mut bridges, &exits).await?;
-
-    if let (Some(hold), Some(s)) = (a.hold_open, supervisors.as_ref())
+    if let (Some(hold), Some(sv)) = (a.hold_open, w.supervisors.as_ref())
         && hold > 0.0
     {
-        if let Some(admin) = s.admin() {
+        if let Some(admin) = sv.admin() {
             eprintln!("the fleet map stays up for {hold:.0} s: http://{admin}/");
         }
         tokio::time::sleep(Duration::from_secs_f64(hold)).await;
     }
-    let supervision = match supervisors.as_mut() {
-        Some(s) => Some(s.stop(started_unix).await),
+    let supervision = match w.supervisors.as_mut() {
+        Some(sv) => Some(sv.stop(s.started_unix).await),
         None => None,
     };
-    let final_goals = final_goals(&fleet, &a.out);
-    let results = evaluate(&fleet, &report, &exits, &final_goals);
-    let cut_uav = px4_cut.map(|c| c.uav);
-    let ok = !timed_out
-        && results.iter().all(|r| {
-            let m = &r.metrics;
-            // The cut UAV belongs to PX4's failsafe: it must not collide, its bridge must have
-            // yielded (exit 3) and PX4 must have landed it; it need not reach its goal.
-            if Some(m.id) == cut_uav {
-                return m.collisions == 0 && r.bridge_exit == Some(3);
-            }
-            m.collisions == 0 && (m.reached || m.killed) && (m.killed || r.bridge_exit == Some(0))
-        });
-    let px4_cut_json = px4_cut.map(|c| crate::demo_chaos::cut_report(&c, &a.out, &final_status));
-    let garbage_json = match spray {
-        Some(h) => Some(crate::demo_chaos::garbage_report(
-            h.await.unwrap_or_default(),
-            &fleet,
-            &a.out,
-            &final_status,
-            supervision.as_ref(),
-        )),
-        None => None,
-    };
-    let journal_audit = if a.kill_mothership {
-        journal_audit(supervision.as_ref(), &wire_log, &fleet, &a.out)
-    } else {
-        None
-    };
-    let ok = ok
-        && journal_audit.as_ref().is_none_or(|j| j.ok)
-        && garbage_json
-            .as_ref()
-            .is_none_or(|g| g["every_process_survived"].as_bool() == Some(true));
-    print_table(&fleet, &results);
-    if let Some(s) = &supervision {
+    let final_goals = final_goals(&s.fleet, &a.out);
+    let results = evaluate(&s.fleet, &report, &exits, &final_goals);
+    let chaos = ChaosReports::gather(
+        a,
+        s,
+        spray,
+        &final_status,
+        supervision.as_ref(),
+        &w.relay.wire_log,
+    )
+    .await;
+    print_table(&s.fleet, &results);
+    if let Some(sv) = &supervision {
         println!(
             "supervision: {} detection(s), {} recovery(ies), {} takeover(s), {} step-down(s)",
-            s.detections, s.recoveries, s.takeovers, s.step_downs
+            sv.detections, sv.recoveries, sv.takeovers, sv.step_downs
         );
-        for e in &s.events {
+        for e in &sv.events {
             println!("  {e}");
         }
         println!();
     }
-    let ok = ok
-        && (!a.kill_mothership || supervision.as_ref().is_some_and(|s| s.takeovers >= 1))
-        && ((a.kill_uav.is_none() && cut_uav.is_none())
-            || a.no_mothership
-            || supervision.as_ref().is_some_and(|s| s.recoveries >= 1)
-            // A primary killed after its recovery leaves no summary, only its journal.
-            || journal_audit
-                .as_ref()
-                .is_some_and(|j| !j.journal_failed.is_empty()));
+    let ok = verdict(a, s, &results, timed_out, &chaos, supervision.as_ref());
     if timed_out {
         println!("timed out after {:.0} s", a.timeout);
     }
-    draw_trajectories(&fleet, &final_goals, supervision.as_ref(), &report, &a.out)?;
+    draw_trajectories(
+        &s.fleet,
+        &final_goals,
+        supervision.as_ref(),
+        &report,
+        &a.out,
+    )?;
     let summary = Summary {
-        fleet: fleet_path.display().to_string(),
-        controller: controller.to_string(),
-        signed: !fleet.swarm.key_file.is_empty(),
+        fleet: s.fleet_path.display().to_string(),
+        controller: s.controller.to_string(),
+        signed: !s.fleet.swarm.key_file.is_empty(),
         ok,
-        wall_time_s: started.elapsed().as_secs_f64(),
+        wall_time_s: s.started.elapsed().as_secs_f64(),
         collisions: results.iter().map(|r| r.metrics.collisions).sum(),
         min_separation_m: results
             .iter()
             .filter_map(|r| r.metrics.min_separation_m)
             .reduce(f64::min),
         uavs: results,
-        killed: killed.iter().copied().collect(),
+        killed: s.killed.iter().copied().collect(),
         supervision,
         final_goals: final_goals.iter().map(|g| [g.x, g.y]).collect(),
-        swarm_impairment: impairment_json(&impair, a.impair.swarm_cut_supervisors, &relay_stats),
-        px4_cut: px4_cut_json,
-        garbage: garbage_json,
-        journal_audit,
+        swarm_impairment: impairment_json(
+            &s.impair,
+            a.impair.swarm_cut_supervisors,
+            &w.relay.stats,
+        ),
+        px4_cut: chaos.px4_cut,
+        garbage: chaos.garbage,
+        journal_audit: chaos.journal_audit,
     };
     let json_path = a.json.clone().unwrap_or_else(|| a.out.join("summary.json"));
     std::fs::write(&json_path, serde_json::to_vec_pretty(&summary)?)
@@ -537,6 +348,90 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// The chaos runs' parts of the summary: the PX4 cut (`--cut-px4`), the garbage (`--garbage-at`)
+/// and the journal audit (`--kill-mothership`).
+struct ChaosReports {
+    px4_cut: Option<serde_json::Value>,
+    garbage: Option<serde_json::Value>,
+    journal_audit: Option<crate::demo_journal::Audit>,
+}
+
+impl ChaosReports {
+    /// Each report asked for, the garbage's once its spray is over.
+    async fn gather(
+        a: &DemoArgs,
+        s: &Setup,
+        spray: Option<tokio::task::JoinHandle<crate::demo_chaos::GarbageSent>>,
+        final_status: &serde_json::Value,
+        supervision: Option<&crate::demo_supervisors::SupervisionSummary>,
+        wire_log: &crate::demo_journal::SharedWireLog,
+    ) -> Self {
+        let px4_cut = s
+            .px4_cut
+            .map(|c| crate::demo_chaos::cut_report(&c, &a.out, final_status));
+        let garbage = match spray {
+            Some(h) => Some(crate::demo_chaos::garbage_report(
+                h.await.unwrap_or_default(),
+                &s.fleet,
+                &a.out,
+                final_status,
+                supervision,
+            )),
+            None => None,
+        };
+        let journal_audit = if a.kill_mothership {
+            journal_audit(supervision, wire_log, &s.fleet, &a.out)
+        } else {
+            None
+        };
+        Self {
+            px4_cut,
+            garbage,
+            journal_audit,
+        }
+    }
+}
+
+/// Whether the mission succeeded: in time, no collision, every UAV at its goal (or killed) and
+/// its bridge done, every chaos check passed, and the motherships' takeover and recovery seen
+/// where a fault asked for them.
+fn verdict(
+    a: &DemoArgs,
+    s: &Setup,
+    results: &[UavResult],
+    timed_out: bool,
+    chaos: &ChaosReports,
+    supervision: Option<&crate::demo_supervisors::SupervisionSummary>,
+) -> bool {
+    let cut_uav = s.px4_cut.map(|c| c.uav);
+    let flown = !timed_out
+        && results.iter().all(|r| {
+            let m = &r.metrics;
+            // The cut UAV belongs to PX4's failsafe: it must not collide, its bridge must have
+            // yielded (exit 3) and PX4 must have landed it; it need not reach its goal.
+            if Some(m.id) == cut_uav {
+                return m.collisions == 0 && r.bridge_exit == Some(3);
+            }
+            m.collisions == 0 && (m.reached || m.killed) && (m.killed || r.bridge_exit == Some(0))
+        });
+    let chaos_ok = chaos.journal_audit.as_ref().is_none_or(|j| j.ok)
+        && chaos
+            .garbage
+            .as_ref()
+            .is_none_or(|g| g["every_process_survived"].as_bool() == Some(true));
+    flown
+        && chaos_ok
+        && (!a.kill_mothership || supervision.is_some_and(|s| s.takeovers >= 1))
+        && ((a.kill_uav.is_none() && cut_uav.is_none())
+            || a.no_mothership
+            || supervision.is_some_and(|s| s.recoveries >= 1)
+            // A primary killed after its recovery leaves no summary, only its journal.
+            || chaos
+                .journal_audit
+                .as_ref()
+                .is_some_and(|j| !j.journal_failed.is_empty()))
 }
 
 /// The fleet file, its named files checked, with those names made absolute so every copy of the
@@ -601,139 +496,6 @@ fn fleet_for_run(a: &DemoArgs, fleet: &mut Fleet) -> Result<PathBuf> {
         eprintln!("swarm link signed with {}", fleet.swarm.key_file);
     }
     Ok(fleet_path)
-}
-
-/// The primary and backup motherships, announced to the person (the console command, the fleet
-/// map) and in `OUT/ready.json` to scripts.
-async fn start_supervisors(
-    out: &Path,
-    exe: &Path,
-    fleet_path: &Path,
-    relay: SocketAddr,
-) -> Result<crate::demo_supervisors::Supervisors> {
-    let s = crate::demo_supervisors::Supervisors::start(exe, fleet_path, out, &relay.to_string())
-        .await?;
-    let admins: Vec<String> = s.admins().iter().map(|a| format!("--admin {a}")).collect();
-    if !admins.is_empty() {
-        eprintln!(
-            "motherships up: `laei fleet status {}` shows the swarm (`watch` follows a failover)",
-            admins.join(" ")
-        );
-    }
-    let map = match s.admins().as_slice() {
-        [primary, backup, ..] => Some(format!("http://{primary}/?peer={backup}")),
-        _ => None,
-    };
-    if let Some(url) = &map {
-        eprintln!("fleet map: {url}");
-    }
-    write_ready(out, &s.admins(), map.as_deref())?;
-    Ok(s)
-}
-
-/// The operator's part: every UAV go, then one launch through the leading mothership's admin
-/// API, exactly as `laei fleet launch` sends it.
-async fn launch_as_operator(
-    fleet_path: &Path,
-    fleet: &Fleet,
-    admin: String,
-    started: Instant,
-) -> Result<()> {
-    let client = laei_fleet::Client::new(admin, fleet.admin_token(fleet_path)?);
-    let waited = laei_fleet::launch_when_go(&client, fleet.uavs.len(), Duration::from_secs(60))
-        .await
-        .context("the demo's launch")?;
-    eprintln!(
-        "[{:5.1} s] all {} UAVs go after {waited:.1} s: launched (`laei fleet launch`)",
-        started.elapsed().as_secs_f64(),
-        fleet.uavs.len()
-    );
-    Ok(())
-}
-
-/// The watcher's line from the mock's status: how many vehicles are in each mode, collisions,
-/// and how many are done (killed, or flown and disarmed again); `flown` collects every vehicle
-/// seen armed. Returns (done, vehicles, line).
-fn progress(status: &serde_json::Value, flown: &mut HashSet<u32>) -> (usize, usize, String) {
-    let vehicles = status["vehicles"].as_array().cloned().unwrap_or_default();
-    let mut done = 0;
-    let mut counts = std::collections::BTreeMap::<String, usize>::new();
-    for v in &vehicles {
-        let id = v["id"].as_u64().unwrap_or(0) as u32;
-        let armed = v["armed"].as_bool().unwrap_or(false);
-        let dead = v["killed"].as_bool().unwrap_or(false);
-        if armed {
-            flown.insert(id);
-        }
-        let mode = v["mode"].as_str().unwrap_or("?").to_string();
-        *counts
-            .entry(if dead {
-                "killed".into()
-            } else if armed {
-                mode
-            } else {
-                "disarmed".into()
-            })
-            .or_default() += 1;
-        if dead || (flown.contains(&id) && !armed) {
-            done += 1;
-        }
-    }
-    let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
-    let msg = format!(
-        "{} | collisions {} | {done}/{} done",
-        summary.join(", "),
-        status["collisions"],
-        vehicles.len()
-    );
-    (done, vehicles.len(), msg)
-}
-
-/// Every socket of the run the garbage goes to: the mock's vehicles, each bridge's PX4 side (from
-/// its READY line), the relay, and the supervisors' admin APIs.
-fn spray_targets(
-    mock: &laei_mock_px4::Ready,
-    bridges: &crate::launch::ReadyBridges,
-    relay: SocketAddr,
-    supervisors: Option<&crate::demo_supervisors::Supervisors>,
-) -> crate::demo_chaos::GarbageTargets {
-    let mut targets = crate::demo_chaos::GarbageTargets::default();
-    targets.udp.extend(mock.vehicles.iter().map(|v| v.listen));
-    if let Ok(r) = bridges.lock() {
-        targets
-            .udp
-            .extend(r.values().filter_map(crate::demo_chaos::bridge_px4_port));
-    }
-    targets.udp.push(relay);
-    if let Some(s) = supervisors {
-        targets.admin.extend(
-            s.admins()
-                .iter()
-                .filter_map(|a| a.parse::<SocketAddr>().ok()),
-        );
-    }
-    targets
-}
-
-/// The mock sees the disarm first: gives each bridge (but the killed ones) up to 5 s to notice
-/// and exit by itself.
-async fn await_exits(
-    bridges: &mut [(u32, Child)],
-    exits: &mut [Option<i32>],
-    killed: &HashSet<u32>,
-) {
-    let grace = Instant::now() + Duration::from_secs(5);
-    while Instant::now() < grace {
-        poll_exits(bridges, exits);
-        if exits
-            .iter()
-            .enumerate()
-            .all(|(i, e)| e.is_some() || killed.contains(&bridges[i].0))
-        {
-            return;
-        }
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
 }
 
 /// The mock's last status and its ground-truth report; then the mock is shut down and every

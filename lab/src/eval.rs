@@ -97,58 +97,91 @@ struct Job {
     failure: bool,
 }
 
-pub fn run(a: EvalArgs) -> Result<()> {
-    let base = Fleet::load(&a.fleet)?;
-    let laei_dir = base.model_dir(&a.fleet, a.model.as_deref());
-    let ppo_dir = a.ppo_model.clone().unwrap_or_else(|| {
-        laei_dir
-            .parent()
-            .map_or_else(|| PathBuf::from("ppo"), |p| p.join("ppo"))
-    });
-    let laei = laei_policy::Policy::load_for_flight(&laei_dir)?.model();
-    let ppo = laei_policy::Policy::load_for_flight(&ppo_dir)?.model();
-    if !(a.sensing_r.is_finite() && a.sensing_r > 0.0) {
-        bail!("--sensing-r must be a positive number, not {}", a.sensing_r);
+/// The models and the checked arguments an evaluation flies with.
+struct Setup {
+    base: Fleet,
+    laei_dir: PathBuf,
+    ppo_dir: PathBuf,
+    laei: Model,
+    ppo: Model,
+    methods: Vec<String>,
+    /// The failure case's UAV, as its index in the fleet.
+    fail_index: usize,
+    remote: Option<std::net::SocketAddr>,
+}
+
+impl Setup {
+    /// Loads the fleet and both models, and checks the arguments (every method named is known,
+    /// the failure's UAV is in the fleet, the edge device's address resolves).
+    fn load(a: &EvalArgs) -> Result<Self> {
+        let base = Fleet::load(&a.fleet)?;
+        let laei_dir = base.model_dir(&a.fleet, a.model.as_deref());
+        let ppo_dir = a.ppo_model.clone().unwrap_or_else(|| {
+            laei_dir
+                .parent()
+                .map_or_else(|| PathBuf::from("ppo"), |p| p.join("ppo"))
+        });
+        let laei = laei_policy::Policy::load_for_flight(&laei_dir)?.model();
+        let ppo = laei_policy::Policy::load_for_flight(&ppo_dir)?.model();
+        if !(a.sensing_r.is_finite() && a.sensing_r > 0.0) {
+            bail!("--sensing-r must be a positive number, not {}", a.sensing_r);
+        }
+        if a.max_steps == 0 {
+            bail!("--max-steps must be at least 1");
+        }
+        let methods: Vec<String> = if a.methods.is_empty() {
+            NAMES.iter().map(|s| s.to_string()).collect()
+        } else {
+            a.methods.clone()
+        };
+        for m in &methods {
+            make(m, &laei, &ppo, a.sensing_r, None)?;
+        }
+        let fail_index = base
+            .uavs
+            .iter()
+            .position(|u| u.id == a.fail_uav)
+            .with_context(|| format!("--fail-uav {}: the fleet has no such UAV", a.fail_uav))?;
+        let remote: Option<std::net::SocketAddr> = match &a.remote_policy {
+            Some(s) => Some(
+                std::net::ToSocketAddrs::to_socket_addrs(s)
+                    .with_context(|| format!("--remote-policy {s}: not an address"))?
+                    .next()
+                    .with_context(|| format!("--remote-policy {s}: resolves to nothing"))?,
+            ),
+            None => None,
+        };
+        Ok(Self {
+            base,
+            laei_dir,
+            ppo_dir,
+            laei,
+            ppo,
+            methods,
+            fail_index,
+            remote,
+        })
     }
-    if a.max_steps == 0 {
-        bail!("--max-steps must be at least 1");
-    }
-    let methods: Vec<String> = if a.methods.is_empty() {
-        NAMES.iter().map(|s| s.to_string()).collect()
-    } else {
-        a.methods.clone()
-    };
-    for m in &methods {
-        make(m, &laei, &ppo, a.sensing_r, None)?;
-    }
-    let fail_index = base
-        .uavs
-        .iter()
-        .position(|u| u.id == a.fail_uav)
-        .with_context(|| format!("--fail-uav {}: the fleet has no such UAV", a.fail_uav))?;
-    let remote: Option<std::net::SocketAddr> = match &a.remote_policy {
-        Some(s) => Some(
-            std::net::ToSocketAddrs::to_socket_addrs(s)
-                .with_context(|| format!("--remote-policy {s}: not an address"))?
-                .next()
-                .with_context(|| format!("--remote-policy {s}: resolves to nothing"))?,
-        ),
-        None => None,
-    };
-    let physics = laei.metadata().physics;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
-    let scenarios: Vec<Scenario> = std::iter::once(Scenario::new(base.clone(), None, physics))
-        .chain((1..=a.seeds).map(|s| {
+}
+
+/// The canonical scenario first, then the random ones of seeds 1..=`seeds`.
+fn scenarios(base: &Fleet, seeds: u64, physics: laei_policy::metadata::Physics) -> Vec<Scenario> {
+    std::iter::once(Scenario::new(base.clone(), None, physics))
+        .chain((1..=seeds).map(|s| {
             Scenario::new(
-                laei_sim::random_fleet::random_fleet(&base, s),
+                laei_sim::random_fleet::random_fleet(base, s),
                 Some(s),
                 physics,
             )
         }))
-        .collect();
+        .collect()
+}
+
+/// Every method on every scenario, then every method on the canonical one with the failure.
+fn jobs(scenarios: usize, methods: &[String]) -> Vec<Job> {
     let mut jobs: Vec<Job> = Vec::new();
-    for (k, _) in scenarios.iter().enumerate() {
-        for m in &methods {
+    for k in 0..scenarios {
+        for m in methods {
             jobs.push(Job {
                 scenario: k,
                 method: m.clone(),
@@ -156,81 +189,155 @@ pub fn run(a: EvalArgs) -> Result<()> {
             });
         }
     }
-    for m in &methods {
+    for m in methods {
         jobs.push(Job {
             scenario: 0,
             method: m.clone(),
             failure: true,
         });
     }
+    jobs
+}
+
+/// The episodes flown, by kind, and their tables.
+struct Evaluated {
+    /// The runs without the failure, in job order.
+    runs: Vec<Episode>,
+    failed_runs: Vec<Episode>,
+    canonical: Vec<Episode>,
+    seeded: Vec<Episode>,
+    rows_canonical: Vec<Row>,
+    rows_seeds: Vec<Row>,
+    rows_failure: Vec<Row>,
+    /// LAEI against each method on the same seeds.
+    paired: Vec<table2::Paired>,
+    /// Every round trip to the edge device, if LAEI's inference went to one.
+    edge: Option<RemoteStats>,
+    wall: f64,
+    threads: usize,
+}
+
+impl Evaluated {
+    /// Sorts the episodes (in job order) into the runs with and without the failure, and
+    /// tabulates them.
+    fn of(
+        all: Vec<(usize, Episode)>,
+        jobs: &[Job],
+        remote: bool,
+        wall: f64,
+        threads: usize,
+    ) -> Self {
+        let mut runs: Vec<Episode> = Vec::new();
+        let mut failed_runs: Vec<Episode> = Vec::new();
+        for (k, e) in all {
+            if jobs[k].failure {
+                failed_runs.push(e);
+            } else {
+                runs.push(e);
+            }
+        }
+        let canonical: Vec<Episode> = runs.iter().filter(|e| e.seed.is_none()).cloned().collect();
+        let seeded: Vec<Episode> = runs.iter().filter(|e| e.seed.is_some()).cloned().collect();
+        let rows_canonical = table2::rows(&canonical);
+        let rows_seeds = table2::rows(&seeded);
+        let rows_failure = table2::rows(&failed_runs);
+        // LAEI against each method on the same seeds: the paired interval is what "wins" means.
+        let paired = table2::paired(&seeded, "LAEI");
+        let edge = remote.then(|| {
+            let mut total = RemoteStats::default();
+            for e in runs.iter().chain(&failed_runs) {
+                if let Some(r) = &e.remote {
+                    total.merge(r);
+                }
+            }
+            total
+        });
+        Self {
+            runs,
+            failed_runs,
+            canonical,
+            seeded,
+            rows_canonical,
+            rows_seeds,
+            rows_failure,
+            paired,
+            edge,
+            wall,
+            threads,
+        }
+    }
+}
+
+/// Runs the evaluation: every job flown, the report printed, the results and figures written.
+pub fn run(a: EvalArgs) -> Result<()> {
+    let setup = Setup::load(&a)?;
+    let physics = setup.laei.metadata().physics;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
+    let scenarios = scenarios(&setup.base, a.seeds, physics);
+    let jobs = jobs(scenarios.len(), &setup.methods);
     let threads = a
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
     let started = std::time::Instant::now();
     let policies = Policies {
-        laei: &laei,
-        ppo: &ppo,
-        remote,
+        laei: &setup.laei,
+        ppo: &setup.ppo,
+        remote: setup.remote,
     };
-    let all = fly_jobs(&a, &scenarios, &jobs, &policies, fail_index, threads)?;
+    let all = fly_jobs(&a, &scenarios, &jobs, &policies, setup.fail_index, threads)?;
     let wall = started.elapsed().as_secs_f64();
-    let mut runs: Vec<Episode> = Vec::new();
-    let mut failed_runs: Vec<Episode> = Vec::new();
-    for (k, e) in all {
-        if jobs[k].failure {
-            failed_runs.push(e);
-        } else {
-            runs.push(e);
-        }
-    }
-    let canonical: Vec<Episode> = runs.iter().filter(|e| e.seed.is_none()).cloned().collect();
-    let seeded: Vec<Episode> = runs.iter().filter(|e| e.seed.is_some()).cloned().collect();
-    let rows_canonical = table2::rows(&canonical);
-    let rows_seeds = table2::rows(&seeded);
-    let rows_failure = table2::rows(&failed_runs);
+    let ev = Evaluated::of(all, &jobs, setup.remote.is_some(), wall, threads);
     let mut report = report_markdown(
         &a,
-        &rows_canonical,
-        &rows_seeds,
-        &rows_failure,
+        &ev.rows_canonical,
+        &ev.rows_seeds,
+        &ev.rows_failure,
         wall,
         threads,
     );
-    // LAEI against each method on the same seeds: the paired interval is what "wins" means.
-    let paired = table2::paired(&seeded, "LAEI");
-    if !paired.is_empty() {
+    if !ev.paired.is_empty() {
         report.push_str(&format!(
             "\n## LAEI − each method on the same seeds (paired mean ± 95 % interval)\n\n{}",
-            table2::paired_markdown(&paired)
+            table2::paired_markdown(&ev.paired)
         ));
     }
-    let edge = remote.map(|_| {
-        let mut total = RemoteStats::default();
-        for e in runs.iter().chain(&failed_runs) {
-            if let Some(r) = &e.remote {
-                total.merge(r);
-            }
-        }
-        total
-    });
-    if let Some(t) = &edge {
+    if let Some(t) = &ev.edge {
         report.push_str(&edge_markdown(t));
     }
     let transfer = if a.transfer {
-        let t = transfer_check(&a, &base, &canonical, &failed_runs, physics.dt)?;
+        let t = transfer_check(&a, &setup.base, &ev.canonical, &ev.failed_runs, physics.dt)?;
         report.push_str(&t.0);
         t.1
     } else {
         Vec::new()
     };
     println!("{report}");
+    write_results(&a, &setup, &ev, &report, &transfer)?;
+    let figures = draw_figures(&a, &setup, &scenarios[0], &ev)?;
+    println!(
+        "wrote {}: results.csv, table2.md, summary.json, {} (.png and .svg)",
+        a.out.display(),
+        figures.join(", ")
+    );
+    Ok(())
+}
+
+/// `results.csv` (every episode), `table2.md` (the report) and `summary.json` (the tables, the
+/// runs without their tracks, the edge device's figures).
+fn write_results(
+    a: &EvalArgs,
+    setup: &Setup,
+    ev: &Evaluated,
+    report: &str,
+    transfer: &[Episode],
+) -> Result<()> {
     let write = |name: &str, data: &[u8]| -> Result<()> {
         let p = a.out.join(name);
         std::fs::write(&p, data).with_context(|| format!("write {}", p.display()))
     };
-    let mut every: Vec<Episode> = runs.clone();
-    every.extend(failed_runs.iter().cloned());
+    let mut every: Vec<Episode> = ev.runs.clone();
+    every.extend(ev.failed_runs.iter().cloned());
     write("results.csv", table2::csv(&every).as_bytes())?;
     write("table2.md", report.as_bytes())?;
     let strip = |es: &[Episode]| -> Vec<serde_json::Value> {
@@ -247,14 +354,14 @@ pub fn run(a: EvalArgs) -> Result<()> {
     write(
         "summary.json",
         &serde_json::to_vec_pretty(&serde_json::json!({
-            "laei_model": laei_dir.display().to_string(),
-            "ppo_model": ppo_dir.display().to_string(),
+            "laei_model": setup.laei_dir.display().to_string(),
+            "ppo_model": setup.ppo_dir.display().to_string(),
             "seeds": a.seeds,
             "max_steps": a.max_steps,
             "sensing_r": a.sensing_r,
             "failure": { "uav": a.fail_uav, "step": a.fail_step },
-            "wall_s": wall,
-            "edge": edge.as_ref().map(|t| {
+            "wall_s": ev.wall,
+            "edge": ev.edge.as_ref().map(|t| {
                 let (m, p) = median_p99(&t.round_trip_us);
                 let (im, ip) = median_p99(&t.infer_us);
                 serde_json::json!({
@@ -263,41 +370,52 @@ pub fn run(a: EvalArgs) -> Result<()> {
                     "max_abs_diff": t.max_abs_diff, "mismatches": t.mismatches,
                 })
             }),
-            "threads": threads,
-            "canonical": rows_canonical,
-            "seeds_table": rows_seeds,
-            "failure_table": rows_failure,
-            "paired_seeds": paired,
-            "canonical_runs": strip(&canonical),
-            "failure_runs": failed_runs,
-            "seed_runs": strip(&seeded),
-            "transfer_runs": strip(&transfer),
+            "threads": ev.threads,
+            "canonical": ev.rows_canonical,
+            "seeds_table": ev.rows_seeds,
+            "failure_table": ev.rows_failure,
+            "paired_seeds": ev.paired,
+            "canonical_runs": strip(&ev.canonical),
+            "failure_runs": ev.failed_runs,
+            "seed_runs": strip(&ev.seeded),
+            "transfer_runs": strip(transfer),
         }))?,
-    )?;
+    )
+}
+
+/// The trajectories of each method on the canonical scenario (whole and with the failure), the
+/// failure's coverage panel and the training reward curves; returns the figures drawn.
+fn draw_figures(
+    a: &EvalArgs,
+    setup: &Setup,
+    canonical: &Scenario,
+    ev: &Evaluated,
+) -> Result<Vec<&'static str>> {
     let by_method = |es: &[Episode]| -> Vec<Episode> {
-        methods
+        setup
+            .methods
             .iter()
             .filter_map(|m| es.iter().find(|e| &e.method == m).cloned())
             .collect()
     };
-    let canon = by_method(&canonical);
+    let canon = by_method(&ev.canonical);
     eval_plot::trajectories(
         &a.out.join("trajectories"),
-        &scenarios[0],
+        canonical,
         &canon.iter().collect::<Vec<_>>(),
     )?;
-    let failed = by_method(&failed_runs);
+    let failed = by_method(&ev.failed_runs);
     eval_plot::trajectories(
         &a.out.join("trajectories-failure"),
-        &scenarios[0],
+        canonical,
         &failed.iter().collect::<Vec<_>>(),
     )?;
     let mut figures = vec!["trajectories", "trajectories-failure"];
-    if let Some(panel) = coverage_panel(&base, fail_index, &failed) {
+    if let Some(panel) = coverage_panel(&setup.base, setup.fail_index, &failed) {
         eval_plot::coverage(&a.out.join("failure-coverage"), &panel)?;
         figures.push("failure-coverage");
     }
-    let curves: Vec<eval_plot::Curve> = [("LAEI", &laei_dir), ("PPO", &ppo_dir)]
+    let curves: Vec<eval_plot::Curve> = [("LAEI", &setup.laei_dir), ("PPO", &setup.ppo_dir)]
         .iter()
         .filter_map(|(n, d)| eval_plot::read_curve(n, &d.join("reward_curve.csv")).ok())
         .collect();
@@ -305,12 +423,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
         eval_plot::reward_curves(&a.out.join("reward-curves"), &curves)?;
         figures.push("reward-curves");
     }
-    println!(
-        "wrote {}: results.csv, table2.md, summary.json, {} (.png and .svg)",
-        a.out.display(),
-        figures.join(", ")
-    );
-    Ok(())
+    Ok(figures)
 }
 
 /// The LAEI failure run's recovery, as the before/after panel.

@@ -146,6 +146,45 @@ struct Tracked {
     hwm_kb: u64,
 }
 
+/// One run of N UAVs: the arena's side, the UAV killed mid-flight (id, seconds in) and the demo's
+/// timeout.
+struct Plan {
+    side: f64,
+    kill: Option<(u32, f64)>,
+    timeout: f64,
+}
+
+impl Plan {
+    /// The kill about a third of the way across, after start-up (none with `--no-kill`,
+    /// `--quick` or a single UAV), and a timeout that grows with the crossing and with N.
+    fn for_fleet(a: &ScaleArgs, fleet: &laei_config::Fleet) -> Self {
+        let n = fleet.uavs.len();
+        let side = crate::scale_fleet::side_for(n);
+        let crossing_s = 0.8 * side / fleet.guidance.v_max;
+        let startup_s = 3.0 + 0.15 * n as f64;
+        let kill = (!a.no_kill && !a.quick && n >= 2)
+            .then(|| (n.div_ceil(2) as u32, startup_s + 5.0 + 0.35 * crossing_s));
+        let timeout = 60.0 + 2.0 * crossing_s + n as f64;
+        Self {
+            side,
+            kill,
+            timeout,
+        }
+    }
+}
+
+/// What watching one demo gathered: its processes' usage and the console's latencies.
+#[derive(Debug, Default)]
+struct Watched {
+    procs: BTreeMap<u32, Tracked>,
+    peak_total_kb: u64,
+    api: Vec<f64>,
+    api_failures: usize,
+    cli: Vec<f64>,
+    cli_failures: usize,
+}
+
+/// Flies one fleet through `laei demo` (a child), watching it, and measures the run as a [`Row`].
 async fn fly(
     a: &ScaleArgs,
     fleet: &laei_config::Fleet,
@@ -155,12 +194,7 @@ async fn fly(
     controller: laei_config::ControllerKind,
 ) -> Result<Row> {
     let n = fleet.uavs.len();
-    let side = crate::scale_fleet::side_for(n);
-    let crossing_s = 0.8 * side / fleet.guidance.v_max;
-    let startup_s = 3.0 + 0.15 * n as f64;
-    let kill = (!a.no_kill && !a.quick && n >= 2)
-        .then(|| (n.div_ceil(2) as u32, startup_s + 5.0 + 0.35 * crossing_s));
-    let timeout = 60.0 + 2.0 * crossing_s + n as f64;
+    let plan = Plan::for_fleet(a, fleet);
     let exe = std::env::current_exe().context("own executable")?;
     let stdout = std::fs::File::create(dir.join("demo.txt")).context("create demo.txt")?;
     let mut cmd = Command::new(&exe);
@@ -172,17 +206,54 @@ async fn fly(
         .arg("--model")
         .arg(model)
         .args(["--controller", &controller.to_string()])
-        .args(["--timeout", &format!("{timeout:.0}")])
+        .args(["--timeout", &format!("{:.0}", plan.timeout)])
         .stdout(Stdio::from(stdout))
         .stderr(Stdio::piped());
-    if let Some((id, at)) = kill {
+    if let Some((id, at)) = plan.kill {
         cmd.args(["--kill-uav", &id.to_string(), "--at", &format!("{at:.1}")]);
     }
     let load_avg_1m_before = std::fs::read_to_string("/proc/loadavg")
         .ok()
         .and_then(|s| s.split_whitespace().next()?.parse().ok());
     let started = Instant::now();
-    let mut child = crate::launch::spawn_tied(&mut cmd).context("spawn laei demo")?;
+    let (mut child, demo_pid) = start_demo(&mut cmd, dir)?;
+    let (status, w) = watch_demo(a, &exe, &mut child, demo_pid, dir).await?;
+    let wall_s = started.elapsed().as_secs_f64();
+    let demo = read_json(&dir.join("summary.json")).with_context(|| {
+        format!(
+            "the demo wrote no summary (exit {status}; see {})",
+            dir.display()
+        )
+    })?;
+    let mut row = Row {
+        uavs: n,
+        obstacles: fleet.obstacles.len(),
+        arena_side: plan.side,
+        controller: controller.to_string(),
+        ok: status.success() && demo["ok"].as_bool().unwrap_or(false),
+        wall_s,
+        collisions: demo["collisions"].as_u64().unwrap_or(0),
+        min_separation_m: demo["min_separation_m"].as_f64(),
+        console_api: Latency::of(&w.api, w.api_failures),
+        console_cli: Latency::of(&w.cli, w.cli_failures),
+        peak_total_rss_mb: w.peak_total_kb as f64 / 1024.0,
+        load_avg_1m_before,
+        ..Default::default()
+    };
+    record_survivors(&mut row, &demo);
+    let primary = &demo["supervision"]["primary"];
+    row.supervisor = primary["timing"].clone();
+    if let Some(kill) = plan.kill {
+        record_kill(&mut row, kill, primary, &w.procs);
+    }
+    record_usage(&mut row, &w.procs);
+    Ok(row)
+}
+
+/// Spawns the demo, tied to this process, its stderr copied to `DIR/demo.log`; the child and
+/// its pid.
+fn start_demo(cmd: &mut Command, dir: &Path) -> Result<(tokio::process::Child, u32)> {
+    let mut child = crate::launch::spawn_tied(cmd).context("spawn laei demo")?;
     let demo_pid = child.id().context("the demo has no pid")?;
     let stderr = child.stderr.take().context("demo stderr is not piped")?;
     let log_path = dir.join("demo.log");
@@ -195,17 +266,25 @@ async fn fly(
             }
         }
     });
+    Ok((child, demo_pid))
+}
+
+/// Until the demo exits: samples /proc every 0.5 s and, once its readiness file names the
+/// primary's admin API, probes the console every `--probe-ms` (and `laei fleet status` every
+/// `--cli-every` s). Returns the demo's exit status and what was gathered.
+async fn watch_demo(
+    a: &ScaleArgs,
+    exe: &Path,
+    child: &mut tokio::process::Child,
+    demo_pid: u32,
+    dir: &Path,
+) -> Result<(std::process::ExitStatus, Watched)> {
     // The primary's admin API, from the demo's readiness file once it is written.
     let ready_path = dir.join(crate::demo::READY_FILE);
     let mut console: Option<(String, laei_fleet::Client)> = None;
 
     let btime = boot_time().unwrap_or(0.0);
-    let mut procs: BTreeMap<u32, Tracked> = BTreeMap::new();
-    let mut peak_total_kb = 0u64;
-    let mut api = Vec::new();
-    let mut api_failures = 0;
-    let mut cli = Vec::new();
-    let mut cli_failures = 0;
+    let mut w = Watched::default();
     let mut probe = tokio::time::interval(Duration::from_millis(a.probe_ms.max(10)));
     probe.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut last_sample = Instant::now() - Duration::from_secs(1);
@@ -218,7 +297,7 @@ async fn fly(
         }
         if last_sample.elapsed() >= Duration::from_millis(500) {
             last_sample = Instant::now();
-            peak_total_kb = peak_total_kb.max(sample(demo_pid, btime, &mut procs));
+            w.peak_total_kb = w.peak_total_kb.max(sample(demo_pid, btime, &mut w.procs));
         }
         if console.is_none() {
             console = read_json(&ready_path)
@@ -233,48 +312,32 @@ async fn fly(
         // whole answer): its wall time is the console's latency.
         let t = Instant::now();
         match client.status().await {
-            Ok(_) => api.push(t.elapsed().as_secs_f64() * 1e3),
+            Ok(_) => w.api.push(t.elapsed().as_secs_f64() * 1e3),
             Err(e) => {
-                api_failures += 1;
+                w.api_failures += 1;
                 tracing::debug!("console probe: {e:#}");
             }
         }
         if cli_every > 0.0 && last_cli.elapsed().as_secs_f64() >= cli_every {
             last_cli = Instant::now();
             let t = Instant::now();
-            let out = Command::new(&exe)
+            let out = Command::new(exe)
                 .args(["fleet", "status", "--admin", admin])
                 .stdin(Stdio::null())
                 .output()
                 .await;
             match out {
-                Ok(o) if o.status.success() => cli.push(t.elapsed().as_secs_f64() * 1e3),
-                _ => cli_failures += 1,
+                Ok(o) if o.status.success() => w.cli.push(t.elapsed().as_secs_f64() * 1e3),
+                _ => w.cli_failures += 1,
             }
         }
     };
-    let wall_s = started.elapsed().as_secs_f64();
-    let demo = read_json(&dir.join("summary.json")).with_context(|| {
-        format!(
-            "the demo wrote no summary (exit {status}; see {})",
-            dir.display()
-        )
-    })?;
-    let mut row = Row {
-        uavs: n,
-        obstacles: fleet.obstacles.len(),
-        arena_side: side,
-        controller: controller.to_string(),
-        ok: status.success() && demo["ok"].as_bool().unwrap_or(false),
-        wall_s,
-        collisions: demo["collisions"].as_u64().unwrap_or(0),
-        min_separation_m: demo["min_separation_m"].as_f64(),
-        console_api: Latency::of(&api, api_failures),
-        console_cli: Latency::of(&cli, cli_failures),
-        peak_total_rss_mb: peak_total_kb as f64 / 1024.0,
-        load_avg_1m_before,
-        ..Default::default()
-    };
+    Ok((status, w))
+}
+
+/// The demo's survivors (UAVs not killed), how many reached their goals, and when the last did
+/// (only if all of them did).
+fn record_survivors(row: &mut Row, demo: &serde_json::Value) {
     let uavs = demo["uavs"].as_array().cloned().unwrap_or_default();
     let survivors: Vec<&serde_json::Value> = uavs
         .iter()
@@ -293,35 +356,45 @@ async fn fly(
                 .reduce(f64::max)
         })
         .flatten();
-    let primary = &demo["supervision"]["primary"];
-    row.supervisor = primary["timing"].clone();
-    if let Some((id, at)) = kill {
-        row.killed_uav = Some(id);
-        row.kill_at_s = Some(at);
-        let mock_start = procs
-            .values()
-            .find(|p| p.kind == "mock-px4")
-            .map(|p| p.start_unix);
-        let events = primary["events"].as_array().cloned().unwrap_or_default();
-        let failed_at = events
-            .iter()
-            .find(|e| e["event"] == "uav_failed" && e["id"].as_u64() == Some(u64::from(id)))
-            .and_then(|e| e["unix_s"].as_f64());
-        let rec = primary["timing"]["recoveries"]
-            .as_array()
-            .and_then(|r| r.first())
-            .cloned();
-        if let Some(t0) = mock_start.map(|s| s + at) {
-            row.kill_to_detect_s = failed_at.map(|t| t - t0);
-            row.kill_to_recovery_s = rec
-                .as_ref()
-                .and_then(|r| r["unix_s"].as_f64())
-                .map(|t| t - t0);
-        }
-        row.recovery_compute_ms = rec
-            .and_then(|r| r["compute_us"].as_f64())
-            .map(|us| us / 1e3);
+}
+
+/// The kill and the primary's answer to it: kill → detection and kill → recovery (from the
+/// mock's start, as the demo's `--at` counts), and the recovery's compute.
+fn record_kill(
+    row: &mut Row,
+    (id, at): (u32, f64),
+    primary: &serde_json::Value,
+    procs: &BTreeMap<u32, Tracked>,
+) {
+    row.killed_uav = Some(id);
+    row.kill_at_s = Some(at);
+    let mock_start = procs
+        .values()
+        .find(|p| p.kind == "mock-px4")
+        .map(|p| p.start_unix);
+    let events = primary["events"].as_array().cloned().unwrap_or_default();
+    let failed_at = events
+        .iter()
+        .find(|e| e["event"] == "uav_failed" && e["id"].as_u64() == Some(u64::from(id)))
+        .and_then(|e| e["unix_s"].as_f64());
+    let rec = primary["timing"]["recoveries"]
+        .as_array()
+        .and_then(|r| r.first())
+        .cloned();
+    if let Some(t0) = mock_start.map(|s| s + at) {
+        row.kill_to_detect_s = failed_at.map(|t| t - t0);
+        row.kill_to_recovery_s = rec
+            .as_ref()
+            .and_then(|r| r["unix_s"].as_f64())
+            .map(|t| t - t0);
     }
+    row.recovery_compute_ms = rec
+        .and_then(|r| r["compute_us"].as_f64())
+        .map(|us| us / 1e3);
+}
+
+/// Each kind of process's CPU (% over its life) and peak RSS, summed and the most of one.
+fn record_usage(row: &mut Row, procs: &BTreeMap<u32, Tracked>) {
     for p in procs.values() {
         let u = row.usage.entry(p.kind.clone()).or_default();
         let life = (p.last_unix - p.start_unix).max(1e-3);
@@ -333,7 +406,6 @@ async fn fly(
         u.peak_rss_mb_sum += mb;
         u.peak_rss_mb_max = u.peak_rss_mb_max.max(mb);
     }
-    Ok(row)
 }
 
 /// One look at the demo and its children: updates `procs`, returns their RSS summed (kB).

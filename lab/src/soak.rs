@@ -134,7 +134,43 @@ async fn sigint(child: &mut Child) {
     }
 }
 
+/// Runs the soak: the swarm started and launched, the missions flown until `--duration` is up,
+/// every process stopped, the results written and judged.
 pub async fn run(a: SoakArgs) -> Result<()> {
+    let duration = check_args(&a)?;
+    let (fleet, fleet_path) = soak_fleet(&a, duration)?;
+    let controller = a.controller.unwrap_or(fleet.policy.controller);
+    let model = std::path::absolute(fleet.model_dir(&a.fleet, None)).context("model")?;
+    let exe = std::env::current_exe().context("own executable")?;
+    let started = Instant::now();
+
+    let mut swarm = Swarm::start(&a, &exe, &fleet_path, controller, &model).await?;
+    laei_fleet::launch_when_go(&swarm.client, fleet.uavs.len(), Duration::from_secs(60))
+        .await
+        .context("the soak's launch")?;
+    eprintln!(
+        "soak for {:.0} min: `laei fleet status --admin {}` shows the swarm",
+        duration.as_secs_f64() / 60.0,
+        swarm.admin
+    );
+    let flown = fly_missions(&a, &fleet, &swarm, started, duration).await;
+    let (collisions, detections) = swarm.stop().await;
+
+    write_results(
+        &a,
+        duration,
+        &swarm.bridges.iter().map(|b| b.0).collect::<Vec<_>>(),
+        flown.samples,
+        flown.mission_times,
+        &flown.mock_dropped,
+        collisions,
+        detections,
+    )
+}
+
+/// The soak's length from `--duration`, once `--sample-s` is checked (a run too short to judge
+/// RSS is only noted).
+fn check_args(a: &SoakArgs) -> Result<Duration> {
     let duration = parse_duration(&a.duration)?;
     if !(a.sample_s.is_finite() && a.sample_s >= 0.5) {
         bail!("--sample-s = {}: must be ≥ 0.5", a.sample_s);
@@ -146,6 +182,11 @@ pub async fn run(a: SoakArgs) -> Result<()> {
             a.duration, a.warmup_min
         );
     }
+    Ok(duration)
+}
+
+/// The fleet flown, written to `OUT/fleet.toml` (OUT created), and its path.
+fn soak_fleet(a: &SoakArgs, duration: Duration) -> Result<(Fleet, PathBuf)> {
     let mut fleet = Fleet::load(&a.fleet)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("create {}", a.out.display()))?;
     // Hold at each goal until the next mission is sent, never land on our own (neither after
@@ -156,125 +197,220 @@ pub async fn run(a: SoakArgs) -> Result<()> {
     let fleet_path = a.out.join("fleet.toml");
     std::fs::write(&fleet_path, fleet.to_toml())
         .with_context(|| format!("write {}", fleet_path.display()))?;
-    let controller = a.controller.unwrap_or(fleet.policy.controller);
-    let model = std::path::absolute(fleet.model_dir(&a.fleet, None)).context("model")?;
-    let exe = std::env::current_exe().context("own executable")?;
-    let started = Instant::now();
+    Ok((fleet, fleet_path))
+}
 
-    // 30 min use 36 % of the battery: the flight is not ended by its failsafe.
-    let mut mock_cmd = crate::launch::mock_command(&exe, &fleet_path);
-    mock_cmd.args(["--battery-drain-per-s", "0.0002"]);
-    let (mut mock, ready) = crate::launch::start_mock(
-        &mut mock_cmd,
-        &a.out.join("mock-px4.log"),
-        Duration::from_secs(20),
-    )
-    .await?;
-    let relay = UdpSocket::bind("127.0.0.1:0").await.context("relay")?;
-    let relay_addr = relay.local_addr()?;
-    tokio::spawn(crate::impair_cmd::relay(
-        relay,
-        Default::default(),
-        None,
-        Default::default(),
-        None,
-    ));
-    let mut sup = crate::demo_supervisors::Supervisors::start(
-        &exe,
-        &fleet_path,
-        &a.out,
-        &relay_addr.to_string(),
-    )
-    .await?;
-    let admin = sup.admin().context("no admin API")?;
-    let client = laei_fleet::Client::new(admin.clone(), None);
-    let mut bridges = crate::launch::Bridges {
-        fleet: &fleet_path,
-        relay: relay_addr,
-        controller,
-        model: &model,
-        out: &a.out,
-        exit_after_landing: false,
-        auto_launch: false,
+/// The processes the soak flies: the mock world, the motherships (and the client of the
+/// primary's admin API) and one bridge per UAV; the relay runs in this process. Fields drop in
+/// the reverse order of their start.
+struct Swarm {
+    bridges: Vec<(u32, Child)>,
+    client: laei_fleet::Client,
+    admin: String,
+    sup: crate::demo_supervisors::Supervisors,
+    ready: laei_mock_px4::Ready,
+    mock: Child,
+}
+
+impl Swarm {
+    /// Starts the mock (its battery drain slowed), the relay, the motherships and the bridges.
+    async fn start(
+        a: &SoakArgs,
+        exe: &Path,
+        fleet_path: &Path,
+        controller: ControllerKind,
+        model: &Path,
+    ) -> Result<Self> {
+        // 30 min use 36 % of the battery: the flight is not ended by its failsafe.
+        let mut mock_cmd = crate::launch::mock_command(exe, fleet_path);
+        mock_cmd.args(["--battery-drain-per-s", "0.0002"]);
+        let (mock, ready) = crate::launch::start_mock(
+            &mut mock_cmd,
+            &a.out.join("mock-px4.log"),
+            Duration::from_secs(20),
+        )
+        .await?;
+        let relay = UdpSocket::bind("127.0.0.1:0").await.context("relay")?;
+        let relay_addr = relay.local_addr()?;
+        tokio::spawn(crate::impair_cmd::relay(
+            relay,
+            Default::default(),
+            None,
+            Default::default(),
+            None,
+        ));
+        let sup = crate::demo_supervisors::Supervisors::start(
+            exe,
+            fleet_path,
+            &a.out,
+            &relay_addr.to_string(),
+        )
+        .await?;
+        let admin = sup.admin().context("no admin API")?;
+        let client = laei_fleet::Client::new(admin.clone(), None);
+        let bridges = crate::launch::Bridges {
+            fleet: fleet_path,
+            relay: relay_addr,
+            controller,
+            model,
+            out: &a.out,
+            exit_after_landing: false,
+            auto_launch: false,
+        }
+        .spawn(exe, &ready)?;
+        Ok(Self {
+            bridges,
+            client,
+            admin,
+            sup,
+            ready,
+            mock,
+        })
     }
-    .spawn(&exe, &ready)?;
-    laei_fleet::launch_when_go(&client, fleet.uavs.len(), Duration::from_secs(60))
-        .await
-        .context("the soak's launch")?;
-    eprintln!(
-        "soak for {:.0} min: `laei fleet status --admin {admin}` shows the swarm",
-        duration.as_secs_f64() / 60.0
-    );
 
-    let goal_sets = [
-        fleet.uavs.iter().map(|u| u.goal).collect::<Vec<_>>(),
-        fleet.uavs.iter().map(|u| u.start).collect::<Vec<_>>(),
-    ];
+    /// The mock's last status, then every bridge interrupted, the motherships stopped and the
+    /// mock shut down. Returns (collisions, the motherships' detections).
+    async fn stop(&mut self) -> (u64, u64) {
+        let final_status =
+            crate::demo::control(self.ready.control, &serde_json::json!({"cmd": "status"}))
+                .await
+                .unwrap_or_default();
+        for (_, c) in self.bridges.iter_mut() {
+            sigint(c).await;
+        }
+        let supervision = self.sup.stop(0.0).await;
+        let _ =
+            crate::demo::control(self.ready.control, &serde_json::json!({"cmd": "shutdown"})).await;
+        let _ = tokio::time::timeout(Duration::from_secs(5), self.mock.wait()).await;
+        (
+            final_status["collisions"].as_u64().unwrap_or(0),
+            supervision.detections,
+        )
+    }
+}
+
+/// What the soak recorded while flying.
+#[derive(Debug, Default)]
+struct Flown {
+    samples: Vec<Sample>,
+    mission_times: Vec<f64>,
+    /// (seconds in, datagrams the mock dropped so far).
+    mock_dropped: Vec<(f64, u64)>,
+}
+
+/// Flies until `duration` is up: every `--sample-s` a /proc sample of every process and the
+/// mock's drop count, and the next mission whenever the last one is done.
+async fn fly_missions(
+    a: &SoakArgs,
+    fleet: &Fleet,
+    swarm: &Swarm,
+    started: Instant,
+    duration: Duration,
+) -> Flown {
     let pb = indicatif::ProgressBar::new(duration.as_secs());
     pb.set_style(
         indicatif::ProgressStyle::with_template("{bar:30} {elapsed}/{duration} {msg}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let mut samples: Vec<Sample> = Vec::new();
+    let mut flown = Flown::default();
     let mut next_sample = Instant::now();
-    let mut mission_started = Instant::now();
-    let mut mission_times = Vec::new();
-    let mut next_set = 1usize;
-    let mut at_goal_since: Option<Instant> = None;
-    let mut mock_dropped: Vec<(f64, u64)> = Vec::new();
+    let mut missions = Missions::new(fleet);
     while started.elapsed() < duration {
         tokio::time::sleep(Duration::from_millis(500)).await;
         let t = started.elapsed().as_secs_f64();
         pb.set_position(t as u64);
         if Instant::now() >= next_sample {
             next_sample += Duration::from_secs_f64(a.sample_s);
-            let mut procs: Vec<(String, Option<u32>)> = vec![
-                ("mock".into(), mock.id()),
-                ("soak+relay".into(), Some(std::process::id())),
-            ];
-            procs.extend(
-                bridges
-                    .iter()
-                    .map(|(id, c)| (format!("bridge-{id}"), c.id())),
-            );
-            procs.push((
-                "mothership-primary".into(),
-                sup.primary.as_ref().and_then(|c| c.id()),
-            ));
-            procs.push((
-                "mothership-backup".into(),
-                sup.backup.as_ref().and_then(|c| c.id()),
-            ));
-            for (name, pid) in procs {
-                if let Some((cpu_s, rss_kib)) = pid.and_then(proc_sample) {
-                    samples.push(Sample {
-                        t_s: t,
-                        process: name,
-                        cpu_s,
-                        rss_kib,
-                    });
-                }
-            }
-            if let Ok(st) =
-                crate::demo::control(ready.control, &serde_json::json!({"cmd": "status"})).await
-            {
-                let d: u64 = st["vehicles"]
-                    .as_array()
-                    .map(|vs| {
-                        vs.iter()
-                            .map(|v| {
-                                v["rx_dropped"].as_u64().unwrap_or(0)
-                                    + v["lost"].as_u64().unwrap_or(0)
-                            })
-                            .sum()
-                    })
-                    .unwrap_or(0);
-                mock_dropped.push((t, d));
-            }
+            sample_swarm(swarm, t, &mut flown).await;
         }
-        // The next mission once every operational UAV has held its goal for 2 s.
+        missions
+            .step(&swarm.client, &mut flown.mission_times, &pb)
+            .await;
+    }
+    pb.finish_and_clear();
+    flown
+}
+
+/// One /proc sample of every process of the run at `t` s, and the mock's drops so far.
+async fn sample_swarm(swarm: &Swarm, t: f64, flown: &mut Flown) {
+    let mut procs: Vec<(String, Option<u32>)> = vec![
+        ("mock".into(), swarm.mock.id()),
+        ("soak+relay".into(), Some(std::process::id())),
+    ];
+    procs.extend(
+        swarm
+            .bridges
+            .iter()
+            .map(|(id, c)| (format!("bridge-{id}"), c.id())),
+    );
+    procs.push((
+        "mothership-primary".into(),
+        swarm.sup.primary.as_ref().and_then(|c| c.id()),
+    ));
+    procs.push((
+        "mothership-backup".into(),
+        swarm.sup.backup.as_ref().and_then(|c| c.id()),
+    ));
+    for (name, pid) in procs {
+        if let Some((cpu_s, rss_kib)) = pid.and_then(proc_sample) {
+            flown.samples.push(Sample {
+                t_s: t,
+                process: name,
+                cpu_s,
+                rss_kib,
+            });
+        }
+    }
+    if let Ok(st) =
+        crate::demo::control(swarm.ready.control, &serde_json::json!({"cmd": "status"})).await
+    {
+        let d: u64 = st["vehicles"]
+            .as_array()
+            .map(|vs| {
+                vs.iter()
+                    .map(|v| {
+                        v["rx_dropped"].as_u64().unwrap_or(0) + v["lost"].as_u64().unwrap_or(0)
+                    })
+                    .sum()
+            })
+            .unwrap_or(0);
+        flown.mock_dropped.push((t, d));
+    }
+}
+
+/// The repeated missions: the fleet's goals and its starts in turn.
+struct Missions {
+    goal_sets: [Vec<[f64; 2]>; 2],
+    /// The set the next mission flies to.
+    next_set: usize,
+    started: Instant,
+    at_goal_since: Option<Instant>,
+}
+
+impl Missions {
+    /// The first mission (to the fleet's goals) is flying; the next goes back to the starts.
+    fn new(fleet: &Fleet) -> Self {
+        Self {
+            goal_sets: [
+                fleet.uavs.iter().map(|u| u.goal).collect::<Vec<_>>(),
+                fleet.uavs.iter().map(|u| u.start).collect::<Vec<_>>(),
+            ],
+            next_set: 1,
+            started: Instant::now(),
+            at_goal_since: None,
+        }
+    }
+
+    /// Sends the next mission once every operational UAV has held its goal for 2 s (the time of
+    /// the one done goes to `times`).
+    async fn step(
+        &mut self,
+        client: &laei_fleet::Client,
+        times: &mut Vec<f64>,
+        pb: &indicatif::ProgressBar,
+    ) {
         let Ok(status) = client.call("GET", "/status", None).await else {
-            continue;
+            return;
         };
         let uavs = status["uavs"].as_array().cloned().unwrap_or_default();
         let all_there = !uavs.is_empty()
@@ -283,16 +419,16 @@ pub async fn run(a: SoakArgs) -> Result<()> {
                 .filter(|u| u["failed"] != true)
                 .all(|u| u["at_goal"] == true);
         if !all_there {
-            at_goal_since = None;
-            continue;
+            self.at_goal_since = None;
+            return;
         }
-        let since = *at_goal_since.get_or_insert_with(Instant::now);
+        let since = *self.at_goal_since.get_or_insert_with(Instant::now);
         if since.elapsed() < Duration::from_secs(2) {
-            continue;
+            return;
         }
-        at_goal_since = None;
-        mission_times.push(mission_started.elapsed().as_secs_f64());
-        let goals: Vec<serde_json::Value> = goal_sets[next_set]
+        self.at_goal_since = None;
+        times.push(self.started.elapsed().as_secs_f64());
+        let goals: Vec<serde_json::Value> = self.goal_sets[self.next_set]
             .iter()
             .map(|g| serde_json::json!([g[0], g[1]]))
             .collect();
@@ -305,35 +441,13 @@ pub async fn run(a: SoakArgs) -> Result<()> {
             .await
         {
             Ok(_) => {
-                next_set = 1 - next_set;
-                mission_started = Instant::now();
-                pb.set_message(format!("{} missions", mission_times.len()));
+                self.next_set = 1 - self.next_set;
+                self.started = Instant::now();
+                pb.set_message(format!("{} missions", times.len()));
             }
             Err(e) => tracing::warn!("could not send the next mission: {e:#}"),
         }
     }
-    pb.finish_and_clear();
-
-    let final_status = crate::demo::control(ready.control, &serde_json::json!({"cmd": "status"}))
-        .await
-        .unwrap_or_default();
-    for (_, c) in bridges.iter_mut() {
-        sigint(c).await;
-    }
-    let supervision = sup.stop(0.0).await;
-    let _ = crate::demo::control(ready.control, &serde_json::json!({"cmd": "shutdown"})).await;
-    let _ = tokio::time::timeout(Duration::from_secs(5), mock.wait()).await;
-
-    write_results(
-        &a,
-        duration,
-        &bridges.iter().map(|b| b.0).collect::<Vec<_>>(),
-        samples,
-        mission_times,
-        &mock_dropped,
-        final_status["collisions"].as_u64().unwrap_or(0),
-        supervision.detections,
-    )
 }
 
 type Points = Vec<(f64, f64)>;
