@@ -15,8 +15,8 @@
 //! | R2 congestion | `neighbours_within_2_alpha ≥ 2`; `c = min(n − 1, 4)/4 ∈ (0, 1]` | `α_avoid ×(1 + c)`, `α_safe ×(1 + 0.25c)`, `v_max ×(1 − 0.3c)` |
 //! | R3 final approach | `progress ≥ 0.9` | `τ_reassign ×2` (no late goal churn), `v_max ×0.8` |
 //! | R4 swarm lost UAVs | `failures_in_swarm ≥ 1` | `ρ_recover + 0.2·failures`, `τ_reassign ×0.5` (take over orphaned goals readily) |
-//! | R5 recovering | `recovering` | `ρ_recover = max(ρ_recover, 0.8)`, `v_max ×0.85`, `α_safe ×1.2` (stable degraded operation) |
-//! | R6 squeeze | `stalled`: short of its goal, no progress for 3 s, no parked neighbour to swap goals with (`supervisor::stall`) | `α_safe ×0.6`, `v_max ×0.5` (through a gap the full margin closes, slowly; undone once it moves) |
+//! | R5 recovering | `recovering` | `ρ_recover = max(ρ_recover, 0.8)` (it slowed too, `v_max ×0.85` and `α_safe ×1.2`, until measured: with UAV 3 lost at step 40 on seeds 1–100 that cost 28 steps, 159.8 against 131.6, and two completions, 95 against 97, for no collision avoided, 0 either way, and the same minimum separation, 0.21; `docs/evaluation.md`) |
+//! | R6 squeeze | `stalled`: short of its goal, no progress for 3 s, no parked neighbour to swap goals with (`supervisor::stall`) | `α_safe ×0.8`, `v_max ×0.5` (through a gap the full margin closes, slowly; undone once it moves; the supervisor floors `α_safe` at `2.5·uav_radius`, so two discs never touch) |
 //! | clamp | always | each entry into `[min, max]` of [`EtaBounds`] |
 //!
 //! Default bounds: `α_safe ∈ [0.05, 0.6]`, `α_avoid ∈ [0, 5]`, `v_max ∈ [0.05, 1]`,
@@ -160,12 +160,10 @@ pub fn recommend_with_bounds(base: &Eta, ctx: &UavContext, bounds: &EtaBounds) -
     // R5 recovering.
     if ctx.recovering {
         e.rho_recover = e.rho_recover.max(0.8);
-        e.v_max *= 0.85;
-        e.alpha_safe *= 1.2;
     }
     // R6 squeeze.
     if ctx.stalled {
-        e.alpha_safe *= 0.6;
+        e.alpha_safe *= 0.8;
         e.v_max *= 0.5;
     }
     let (lo, hi) = (bounds.min, bounds.max);
@@ -258,8 +256,11 @@ mod tests {
             recovering: true,
             ..Default::default()
         });
-        assert!(
-            recov.rho_recover >= 0.8 && recov.v_max < b.v_max && recov.alpha_safe > b.alpha_safe
+        assert!(recov.rho_recover >= 0.8);
+        assert_eq!(
+            (recov.v_max, recov.alpha_safe),
+            (b.v_max, b.alpha_safe),
+            "a recovery does not slow the swarm (measured: no collision avoided)"
         );
     }
 

@@ -902,6 +902,13 @@ impl Supervisor {
     fn apply_eta_rules_inner(&mut self, now: Duration) -> Vec<u8> {
         let ops = self.operational();
         let recovering = self.recovering_until.is_some_and(|t| now < t);
+        // No rule takes α_safe (centre to centre between UAVs) to where two discs could touch:
+        // at least 2.5 UAV radii, or the mission's own α_safe if that is smaller.
+        let mut bounds = eta::EtaBounds::default();
+        bounds.min.alpha_safe = bounds
+            .min
+            .alpha_safe
+            .max((2.5 * self.cfg.uav_radius).min(self.cfg.base_eta.alpha_safe));
         let mut changed = Vec::new();
         for (id, p) in &ops {
             let cur = self.eta.get(id).copied().unwrap_or(self.cfg.base_eta);
@@ -929,7 +936,7 @@ impl Supervisor {
                 recovering,
                 stalled: self.squeezed.contains(id),
             };
-            let Ok(next) = eta::recommend(&self.cfg.base_eta, &ctx) else {
+            let Ok(next) = eta::recommend_with_bounds(&self.cfg.base_eta, &ctx, &bounds) else {
                 continue;
             };
             let differs = cur
