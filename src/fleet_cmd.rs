@@ -137,7 +137,80 @@ pub async fn run(a: FleetArgs) -> Result<()> {
     }
 }
 
+/// Runs one `laei fleet` subcommand: the status views ask every supervisor, every other request
+/// goes to the leader (a standby refuses them).
 async fn run_inner(a: FleetArgs) -> Result<()> {
+    let clients = connect(&a)?;
+    let json = a.json;
+    match &a.cmd {
+        FleetCmd::Status => status(&clients, json).await,
+        FleetCmd::Watch { every, count } => watch(&clients, *every, *count, json).await,
+        FleetCmd::Assign { uav, x, y } => {
+            assign(find_leader(&clients).await?, *uav, *x, *y, json).await
+        }
+        FleetCmd::Fail { uav } => {
+            let c = find_leader(&clients).await?;
+            let answer = c
+                .call("POST", "/fail", Some(serde_json::json!({"uav": uav})))
+                .await?;
+            print_answer(&answer, json)
+        }
+        FleetCmd::Reinstate { uav } => reinstate(find_leader(&clients).await?, *uav, json).await,
+        FleetCmd::Params {
+            uav,
+            alpha_safe,
+            alpha_avoid,
+            v_max,
+            tau_comm,
+            tau_reassign,
+            rho_recover,
+        } => {
+            let c = find_leader(&clients).await?;
+            let eta = eta_entries([
+                ("alpha_safe", alpha_safe),
+                ("alpha_avoid", alpha_avoid),
+                ("v_max", v_max),
+                ("tau_comm", tau_comm),
+                ("tau_reassign", tau_reassign),
+                ("rho_recover", rho_recover),
+            ]);
+            set_params(c, *uav, eta, json).await
+        }
+        FleetCmd::Goals { goals } if goals.is_empty() => {
+            let answer = find_leader(&clients)
+                .await?
+                .call("GET", "/goals", None)
+                .await?;
+            print_answer(&answer, json)
+        }
+        FleetCmd::Goals { goals } => set_goals(find_leader(&clients).await?, goals, json).await,
+        FleetCmd::Launch { uavs, force, wait } => {
+            launch(find_leader(&clients).await?, uavs, *force, *wait, json).await
+        }
+        FleetCmd::Start { uav } => {
+            mission_command(find_leader(&clients).await?, "start", *uav, json).await
+        }
+        FleetCmd::Hold { uav } => {
+            mission_command(find_leader(&clients).await?, "hold", *uav, json).await
+        }
+        FleetCmd::Land { uav } => {
+            mission_command(find_leader(&clients).await?, "land", *uav, json).await
+        }
+        FleetCmd::Rtl { uav } => {
+            mission_command(find_leader(&clients).await?, "rtl", *uav, json).await
+        }
+    }
+}
+
+/// The leader's client: every supervisor asked, the active one with the highest term (an
+/// error naming each supervisor's answer when none leads).
+async fn find_leader(clients: &[Client]) -> Result<&Client> {
+    SwarmView::gather(clients).await.leader_client(clients)
+}
+
+/// One client per supervisor: the addresses and token from the flags, else the fleet file,
+/// else the default ports on localhost.
+fn connect(a: &FleetArgs) -> Result<Vec<Client>> {
     let fleet = laei_config::Fleet::load(&a.fleet).ok();
     let addrs: Vec<String> = if !a.admin.is_empty() {
         a.admin.clone()
@@ -159,177 +232,178 @@ async fn run_inner(a: FleetArgs) -> Result<()> {
         (None, Some(f)) => f.admin_token(&a.fleet)?,
         (None, None) => None,
     };
-    let clients: Vec<Client> = addrs
+    Ok(addrs
         .into_iter()
         .map(|addr| Client::new(addr, token.clone()))
-        .collect();
-    let cmd =
-        |uav: Option<u8>, command: &str| serde_json::json!({ "uav": uav, "command": command });
-    // Requests go to the leader (a standby refuses them).
-    let c: &Client = match &a.cmd {
-        FleetCmd::Status | FleetCmd::Watch { .. } => &clients[0],
-        _ => SwarmView::gather(&clients).await.leader_client(&clients)?,
-    };
-    let answer = match &a.cmd {
-        FleetCmd::Status => {
-            let view = SwarmView::gather(&clients).await;
-            let v = view.json()?;
-            if !a.json {
-                view.print()?;
-                return Ok(());
-            }
-            v
-        }
-        FleetCmd::Watch { every, count } => {
-            use std::io::IsTerminal;
-            let terminal = std::io::stdout().is_terminal();
-            let mut n = 0;
-            loop {
-                // An outage is a line of the view, never the end of the watch.
-                let view = SwarmView::gather(&clients).await;
-                if a.json {
-                    println!("{}", view.json().unwrap_or_else(|e| serde_json::json!({"ok": false, "error": format!("{e:#}"), "supervisors": view.supervisors_json()})));
-                } else {
-                    if terminal {
-                        print!("\x1b[2J\x1b[H");
-                    } else if n > 0 {
-                        println!();
-                    }
-                    view.print_or_outage();
-                }
-                n += 1;
-                if *count > 0 && n >= *count {
-                    return Ok(());
-                }
-                tokio::time::sleep(Duration::from_secs_f64(every.max(0.1))).await;
-            }
-        }
-        FleetCmd::Assign { uav, x, y } => {
-            let answer = c
-                .call(
-                    "POST",
-                    "/assign",
-                    Some(serde_json::json!({"uav": uav, "x": x, "y": y})),
-                )
-                .await?;
-            let report = guidance_answers(c, &answer, &[*uav], Guidance::Goal).await?;
-            return print_answers("assign", &answer, &report, a.json);
-        }
-        FleetCmd::Fail { uav } => {
-            c.call("POST", "/fail", Some(serde_json::json!({"uav": uav})))
-                .await?
-        }
-        FleetCmd::Reinstate { uav } => {
-            let answer = c
-                .call("POST", "/reinstate", Some(serde_json::json!({"uav": uav})))
-                .await?;
-            // Every UAV not failed flies a new assignment: each one's answer.
-            let ids = guided_uavs(c).await?;
-            let report = guidance_answers(c, &answer, &ids, Guidance::Goal).await?;
-            return print_answers("reinstate", &answer, &report, a.json);
-        }
-        FleetCmd::Params {
-            uav,
-            alpha_safe,
-            alpha_avoid,
-            v_max,
-            tau_comm,
-            tau_reassign,
-            rho_recover,
-        } => {
-            let mut eta = serde_json::Map::new();
-            for (k, v) in [
-                ("alpha_safe", alpha_safe),
-                ("alpha_avoid", alpha_avoid),
-                ("v_max", v_max),
-                ("tau_comm", tau_comm),
-                ("tau_reassign", tau_reassign),
-                ("rho_recover", rho_recover),
-            ] {
-                if let Some(v) = v {
-                    eta.insert(k.into(), serde_json::json!(v));
-                }
-            }
-            let answer = c
-                .call(
-                    "POST",
-                    "/params",
-                    Some(serde_json::json!({"uav": uav, "eta": eta})),
-                )
-                .await?;
-            let ids = addressed(c, *uav).await?;
-            let report = guidance_answers(c, &answer, &ids, Guidance::Eta).await?;
-            return print_answers("params", &answer, &report, a.json);
-        }
-        FleetCmd::Goals { goals } if goals.is_empty() => c.call("GET", "/goals", None).await?,
-        FleetCmd::Goals { goals } => {
-            let mut parsed = Vec::new();
-            for g in goals {
-                let (x, y) = g
-                    .split_once(',')
-                    .with_context(|| format!("goal {g:?}: expected x,y"))?;
-                let x: f64 = x.trim().parse().with_context(|| format!("goal {g:?}: x"))?;
-                let y: f64 = y.trim().parse().with_context(|| format!("goal {g:?}: y"))?;
-                parsed.push([x, y]);
-            }
-            let answer = c
-                .call(
-                    "POST",
-                    "/goals",
-                    Some(serde_json::json!({ "goals": parsed })),
-                )
-                .await?;
-            // Every operational UAV got one of the goals.
-            let ids = guided_uavs(c).await?;
-            let report = guidance_answers(c, &answer, &ids, Guidance::Goal).await?;
-            return print_answers("goals", &answer, &report, a.json);
-        }
-        FleetCmd::Launch { uavs, force, wait } => {
-            let body = serde_json::json!({
-                "uavs": (!uavs.is_empty()).then_some(uavs),
-                "force": force,
-            });
-            let answer = c.call("POST", "/launch", Some(body)).await?;
-            let report = launch_answers(c, &answer, *wait).await?;
-            if a.json {
-                println!(
-                    "{}",
-                    serde_json::json!({ "request": answer, "uavs": report })
-                );
-            } else {
-                for (id, line) in &report {
-                    println!("UAV {id}: {}", line["answer"].as_str().unwrap_or("?"));
-                }
-            }
-            let launched = report.values().filter(|r| r["launched"] == true).count();
-            if launched < report.len() {
-                bail!("{launched} of {} UAVs launched", report.len());
-            }
-            return Ok(());
-        }
-        FleetCmd::Start { uav }
-        | FleetCmd::Hold { uav }
-        | FleetCmd::Land { uav }
-        | FleetCmd::Rtl { uav } => {
-            let name = match &a.cmd {
-                FleetCmd::Start { .. } => "start",
-                FleetCmd::Hold { .. } => "hold",
-                FleetCmd::Land { .. } => "land",
-                _ => "rtl",
-            };
-            let answer = c.call("POST", "/command", Some(cmd(*uav, name))).await?;
-            let report = command_answers(c, &answer, COMMAND_WAIT_S).await?;
-            return print_answers(name, &answer, &report, a.json);
-        }
-    };
-    if a.json {
+        .collect())
+}
+
+/// Prints a plain answer: its JSON, `ok (term …, epoch …)`, or the answer pretty-printed.
+fn print_answer(answer: &serde_json::Value, json: bool) -> Result<()> {
+    if json {
         println!("{answer}");
     } else if answer.get("ok").is_some() {
         println!("ok (term {}, epoch {})", answer["term"], answer["epoch"]);
     } else {
-        println!("{}", serde_json::to_string_pretty(&answer)?);
+        println!("{}", serde_json::to_string_pretty(answer)?);
     }
     Ok(())
+}
+
+/// `laei fleet status`: every supervisor asked once, the table or its JSON.
+async fn status(clients: &[Client], json: bool) -> Result<()> {
+    let view = SwarmView::gather(clients).await;
+    let v = view.json()?;
+    if !json {
+        view.print()?;
+        return Ok(());
+    }
+    print_answer(&v, json)
+}
+
+/// `laei fleet watch`: the status every `every` seconds, `count` times (0: forever).
+async fn watch(clients: &[Client], every: f64, count: u32, json: bool) -> Result<()> {
+    use std::io::IsTerminal;
+    let terminal = std::io::stdout().is_terminal();
+    let mut n = 0;
+    loop {
+        // An outage is a line of the view, never the end of the watch.
+        let view = SwarmView::gather(clients).await;
+        if json {
+            println!("{}", view.json().unwrap_or_else(|e| serde_json::json!({"ok": false, "error": format!("{e:#}"), "supervisors": view.supervisors_json()})));
+        } else {
+            if terminal {
+                print!("\x1b[2J\x1b[H");
+            } else if n > 0 {
+                println!();
+            }
+            view.print_or_outage();
+        }
+        n += 1;
+        if count > 0 && n >= count {
+            return Ok(());
+        }
+        tokio::time::sleep(Duration::from_secs_f64(every.max(0.1))).await;
+    }
+}
+
+/// `laei fleet assign`: a new goal for one UAV, and its answer.
+async fn assign(c: &Client, uav: u8, x: f64, y: f64, json: bool) -> Result<()> {
+    let answer = c
+        .call(
+            "POST",
+            "/assign",
+            Some(serde_json::json!({"uav": uav, "x": x, "y": y})),
+        )
+        .await?;
+    let report = guidance_answers(c, &answer, &[uav], Guidance::Goal).await?;
+    print_answers("assign", &answer, &report, json)
+}
+
+/// `laei fleet reinstate`: the UAV back in the swarm, and every guided UAV's answer.
+async fn reinstate(c: &Client, uav: u8, json: bool) -> Result<()> {
+    let answer = c
+        .call("POST", "/reinstate", Some(serde_json::json!({"uav": uav})))
+        .await?;
+    // Every UAV not failed flies a new assignment: each one's answer.
+    let ids = guided_uavs(c).await?;
+    let report = guidance_answers(c, &answer, &ids, Guidance::Goal).await?;
+    print_answers("reinstate", &answer, &report, json)
+}
+
+/// The η entries given on the command line, by their API names.
+fn eta_entries<const N: usize>(
+    entries: [(&str, &Option<f64>); N],
+) -> serde_json::Map<String, serde_json::Value> {
+    let mut eta = serde_json::Map::new();
+    for (k, v) in entries {
+        if let Some(v) = v {
+            eta.insert(k.into(), serde_json::json!(v));
+        }
+    }
+    eta
+}
+
+/// `laei fleet params`: new η entries for one UAV (or all), and each addressed UAV's answer.
+async fn set_params(
+    c: &Client,
+    uav: Option<u8>,
+    eta: serde_json::Map<String, serde_json::Value>,
+    json: bool,
+) -> Result<()> {
+    let answer = c
+        .call(
+            "POST",
+            "/params",
+            Some(serde_json::json!({"uav": uav, "eta": eta})),
+        )
+        .await?;
+    let ids = addressed(c, uav).await?;
+    let report = guidance_answers(c, &answer, &ids, Guidance::Eta).await?;
+    print_answers("params", &answer, &report, json)
+}
+
+/// The `x,y` goals of `laei fleet goals`, parsed.
+fn parse_goals(goals: &[String]) -> Result<Vec<[f64; 2]>> {
+    let mut parsed = Vec::new();
+    for g in goals {
+        let (x, y) = g
+            .split_once(',')
+            .with_context(|| format!("goal {g:?}: expected x,y"))?;
+        let x: f64 = x.trim().parse().with_context(|| format!("goal {g:?}: x"))?;
+        let y: f64 = y.trim().parse().with_context(|| format!("goal {g:?}: y"))?;
+        parsed.push([x, y]);
+    }
+    Ok(parsed)
+}
+
+/// `laei fleet goals X,Y …`: new goals for the swarm, and every guided UAV's answer.
+async fn set_goals(c: &Client, goals: &[String], json: bool) -> Result<()> {
+    let parsed = parse_goals(goals)?;
+    let answer = c
+        .call(
+            "POST",
+            "/goals",
+            Some(serde_json::json!({ "goals": parsed })),
+        )
+        .await?;
+    // Every operational UAV got one of the goals.
+    let ids = guided_uavs(c).await?;
+    let report = guidance_answers(c, &answer, &ids, Guidance::Goal).await?;
+    print_answers("goals", &answer, &report, json)
+}
+
+/// `laei fleet launch`: each UAV's own answer; fails unless every one launched.
+async fn launch(c: &Client, uavs: &[u8], force: bool, wait: f64, json: bool) -> Result<()> {
+    let body = serde_json::json!({
+        "uavs": (!uavs.is_empty()).then_some(uavs),
+        "force": force,
+    });
+    let answer = c.call("POST", "/launch", Some(body)).await?;
+    let report = launch_answers(c, &answer, wait).await?;
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({ "request": answer, "uavs": report })
+        );
+    } else {
+        for (id, line) in &report {
+            println!("UAV {id}: {}", line["answer"].as_str().unwrap_or("?"));
+        }
+    }
+    let launched = report.values().filter(|r| r["launched"] == true).count();
+    if launched < report.len() {
+        bail!("{launched} of {} UAVs launched", report.len());
+    }
+    Ok(())
+}
+
+/// `laei fleet start|hold|land|rtl`: the mission command `name`, and each UAV's answer.
+async fn mission_command(c: &Client, name: &str, uav: Option<u8>, json: bool) -> Result<()> {
+    let body = serde_json::json!({ "uav": uav, "command": name });
+    let answer = c.call("POST", "/command", Some(body)).await?;
+    let report = command_answers(c, &answer, COMMAND_WAIT_S).await?;
+    print_answers(name, &answer, &report, json)
 }
 
 /// What every supervisor of the fleet says, asked at once: the console's picture of who leads.

@@ -30,6 +30,22 @@ impl Fleet {
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.transform.validate()?;
+        self.validate_policy()?;
+        self.validate_mission()?;
+        checks::guidance_within_link_bounds(&self.guidance)?;
+        self.validate_control()?;
+        self.validate_swarm_clock()?;
+        self.validate_mothership()?;
+        self.validate_px4()?;
+        self.validate_swarm_endpoints()?;
+        self.validate_uavs()?;
+        self.validate_obstacles()?;
+        checks::goals_apart(self)?;
+        self.validate_local_frames()
+    }
+
+    /// `[policy]`: the model directory must be named.
+    fn validate_policy(&self) -> Result<(), ConfigError> {
         if self.policy.model.trim().is_empty() {
             return Err(invalid(
                 "policy.model",
@@ -37,6 +53,11 @@ impl Fleet {
                 "must name the model directory",
             ));
         }
+        Ok(())
+    }
+
+    /// `[mission]`: radii, hold and timeout, and well-ordered finite bounds.
+    fn validate_mission(&self) -> Result<(), ConfigError> {
         let m = &self.mission;
         positive("mission.goal_radius", m.goal_radius)?;
         positive("mission.uav_radius", m.uav_radius)?;
@@ -52,7 +73,11 @@ impl Fleet {
                 "must be [x_min, y_min, x_max, y_max] with min < max",
             ));
         }
-        checks::guidance_within_link_bounds(&self.guidance)?;
+        Ok(())
+    }
+
+    /// `[control]`: loop and setpoint rates, timeouts, and the braking model.
+    fn validate_control(&self) -> Result<(), ConfigError> {
         let c = &self.control;
         rate("control.rate_hz", c.rate_hz)?;
         rate("control.setpoint_rate_hz", c.setpoint_rate_hz)?;
@@ -77,6 +102,11 @@ impl Fleet {
             seconds(field, v, true)?;
         }
         seconds("control.climb_timeout_s", c.climb_timeout_s, false)?;
+        Ok(())
+    }
+
+    /// `swarm.clock_window_s`: positive and at most 300 s.
+    fn validate_swarm_clock(&self) -> Result<(), ConfigError> {
         seconds("swarm.clock_window_s", self.swarm.clock_window_s, false)?;
         if self.swarm.clock_window_s > 300.0 {
             return Err(invalid(
@@ -85,6 +115,11 @@ impl Fleet {
                 "must be at most 300 s (a wider window reopens replays of old captures)",
             ));
         }
+        Ok(())
+    }
+
+    /// `[mothership]`: system ids (none a UAV's), timers, battery floor and admin ports.
+    fn validate_mothership(&self) -> Result<(), ConfigError> {
         let ms = &self.mothership;
         if ms.primary_sysid == 0 || ms.backup_sysid == 0 || ms.primary_sysid == ms.backup_sysid {
             return Err(invalid(
@@ -136,6 +171,11 @@ impl Fleet {
                 "must differ from mothership.admin (two supervisors cannot share a port)",
             ));
         }
+        Ok(())
+    }
+
+    /// `[px4]`: link timeouts against the setpoint period, retry counts and muted streams.
+    fn validate_px4(&self) -> Result<(), ConfigError> {
         let p = &self.px4;
         seconds("px4.heartbeat_timeout_s", p.heartbeat_timeout_s, false)?;
         seconds("px4.command_timeout_s", p.command_timeout_s, false)?;
@@ -191,14 +231,20 @@ impl Fleet {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// `swarm.endpoints`: each one a HOST:PORT.
+    fn validate_swarm_endpoints(&self) -> Result<(), ConfigError> {
         for (i, e) in self.swarm.endpoints.iter().enumerate() {
             socket_addr(&format!("swarm.endpoints[{i}]"), e)?;
         }
-        self.validate_uavs()?;
-        self.validate_obstacles()?;
-        checks::goals_apart(self)?;
-        // Every UAV's own frame exists (layering can put one below its origin) and holds its
-        // start and goal (a huge scale can overflow).
+        Ok(())
+    }
+
+    /// Every UAV's own frame exists (layering can put one below its origin) and holds its
+    /// start and goal (a huge scale can overflow).
+    fn validate_local_frames(&self) -> Result<(), ConfigError> {
         for (i, u) in self.uavs.iter().enumerate() {
             let t = self.transform_for(i)?;
             for (name, p) in [("start", u.start()), ("goal", u.goal())] {

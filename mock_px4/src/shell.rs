@@ -149,6 +149,58 @@ pub async fn run_until(
     let mut stop = std::pin::pin!(stop);
     check_options(&opts)?;
     opts.fleet.validate()?;
+    let params = vehicle_params(&opts);
+    let world = World::from_fleet(&opts.fleet, &params)?;
+    let remote_ip = resolve(&opts.remote_host).await?;
+    let gcs_remote = match gcs_link::parse_remote(&opts.gcs_remote)? {
+        Some((host, port)) => Some(SocketAddr::new(resolve(&host).await?, port)),
+        None => None,
+    };
+    let (in_tx, mut in_rx) = mpsc::channel::<Datagram>(4096);
+    let mut tasks = Tasks(Vec::new());
+    let start = Instant::now();
+    let wiring = Wiring {
+        opts: &opts,
+        remote_ip,
+        gcs_remote,
+        in_tx: &in_tx,
+        start,
+    };
+    let vehicles = wiring.bind_vehicles(&mut tasks).await?;
+    let (control_addr, mut ctl_rx) = start_control(&opts.control, &mut tasks).await?;
+    let _ = ready.send(Ready {
+        vehicles: vehicles.ready,
+        control: control_addr,
+    });
+
+    let mut shell = Shell::new(world, vehicles.links, vehicles.gcs, &opts.faults, start);
+    let mut kills = kill_schedule(&opts.faults);
+    let period = Duration::from_secs_f64(1.0 / opts.physics_hz);
+    let mut tick = tokio::time::interval(period);
+    tick.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    loop {
+        tokio::select! {
+            _ = &mut stop => break,
+            _ = tick.tick() => {
+                let now = start.elapsed();
+                shell.tick(now, period, &mut kills);
+                if opts.duration.is_some_and(|d| now >= d) {
+                    break;
+                }
+            }
+            Some(d) = in_rx.recv() => shell.arrive(d),
+            Some(req) = ctl_rx.recv() => {
+                if shell.control(req).await == Effect::Shutdown {
+                    break;
+                }
+            }
+        }
+    }
+    shell.finish(tasks)
+}
+
+/// The vehicle parameters, with the battery drain and pre-arm time the options override.
+fn vehicle_params(opts: &MockOptions) -> VehicleParams {
     let mut params = VehicleParams::default();
     if let Some(d) = opts.faults.battery_drain_per_s {
         params.battery_drain_per_s = d;
@@ -156,38 +208,70 @@ pub async fn run_until(
     if let Some(p) = opts.prearm_s {
         params.prearm_s = p;
     }
-    let world = World::from_fleet(&opts.fleet, &params)?;
-    let remote_ip = resolve(&opts.remote_host).await?;
-    let gcs_remote = match gcs_link::parse_remote(&opts.gcs_remote)? {
-        Some((host, port)) => Some(SocketAddr::new(resolve(&host).await?, port)),
-        None => None,
-    };
-    let mut gcs = Vec::new();
-    let (in_tx, mut in_rx) = mpsc::channel::<Datagram>(4096);
-    let mut tasks = Tasks(Vec::new());
-    let mut links = Vec::new();
-    let mut ready_vehicles = Vec::new();
-    let start = Instant::now();
-    for (i, uav) in opts.fleet.uavs.iter().enumerate() {
-        let port = |base: u16| {
-            if base == 0 {
-                Ok(0)
-            } else {
-                u16::try_from(i)
-                    .ok()
-                    .and_then(|i| base.checked_add(i))
-                    .ok_or_else(|| MockError::Invalid(format!("port {base} + {i} overflows")))
-            }
+    params
+}
+
+/// Port `base + i` for vehicle `i` (`base` 0: let the system pick, for every vehicle).
+fn vehicle_port(base: u16, i: usize) -> Result<u16, MockError> {
+    if base == 0 {
+        Ok(0)
+    } else {
+        u16::try_from(i)
+            .ok()
+            .and_then(|i| base.checked_add(i))
+            .ok_or_else(|| MockError::Invalid(format!("port {base} + {i} overflows")))
+    }
+}
+
+/// What binding the vehicles' sockets needs: the options, resolved remotes, the inbound channel
+/// and the clock its datagrams are stamped with.
+struct Wiring<'a> {
+    opts: &'a MockOptions,
+    remote_ip: IpAddr,
+    gcs_remote: Option<SocketAddr>,
+    in_tx: &'a mpsc::Sender<Datagram>,
+    start: Instant,
+}
+
+/// Every vehicle's links, in fleet order, and where they are.
+struct BoundVehicles {
+    links: Vec<VLink>,
+    gcs: Vec<GcsLink>,
+    ready: Vec<ReadyVehicle>,
+}
+
+impl Wiring<'_> {
+    /// Binds every vehicle's two sockets, in fleet order, with a reader task on each.
+    async fn bind_vehicles(&self, tasks: &mut Tasks) -> Result<BoundVehicles, MockError> {
+        let mut bound = BoundVehicles {
+            links: Vec::new(),
+            gcs: Vec::new(),
+            ready: Vec::new(),
         };
-        let listen = SocketAddr::from(([127, 0, 0, 1], port(opts.listen_base)?));
+        for (i, uav) in self.opts.fleet.uavs.iter().enumerate() {
+            self.bind_vehicle(i, uav, tasks, &mut bound).await?;
+        }
+        Ok(bound)
+    }
+
+    /// Vehicle `i`'s onboard socket (and `.tlog`), then its GCS socket, each with a reader task.
+    async fn bind_vehicle(
+        &self,
+        i: usize,
+        uav: &laei_config::Uav,
+        tasks: &mut Tasks,
+        bound: &mut BoundVehicles,
+    ) -> Result<(), MockError> {
+        let opts = self.opts;
+        let listen = SocketAddr::from(([127, 0, 0, 1], vehicle_port(opts.listen_base, i)?));
         let sock = Arc::new(
             UdpSocket::bind(listen)
                 .await
                 .map_err(io_err(format!("bind UDP {listen}")))?,
         );
         let local = sock.local_addr().map_err(io_err("local address"))?;
-        let remote_port = port(opts.remote_base)?;
-        let remote = SocketAddr::new(remote_ip, remote_port);
+        let remote_port = vehicle_port(opts.remote_base, i)?;
+        let remote = SocketAddr::new(self.remote_ip, remote_port);
         let tlog = match &opts.tlog_dir {
             Some(dir) => {
                 std::fs::create_dir_all(dir)
@@ -202,20 +286,22 @@ pub async fn run_until(
             i,
             Link::Onboard,
             Arc::clone(&sock),
-            in_tx.clone(),
-            start,
+            self.in_tx.clone(),
+            self.start,
         )));
-        let gsock = Arc::new(gcs_link::bind(port(opts.gcs_listen_base)?).await?);
+        let gsock = Arc::new(gcs_link::bind(vehicle_port(opts.gcs_listen_base, i)?).await?);
         let gcs_local = gsock.local_addr().map_err(io_err("GCS local address"))?;
         tasks.0.push(tokio::spawn(reader(
             i,
             Link::Gcs,
             Arc::clone(&gsock),
-            in_tx.clone(),
-            start,
+            self.in_tx.clone(),
+            self.start,
         )));
-        gcs.push(GcsLink::new(gsock, gcs_remote, uav.sysid()));
-        links.push(VLink {
+        bound
+            .gcs
+            .push(GcsLink::new(gsock, self.gcs_remote, uav.sysid()));
+        bound.links.push(VLink {
             sock,
             remote: (remote_port != 0).then_some(remote),
             peer: None,
@@ -225,109 +311,38 @@ pub async fn run_until(
             tx_frames: 0,
             lost: 0,
         });
-        ready_vehicles.push(ReadyVehicle {
+        bound.ready.push(ReadyVehicle {
             id: uav.id,
             sysid: uav.sysid(),
             listen: local,
             remote,
             gcs: gcs_local,
-            gcs_remote,
+            gcs_remote: self.gcs_remote,
         });
+        Ok(())
     }
-    let listener = TcpListener::bind(&opts.control)
-        .await
-        .map_err(io_err(format!("bind control {}", opts.control)))?;
-    let control_addr = listener.local_addr().map_err(io_err("control address"))?;
-    let (ctl_tx, mut ctl_rx) = mpsc::channel::<ControlReq>(64);
-    tasks.0.push(tokio::spawn(accept_control(listener, ctl_tx)));
-    let _ = ready.send(Ready {
-        vehicles: ready_vehicles,
-        control: control_addr,
-    });
+}
 
-    let f = &opts.faults;
-    let mut shell = Shell {
-        world,
-        links,
-        gcs,
-        faults: LinkFaults {
-            cuts: f
-                .cut
-                .iter()
-                .map(|&(i, at, d)| {
-                    (
-                        i,
-                        Duration::from_secs_f64(at),
-                        Duration::from_secs_f64(at + d),
-                    )
-                })
-                .collect(),
-            loss_pct: f.loss_pct,
-            latency: Duration::from_secs_f64(f.latency_ms / 1000.0),
-        },
-        rng: ChaCha8Rng::seed_from_u64(f.seed),
-        inbound: VecDeque::new(),
-        outbound: VecDeque::new(),
-        start,
-    };
-    let mut kills: Vec<(usize, Duration)> = f
-        .kill
+/// Binds the control socket and starts accepting on it: its address and the request channel.
+async fn start_control(
+    addr: &str,
+    tasks: &mut Tasks,
+) -> Result<(SocketAddr, mpsc::Receiver<ControlReq>), MockError> {
+    let listener = TcpListener::bind(addr)
+        .await
+        .map_err(io_err(format!("bind control {addr}")))?;
+    let control_addr = listener.local_addr().map_err(io_err("control address"))?;
+    let (ctl_tx, ctl_rx) = mpsc::channel::<ControlReq>(64);
+    tasks.0.push(tokio::spawn(accept_control(listener, ctl_tx)));
+    Ok((control_addr, ctl_rx))
+}
+
+/// The scheduled kills: vehicle index and the time it dies.
+fn kill_schedule(f: &Faults) -> Vec<(usize, Duration)> {
+    f.kill
         .iter()
         .map(|&(i, at)| (i, Duration::from_secs_f64(at)))
-        .collect();
-    let period = Duration::from_secs_f64(1.0 / opts.physics_hz);
-    let mut tick = tokio::time::interval(period);
-    tick.set_missed_tick_behavior(MissedTickBehavior::Skip);
-    loop {
-        tokio::select! {
-            _ = &mut stop => break,
-            _ = tick.tick() => {
-                let now = start.elapsed();
-                kills.retain(|&(i, at)| {
-                    if now >= at {
-                        shell.world.kill(i);
-                    }
-                    now < at
-                });
-                shell.advance(now, period);
-                if opts.duration.is_some_and(|d| now >= d) {
-                    break;
-                }
-            }
-            Some(d) = in_rx.recv() => shell.arrive(d),
-            Some(req) = ctl_rx.recv() => {
-                let now = start.elapsed();
-                shell.world.set_real_elapsed(now);
-                let counters: Vec<LinkCounters> = shell
-                    .links
-                    .iter()
-                    .map(|l| LinkCounters {
-                        rx: l.rx_stats(),
-                        tx_frames: l.tx_frames,
-                        lost: l.lost,
-                    })
-                    .collect();
-                let (response, effect) =
-                    control::handle(&mut shell.world, &mut shell.faults, &counters, now, &req.line);
-                if effect == Effect::Shutdown {
-                    let (done_tx, done_rx) = oneshot::channel();
-                    if req.reply.send((response, Some(done_tx))).is_ok() {
-                        let _ = tokio::time::timeout(Duration::from_secs(1), done_rx).await;
-                    }
-                    break;
-                }
-                let _ = req.reply.send((response, None));
-            }
-        }
-    }
-    for l in &mut shell.links {
-        if let Some(t) = &mut l.tlog {
-            t.flush()?;
-        }
-    }
-    shell.world.set_real_elapsed(start.elapsed());
-    drop(tasks);
-    Ok(shell.world.report())
+        .collect()
 }
 
 async fn reader(
@@ -402,6 +417,83 @@ async fn serve_control(stream: TcpStream, tx: mpsc::Sender<ControlReq>) {
 }
 
 impl Shell {
+    /// The loop's state at `start`: the bound links, the faults from the options, nothing queued.
+    fn new(world: World, links: Vec<VLink>, gcs: Vec<GcsLink>, f: &Faults, start: Instant) -> Self {
+        Shell {
+            world,
+            links,
+            gcs,
+            faults: LinkFaults {
+                cuts: f
+                    .cut
+                    .iter()
+                    .map(|&(i, at, d)| {
+                        (
+                            i,
+                            Duration::from_secs_f64(at),
+                            Duration::from_secs_f64(at + d),
+                        )
+                    })
+                    .collect(),
+                loss_pct: f.loss_pct,
+                latency: Duration::from_secs_f64(f.latency_ms / 1000.0),
+            },
+            rng: ChaCha8Rng::seed_from_u64(f.seed),
+            inbound: VecDeque::new(),
+            outbound: VecDeque::new(),
+            start,
+        }
+    }
+
+    /// A timer tick at `now`: the kills that are due, then [`Shell::advance`].
+    fn tick(&mut self, now: Duration, period: Duration, kills: &mut Vec<(usize, Duration)>) {
+        kills.retain(|&(i, at)| {
+            if now >= at {
+                self.world.kill(i);
+            }
+            now < at
+        });
+        self.advance(now, period);
+    }
+
+    /// Answers one control request; for `shutdown`, waits (up to 1 s) until the answer is written.
+    async fn control(&mut self, req: ControlReq) -> Effect {
+        let now = self.start.elapsed();
+        self.world.set_real_elapsed(now);
+        let counters: Vec<LinkCounters> = self
+            .links
+            .iter()
+            .map(|l| LinkCounters {
+                rx: l.rx_stats(),
+                tx_frames: l.tx_frames,
+                lost: l.lost,
+            })
+            .collect();
+        let (response, effect) =
+            control::handle(&mut self.world, &mut self.faults, &counters, now, &req.line);
+        if effect == Effect::Shutdown {
+            let (done_tx, done_rx) = oneshot::channel();
+            if req.reply.send((response, Some(done_tx))).is_ok() {
+                let _ = tokio::time::timeout(Duration::from_secs(1), done_rx).await;
+            }
+            return effect;
+        }
+        let _ = req.reply.send((response, None));
+        effect
+    }
+
+    /// The end of the run: the `.tlog`s flushed, the helper tasks stopped, the ground truth.
+    fn finish(mut self, tasks: Tasks) -> Result<WorldReport, MockError> {
+        for l in &mut self.links {
+            if let Some(t) = &mut l.tlog {
+                t.flush()?;
+            }
+        }
+        self.world.set_real_elapsed(self.start.elapsed());
+        drop(tasks);
+        Ok(self.world.report())
+    }
+
     fn is_cut(&self, index: usize, now: Duration) -> bool {
         self.faults
             .cuts

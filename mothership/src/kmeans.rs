@@ -128,6 +128,36 @@ pub fn kmeans(
     params: &KMeansParams,
     rng: &mut ChaCha8Rng,
 ) -> Result<KMeansResult> {
+    check_inputs(points, k, params)?;
+    let mut centroids = seed_plus_plus(points, k, rng);
+    let mut lloyd = Lloyd::new(points, k);
+    let mut iterations = 0;
+    let mut converged = false;
+    while iterations < params.max_iters {
+        iterations += 1;
+        if !lloyd.step(&mut centroids) {
+            converged = true;
+            break;
+        }
+    }
+    let labels = lloyd.labels;
+    let inertia = labels
+        .iter()
+        .zip(points)
+        .map(|(l, p)| d2(*p, centroids[*l]))
+        .sum();
+    Ok(KMeansResult {
+        centroids,
+        labels,
+        iterations,
+        inertia,
+        converged,
+    })
+}
+
+/// The errors of [`kmeans`], in its order: `k = 0`, non-finite points, too few points,
+/// `max_iters = 0`.
+fn check_inputs(points: &[VmasPos], k: usize, params: &KMeansParams) -> Result<()> {
     if k == 0 {
         return Err(MothershipError::ZeroClusters);
     }
@@ -145,9 +175,12 @@ pub fn kmeans(
             reason: "must be ≥ 1",
         });
     }
-    let n = points.len();
+    Ok(())
+}
 
-    // k-means++.
+/// k-means++ seeding: `k` initial centroids drawn from `rng` (needs `1 ≤ k ≤ points.len()`).
+fn seed_plus_plus(points: &[VmasPos], k: usize, rng: &mut ChaCha8Rng) -> Vec<VmasPos> {
+    let n = points.len();
     let mut centroids = Vec::with_capacity(k);
     centroids.push(points[rng.gen_range(0..n)]);
     let mut dist: Vec<f64> = points.iter().map(|p| d2(*p, centroids[0])).collect();
@@ -173,109 +206,171 @@ pub fn kmeans(
             *d = d.min(d2(*p, c));
         }
     }
+    centroids
+}
 
-    // Lloyd.
-    let mut labels = vec![usize::MAX; n];
-    let mut iterations = 0;
-    let mut converged = false;
-    let extent = bbox(points);
-    let mut sizes = vec![0usize; k];
-    let mut sum = vec![(0.0f64, 0.0f64); k];
-    let cell = {
-        let (lo, hi) = extent;
-        let area = ((hi.x - lo.x) * (hi.y - lo.y)).max(0.0);
-        let c = (2.0 * area / k as f64).sqrt();
-        if c.is_finite() && c > 0.0 {
-            c
-        } else {
-            ((hi.x - lo.x).max(hi.y - lo.y) / k as f64).max(1e-9)
-        }
-    };
-    // Structure-of-arrays copies and scratch for the small-k assignment step.
-    let small = k < GRID_FROM_K;
-    let (xs, ys): (Vec<f64>, Vec<f64>) = if small {
-        points.iter().map(|p| (p.x, p.y)).unzip()
-    } else {
-        (Vec::new(), Vec::new())
-    };
-    let (mut best, mut next) = if small {
-        (vec![f64::INFINITY; n], vec![0usize; n])
-    } else {
-        (Vec::new(), Vec::new())
-    };
-    while iterations < params.max_iters {
-        iterations += 1;
-        let mut changed = false;
-        if small {
-            assign_nearest(&xs, &ys, &centroids, &mut best, &mut next);
-            for (l, &j) in labels.iter_mut().zip(&next) {
-                changed |= *l != j;
-                *l = j;
+/// How the assignment step finds each point's nearest centroid.
+enum Assigner {
+    /// Fewer than [`GRID_FROM_K`] centroids: [`assign_nearest`] over structure-of-arrays copies
+    /// of the points, with its scratch.
+    Scan {
+        xs: Vec<f64>,
+        ys: Vec<f64>,
+        best: Vec<f64>,
+        next: Vec<usize>,
+    },
+    /// Many centroids: a [`PointGrid`] of them with this cell size over the points' extent.
+    Grid {
+        cell: f64,
+        extent: (VmasPos, VmasPos),
+    },
+}
+
+impl Assigner {
+    /// The assigner for `k` clusters of `points`.
+    fn new(points: &[VmasPos], k: usize) -> Self {
+        let n = points.len();
+        if k < GRID_FROM_K {
+            let (xs, ys) = points.iter().map(|p| (p.x, p.y)).unzip();
+            Self::Scan {
+                xs,
+                ys,
+                best: vec![f64::INFINITY; n],
+                next: vec![0usize; n],
             }
         } else {
-            let grid = PointGrid::new(&centroids, cell, Some(extent));
-            for (l, p) in labels.iter_mut().zip(points) {
-                let j = grid.nearest(*p).map_or(0, |(j, _)| j);
-                if *l != j {
+            let extent = bbox(points);
+            Self::Grid {
+                cell: grid_cell(extent, k),
+                extent,
+            }
+        }
+    }
+
+    /// Sets each point's label to its nearest centroid (ties → lowest index); true when any
+    /// label changed.
+    fn assign(&mut self, points: &[VmasPos], centroids: &[VmasPos], labels: &mut [usize]) -> bool {
+        let mut changed = false;
+        match self {
+            Self::Scan { xs, ys, best, next } => {
+                assign_nearest(xs, ys, centroids, best, next);
+                for (l, &j) in labels.iter_mut().zip(next.iter()) {
+                    changed |= *l != j;
                     *l = j;
-                    changed = true;
                 }
             }
-        }
-        // Sizes and sums in one pass (each waits on its own stores; together they overlap).
-        sizes.fill(0);
-        sum.fill((0.0, 0.0));
-        for (l, p) in labels.iter().zip(points) {
-            sizes[*l] += 1;
-            sum[*l].0 += p.x;
-            sum[*l].1 += p.y;
-        }
-        // Empty clusters take the farthest point of a cluster that can spare one.
-        if sizes.contains(&0) {
-            for j in 0..k {
-                if sizes[j] == 0 {
-                    let far = (0..n).filter(|&i| sizes[labels[i]] >= 2).max_by(|&a, &b| {
-                        d2(points[a], centroids[labels[a]])
-                            .total_cmp(&d2(points[b], centroids[labels[b]]))
-                    });
-                    if let Some(i) = far {
-                        sizes[labels[i]] -= 1;
-                        labels[i] = j;
-                        sizes[j] = 1;
+            Self::Grid { cell, extent } => {
+                let grid = PointGrid::new(centroids, *cell, Some(*extent));
+                for (l, p) in labels.iter_mut().zip(points) {
+                    let j = grid.nearest(*p).map_or(0, |(j, _)| j);
+                    if *l != j {
+                        *l = j;
                         changed = true;
                     }
                 }
             }
-            // The sums again, in point order, for the labels as they now are.
-            sum.fill((0.0, 0.0));
-            for (l, p) in labels.iter().zip(points) {
-                sum[*l].0 += p.x;
-                sum[*l].1 += p.y;
-            }
         }
-        for j in 0..k {
-            if sizes[j] > 0 {
-                let m = sizes[j] as f64;
-                centroids[j] = VmasPos::new(sum[j].0 / m, sum[j].1 / m);
-            }
-        }
-        if !changed {
-            converged = true;
-            break;
+        changed
+    }
+}
+
+/// The grid cell size for `k` centroids over `extent`: about two centroids per cell.
+fn grid_cell(extent: (VmasPos, VmasPos), k: usize) -> f64 {
+    let (lo, hi) = extent;
+    let area = ((hi.x - lo.x) * (hi.y - lo.y)).max(0.0);
+    let c = (2.0 * area / k as f64).sqrt();
+    if c.is_finite() && c > 0.0 {
+        c
+    } else {
+        ((hi.x - lo.x).max(hi.y - lo.y) / k as f64).max(1e-9)
+    }
+}
+
+/// The state of the Lloyd iterations over `points`: labels, and per-cluster sizes and sums.
+struct Lloyd<'a> {
+    points: &'a [VmasPos],
+    labels: Vec<usize>,
+    sizes: Vec<usize>,
+    sum: Vec<(f64, f64)>,
+    assigner: Assigner,
+}
+
+impl<'a> Lloyd<'a> {
+    /// Unassigned labels and empty accumulators for `k` clusters.
+    fn new(points: &'a [VmasPos], k: usize) -> Self {
+        Self {
+            points,
+            labels: vec![usize::MAX; points.len()],
+            sizes: vec![0usize; k],
+            sum: vec![(0.0f64, 0.0f64); k],
+            assigner: Assigner::new(points, k),
         }
     }
-    let inertia = labels
-        .iter()
-        .zip(points)
-        .map(|(l, p)| d2(*p, centroids[*l]))
-        .sum();
-    Ok(KMeansResult {
-        centroids,
-        labels,
-        iterations,
-        inertia,
-        converged,
-    })
+
+    /// One Lloyd iteration: assign, refill empty clusters, move the centroids; true when any
+    /// label changed.
+    fn step(&mut self, centroids: &mut [VmasPos]) -> bool {
+        let mut changed = self
+            .assigner
+            .assign(self.points, centroids, &mut self.labels);
+        self.accumulate();
+        if self.sizes.contains(&0) && self.refill_empty(centroids) {
+            changed = true;
+        }
+        self.move_centroids(centroids);
+        changed
+    }
+
+    /// Each non-empty cluster's centroid moved to the mean of its points.
+    fn move_centroids(&self, centroids: &mut [VmasPos]) {
+        for (c, (&size, &(sx, sy))) in centroids.iter_mut().zip(self.sizes.iter().zip(&self.sum)) {
+            if size > 0 {
+                let m = size as f64;
+                *c = VmasPos::new(sx / m, sy / m);
+            }
+        }
+    }
+
+    /// Sizes and sums in one pass (each waits on its own stores; together they overlap).
+    fn accumulate(&mut self) {
+        self.sizes.fill(0);
+        self.sum.fill((0.0, 0.0));
+        for (l, p) in self.labels.iter().zip(self.points) {
+            self.sizes[*l] += 1;
+            self.sum[*l].0 += p.x;
+            self.sum[*l].1 += p.y;
+        }
+    }
+
+    /// Empty clusters take the farthest point of a cluster that can spare one, then the sums are
+    /// redone; true when a point moved.
+    fn refill_empty(&mut self, centroids: &[VmasPos]) -> bool {
+        let (points, labels, sizes) = (self.points, &mut self.labels, &mut self.sizes);
+        let mut changed = false;
+        for j in 0..sizes.len() {
+            if sizes[j] == 0 {
+                let far = (0..points.len())
+                    .filter(|&i| sizes[labels[i]] >= 2)
+                    .max_by(|&a, &b| {
+                        d2(points[a], centroids[labels[a]])
+                            .total_cmp(&d2(points[b], centroids[labels[b]]))
+                    });
+                if let Some(i) = far {
+                    sizes[labels[i]] -= 1;
+                    labels[i] = j;
+                    sizes[j] = 1;
+                    changed = true;
+                }
+            }
+        }
+        // The sums again, in point order, for the labels as they now are.
+        self.sum.fill((0.0, 0.0));
+        for (l, p) in self.labels.iter().zip(self.points) {
+            self.sum[*l].0 += p.x;
+            self.sum[*l].1 += p.y;
+        }
+        changed
+    }
 }
 
 #[cfg(test)]
