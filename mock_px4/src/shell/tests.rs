@@ -177,7 +177,19 @@ async fn example_fleet_over_udp_arm_offboard_control_and_garbage() {
     let mut c = Client::bind().await;
     c.to = ready.vehicles[0].listen;
 
-    // It answers whoever talks to it.
+    answers_a_gcs_heartbeat(&mut c).await;
+    drops_garbage_and_refuses_an_unknown_command(&mut c).await;
+    refuses_to_arm_without_a_setpoint_stream(&mut c).await;
+    let streaming = arms_and_flies_offboard(&mut c).await;
+
+    let mut ctl = Control::connect(ready.control).await;
+    control_refuses_bad_requests_and_reports_vehicle_1(&mut ctl).await;
+    killed_vehicle_1_falls_silent(&mut ctl, &mut c, streaming).await;
+    shutdown_returns_the_report(&mut ctl, task).await;
+}
+
+/// It answers whoever talks to it: vehicle 1's heartbeat, in PX4's initial mode.
+async fn answers_a_gcs_heartbeat(c: &mut Client) {
     c.send(&gcs_heartbeat()).await;
     let hb = c
         .recv_until(WAIT, |h, m| match m {
@@ -189,8 +201,10 @@ async fn example_fleet_over_udp_arm_offboard_control_and_garbage() {
         .await
         .expect("a heartbeat");
     assert_eq!((hb.custom_mode, hb.base_mode.bits()), (0x0304_0000, 0x1d));
+}
 
-    // Garbage is dropped and counted; the vehicle carries on.
+/// Garbage is dropped and counted; the vehicle carries on and refuses an unknown command.
+async fn drops_garbage_and_refuses_an_unknown_command(c: &mut Client) {
     c.sock
         .send_to(b"\x01\x02 definitely not mavlink \xfd\x09", c.to)
         .await
@@ -201,8 +215,10 @@ async fn example_fleet_over_udp_arm_offboard_control_and_garbage() {
         c.acks(MavCmd::MAV_CMD_WAYPOINT_USER_1, 1).await,
         [MavResult::MAV_RESULT_UNSUPPORTED]
     );
+}
 
-    // Arm without a setpoint stream in OFFBOARD: rejected.
+/// Arm without a setpoint stream in OFFBOARD: rejected; then back to AUTO.LOITER (hold).
+async fn refuses_to_arm_without_a_setpoint_stream(c: &mut Client) {
     c.send(&long(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 6.0, 0.0]))
         .await;
     assert_eq!(c.acks(MavCmd::MAV_CMD_DO_SET_MODE, 2).await.len(), 2);
@@ -218,8 +234,10 @@ async fn example_fleet_over_udp_arm_offboard_control_and_garbage() {
         c.acks(MavCmd::MAV_CMD_DO_SET_MODE, 2).await,
         [MavResult::MAV_RESULT_ACCEPTED; 2]
     );
+}
 
-    // Prime, wait for PX4's pre-arm checks (STANDBY), arm, OFFBOARD, climb.
+/// Prime, wait for PX4's pre-arm checks (STANDBY), arm, OFFBOARD, climb; returns the stream.
+async fn arms_and_flies_offboard(c: &mut Client) -> JoinHandle<()> {
     let streaming = c.stream(vel_sp(-1.0));
     tokio::time::sleep(Duration::from_millis(1500)).await;
     let standby = c
@@ -255,8 +273,11 @@ async fn example_fleet_over_udp_arm_offboard_control_and_garbage() {
         })
         .await;
     assert_eq!(armed, Some(0x0006_0000));
+    streaming
+}
 
-    let mut ctl = Control::connect(ready.control).await;
+/// The control port refuses bad requests, and its status shows vehicle 1 armed in OFFBOARD.
+async fn control_refuses_bad_requests_and_reports_vehicle_1(ctl: &mut Control) {
     assert!(ctl.req("this is not json").await.get("error").is_some());
     assert!(
         ctl.req(r#"{"cmd":"fly-to-the-moon"}"#)
@@ -292,7 +313,14 @@ async fn example_fleet_over_udp_arm_offboard_control_and_garbage() {
         "{v0}"
     );
     assert_eq!(st["collisions"].as_u64(), Some(0));
+}
 
+/// Kill vehicle 1 over the control port: it falls silent and the status and report say so.
+async fn killed_vehicle_1_falls_silent(
+    ctl: &mut Control,
+    c: &mut Client,
+    streaming: JoinHandle<()>,
+) {
     assert_eq!(
         ctl.req(r#"{"cmd":"kill","id":1}"#).await["ok"].as_bool(),
         Some(true)
@@ -311,7 +339,13 @@ async fn example_fleet_over_udp_arm_offboard_control_and_garbage() {
     assert_eq!(st["vehicles"][0]["killed"].as_bool(), Some(true));
     let report = ctl.req(r#"{"cmd":"report"}"#).await;
     assert_eq!(report["vehicles"].as_array().map(Vec::len), Some(5));
+}
 
+/// Shutdown over the control port: `run` returns the world report.
+async fn shutdown_returns_the_report(
+    ctl: &mut Control,
+    task: JoinHandle<Result<WorldReport, MockError>>,
+) {
     assert_eq!(
         ctl.req(r#"{"cmd":"shutdown"}"#).await["ok"].as_bool(),
         Some(true)
