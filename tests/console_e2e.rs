@@ -90,13 +90,7 @@ impl Demo {
                 .spawn()
                 .expect("demo"),
         );
-        let stderr = demo.0.stderr.take().expect("stderr");
-        let (tx, rx) = std::sync::mpsc::channel::<String>();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                let _ = tx.send(line);
-            }
-        });
+        let rx = common::stderr_lines(&mut demo.0);
         // The demo names both supervisors' admin APIs in its readiness file.
         let log = std::sync::Mutex::new(Vec::<String>::new());
         let ready = common::demo_ready(dir.path(), &mut demo.0, Duration::from_secs(60), || {

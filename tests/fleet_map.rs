@@ -1,7 +1,6 @@
 //! Issue 21: the fleet map in a real headless Chromium during a `laei demo` with UAV 3 killed,
 //! the admin API behind a token (tests/map_browser.py does the browser part with selenium).
 
-use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -43,13 +42,7 @@ fn the_map_shows_the_swarm_live_a_kill_and_a_hold_in_headless_chromium() {
             .spawn()
             .expect("demo"),
     );
-    let stderr = demo.0.stderr.take().expect("stderr");
-    let (tx, rx) = std::sync::mpsc::channel::<String>();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
+    let rx = common::stderr_lines(&mut demo.0);
     let ready = common::demo_ready(&out, &mut demo.0, Duration::from_secs(60), || {
         rx.try_iter().collect::<Vec<_>>().join("\n")
     });

@@ -43,3 +43,17 @@ pub fn demo_ready(
         std::thread::sleep(Duration::from_millis(100));
     }
 }
+
+/// The child's stderr, read on a thread of its own so the child never blocks on a full pipe,
+/// line by line into the returned channel.
+pub fn stderr_lines(child: &mut std::process::Child) -> std::sync::mpsc::Receiver<String> {
+    use std::io::{BufRead, BufReader};
+    let stderr = child.stderr.take().expect("the child's stderr is piped");
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    rx
+}
