@@ -497,3 +497,56 @@ fn a_uav_stalled_beside_a_parked_neighbour_swaps_goals_with_it_and_the_swap_is_h
         .expect("swap event");
     assert!(matches!(out[swap_at - 1].1, Output::Journal(_)));
 }
+
+#[test]
+fn a_uav_stalled_with_no_parked_neighbour_is_squeezed_and_released_once_it_moves() {
+    let f = fleet();
+    let mut s = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Primary));
+    let base = f.guidance;
+    let goals: Vec<(u8, laei_transforms::VmasPos)> =
+        s.goals().iter().map(|(u, g)| (*u, g.vmas())).collect();
+    let stalled = goals[0].0;
+    // Every other UAV on its goal; the stalled one held 1 unit short of its own, far from all.
+    let mut stuck = goals[0].1;
+    stuck.x -= 1.0;
+    let mut squeezed_at = None;
+    for k in 0..=120u64 {
+        let t = ms(k * 100);
+        // From 8 s on it moves again, closing 0.05 a step.
+        let at = if k >= 80 {
+            let mut p = stuck;
+            p.x += (0.05 * (k - 79) as f64).min(1.0);
+            p
+        } else {
+            stuck
+        };
+        for (u, g) in &goals {
+            let p = if *u == stalled { at } else { *g };
+            let _ = s.on_message(t, *u, &state(*u, p.x as f32, p.y as f32, flying(), 90));
+        }
+        let _ = s.tick(t);
+        let e = s.eta_of(stalled).copied().expect("eta");
+        if squeezed_at.is_none() && e.alpha_safe < base.alpha_safe {
+            squeezed_at = Some(t);
+            // ×0.8, but never below 2.5 UAV radii (0.12 → 0.125 with fleet.toml's).
+            let want = (0.8 * base.alpha_safe).max(2.5 * f.mission.uav_radius);
+            assert!((e.alpha_safe - want).abs() < 1e-9, "{e:?}");
+            assert!((e.v_max - 0.5 * base.v_max).abs() < 1e-9, "{e:?}");
+        }
+        if k == 120 {
+            assert!(
+                e.alpha_safe >= base.alpha_safe,
+                "released once it moves: {e:?}"
+            );
+        }
+    }
+    let t = squeezed_at.expect("squeezed");
+    assert!(
+        t >= ms(3000) && t <= ms(5000),
+        "after 3 s without progress: {t:?}"
+    );
+    assert!(
+        !s.goals().is_empty() && s.goals().get(&stalled).map(|g| g.vmas()) == Some(goals[0].1),
+        "no swap without a parked neighbour"
+    );
+}
