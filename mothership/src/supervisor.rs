@@ -819,7 +819,24 @@ impl Supervisor {
     /// Finds the stalled UAVs (see [`stall`]): each swaps goals with the nearest parked
     /// neighbour if it has one, else it is left to η rule R6.
     fn resolve_stalls(&mut self, now: Duration, out: &mut Vec<Output>) {
-        let ops = self.operational();
+        // Only UAVs flying the mission: one on the ground, priming, climbing or landing is not
+        // making horizontal progress and is not stalled (nor a parked neighbour to swap with).
+        let in_mission = |s: &Self, u: u8| {
+            s.uavs
+                .get(&u)
+                .and_then(|r| r.state.as_ref())
+                .is_some_and(|st| st.phase == LaeiPhase::LAEI_PHASE_MISSION)
+        };
+        let all = self.operational();
+        for (u, _) in &all {
+            if !in_mission(self, *u) {
+                self.stalls.reset(*u);
+            }
+        }
+        let ops: Vec<(u8, VmasPos)> = all
+            .into_iter()
+            .filter(|(u, _)| in_mission(self, *u))
+            .collect();
         let radius = self.cfg.goal_radius;
         let dist = |s: &Self, u: u8, p: VmasPos| {
             s.goals

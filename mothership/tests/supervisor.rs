@@ -550,3 +550,43 @@ fn a_uav_stalled_with_no_parked_neighbour_is_squeezed_and_released_once_it_moves
         "no swap without a parked neighbour"
     );
 }
+
+#[test]
+fn a_uav_on_the_ground_or_climbing_is_never_taken_for_stalled() {
+    let f = fleet();
+    let mut s = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Primary));
+    let base = f.guidance;
+    // 20 s at the starts, short of every goal: ready on the ground, then climbing.
+    let mut out = Vec::new();
+    for k in 0..=200u64 {
+        let t = ms(k * 100);
+        let phase = if k < 100 {
+            LaeiPhase::LAEI_PHASE_READY
+        } else {
+            LaeiPhase::LAEI_PHASE_CLIMBING
+        };
+        for u in &f.uavs {
+            let id = u.id as u8;
+            let st = u.start();
+            let mut m = state(id, st.x as f32, st.y as f32, flying(), 90);
+            if let MavMessage::LAEI_UAV_STATE(d) = &mut m {
+                d.phase = phase;
+            }
+            out.extend(s.on_message(t, id, &m));
+        }
+        out.extend(s.tick(t));
+        for u in &f.uavs {
+            let e = s.eta_of(u.id as u8).copied().expect("eta");
+            assert!(
+                e.alpha_safe >= base.alpha_safe,
+                "UAV {} squeezed at {t:?} before its mission: {e:?}",
+                u.id
+            );
+        }
+    }
+    assert!(
+        !out.iter()
+            .any(|o| matches!(o, Output::Event(SupervisorEvent::StallSwap { .. }))),
+        "no stall swap before the mission"
+    );
+}

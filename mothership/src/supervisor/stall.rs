@@ -14,7 +14,9 @@
 //! * with no parked neighbour, **R6 squeeze**: its η gets a smaller `α_safe` at a lower `v_max`
 //!   until it moves again (see `eta.rs`).
 //!
-//! [`StallWatch`] is the bookkeeping: per UAV, when it last got [`PROGRESS`] closer to its goal.
+//! Only UAVs in the mission phase count (on the ground, priming, climbing or landing a UAV makes
+//! no horizontal progress and is not stalled). [`StallWatch`] is the bookkeeping: per UAV, when
+//! it last got [`PROGRESS`] closer to its goal.
 
 use std::collections::BTreeMap;
 use std::time::Duration;
