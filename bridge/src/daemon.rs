@@ -132,8 +132,7 @@ pub async fn run(
             _ = &mut stop => break,
             scheduled = timer.tick() => {
                 due = Some(scheduled.map_err(timer_err)?);
-                let now = shell.start.elapsed();
-                let outs = shell.on_tick(&mut bridge, now);
+                let (now, outs) = shell.on_tick(&mut bridge);
                 if !warned_silent && now > Duration::from_secs(5) && bridge.px4().mode.is_none() {
                     warned_silent = true;
                     tracing::warn!(uav = shell.id, "no heartbeat from PX4 system {} on {} yet; still trying", bridge.config().px4_sysid, opts.px4);
@@ -270,12 +269,15 @@ impl Shell {
 
     /// The setpoint tick: what PX4 sent since the last tick, read and handled now, then the
     /// bridge's tick (one wake-up per setpoint period on a UDP link).
-    fn on_tick(&mut self, bridge: &mut Bridge, now: Duration) -> Vec<Output> {
+    /// Returns the tick's time, taken once the link has been read (as before the split: frames
+    /// stamped on reading are never newer than the tick that handles them).
+    fn on_tick(&mut self, bridge: &mut Bridge) -> (Duration, Vec<Output>) {
         self.link.pace();
+        let now = self.start.elapsed();
         let mut outs = Vec::new();
         handle_queued(bridge, &mut self.link, now, &mut outs);
         outs.extend(bridge.tick(now));
-        outs
+        (now, outs)
     }
 
     /// One swarm datagram: each frame that passes the codec goes to the bridge; refusals are
