@@ -17,6 +17,7 @@ use crate::controller::{CircleObstacle, Neighbor};
 use crate::safety::{self, Interventions, SafetyLimits};
 use crate::terminal::{self, Approach};
 use laei_config::{Control, Guidance};
+use laei_policy::metadata::Physics;
 use laei_transforms::{VmasPos, VmasVel};
 
 /// The limits one step flies under, in VMAS units.
@@ -60,12 +61,12 @@ impl Plant {
     /// in one step `dt` where the force allows (no velocity-loop lag), the command takes hold
     /// within that step (reaction `dt`), and it can always brake at its force limit
     /// `u_range·u_multiplier/mass` (drag only helps; it is not counted).
-    pub fn point_mass(dt: f64, mass: f64, u_range: f64, u_multiplier: f64) -> Self {
+    pub fn point_mass(p: &Physics) -> Self {
         Self {
-            brake_accel: u_range * u_multiplier / mass,
-            reaction: dt,
+            brake_accel: p.u_range * p.u_multiplier / p.mass,
+            reaction: p.dt,
             lag: 0.0,
-            period: dt,
+            period: p.dt,
         }
     }
 }
@@ -111,9 +112,7 @@ impl StepLimits {
             },
         }
     }
-}
 
-impl StepLimits {
     /// The same limits under another η (the supervisor's guidance changes `v_max` and `α_safe`).
     pub fn with_eta(mut self, eta: &Guidance) -> Self {
         self.safety.v_max = eta.v_max;

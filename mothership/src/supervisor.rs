@@ -796,23 +796,40 @@ impl Supervisor {
         let after = total_cost(&positions, &gp, &assignment).unwrap_or(before);
         for (i, (u, p)) in ops.iter().enumerate() {
             if let Some(g) = goals.get(assignment[i]) {
-                self.goals.insert(*u, *g);
-                if let Some(r) = self.uavs.get_mut(u) {
-                    r.assigned_distance = p.distance(g.vmas());
-                }
+                self.set_goal(*u, *g, *p);
             }
         }
-        self.epoch = self.epoch.saturating_add(1);
-        self.stats.reassignments += 1;
-        out.push(Output::Journal(self.snapshot()));
-        out.push(Output::Event(SupervisorEvent::Reassigned {
+        let event = SupervisorEvent::Reassigned {
             swaps,
             cost_before: before,
             cost_after: after,
-        }));
-        let ids: Vec<u8> = ops.iter().map(|(u, _)| *u).collect();
-        for u in ids {
-            self.send_guidance(now, u, out);
+        };
+        self.reassigned(now, event, &ops, out);
+    }
+
+    /// `id` flies to `g` from `pos` (its progress is counted from there).
+    fn set_goal(&mut self, id: u8, g: Goal, pos: VmasPos) {
+        self.goals.insert(id, g);
+        if let Some(r) = self.uavs.get_mut(&id) {
+            r.assigned_distance = pos.distance(g.vmas());
+        }
+    }
+
+    /// A reassignment made by the supervisor itself (the pairwise exchange, a stall swap): a new
+    /// epoch, journalled before `event` and the guidance to every UAV of `ops`.
+    fn reassigned(
+        &mut self,
+        now: Duration,
+        event: SupervisorEvent,
+        ops: &[(u8, VmasPos)],
+        out: &mut Vec<Output>,
+    ) {
+        self.epoch = self.epoch.saturating_add(1);
+        self.stats.reassignments += 1;
+        out.push(Output::Journal(self.snapshot()));
+        out.push(Output::Event(event));
+        for (u, _) in ops {
+            self.send_guidance(now, *u, out);
         }
     }
 
@@ -866,8 +883,8 @@ impl Supervisor {
                         && p.distance(*q) <= near
                 })
                 .min_by(|a, b| p.distance(a.1).total_cmp(&p.distance(b.1)))
-                .map(|(v, _)| *v);
-            let Some(v) = partner else {
+                .copied();
+            let Some((v, q)) = partner else {
                 self.squeezed.insert(u);
                 continue;
             };
@@ -875,29 +892,18 @@ impl Supervisor {
             else {
                 continue;
             };
-            self.goals.insert(u, gv);
-            self.goals.insert(v, gu);
-            for (id, g) in [(u, gv), (v, gu)] {
-                if let Some((_, q)) = ops.iter().find(|(w, _)| *w == id)
-                    && let Some(r) = self.uavs.get_mut(&id)
-                {
-                    r.assigned_distance = q.distance(g.vmas());
-                }
+            self.set_goal(u, gv, p);
+            self.set_goal(v, gu, q);
+            for id in [u, v] {
                 self.stalls.reset(id);
                 self.stalls.hold(id, now + stall::SWAP_HOLD);
             }
-            self.epoch = self.epoch.saturating_add(1);
-            self.stats.reassignments += 1;
-            out.push(Output::Journal(self.snapshot()));
-            out.push(Output::Event(SupervisorEvent::StallSwap {
+            // Everyone hears the new epoch (an assignment is acknowledged per epoch).
+            let event = SupervisorEvent::StallSwap {
                 stalled: u,
                 parked: v,
-            }));
-            // Everyone hears the new epoch (an assignment is acknowledged per epoch).
-            let ids: Vec<u8> = ops.iter().map(|(w, _)| *w).collect();
-            for w in ids {
-                self.send_guidance(now, w, out);
-            }
+            };
+            self.reassigned(now, event, &ops, out);
         }
     }
 

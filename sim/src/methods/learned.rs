@@ -101,8 +101,7 @@ impl Method for Learned {
             None => None,
         };
         self.limits = self.supervised.then(|| {
-            let p = &scn.physics;
-            let plant = Plant::point_mass(p.dt, p.mass, p.u_range, p.u_multiplier);
+            let plant = Plant::point_mass(&scn.physics);
             StepLimits::for_plant(&plant, scn.bounds(), scn.uav_radius(), &self.eta)
         });
         Ok(())
