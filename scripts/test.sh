@@ -41,6 +41,9 @@ if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -W ignore -c 'import pyma
   "$venv/bin/pip" install --quiet --disable-pip-version-check -r tests/requirements.txt
 fi
 export LAEI_PYTHON="$PWD/$venv/bin/python"
+# A clean clone gains nothing from incremental compilation, and its caches were a third of the
+# test build's disk (CI ran out of space once).
+export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
 
 echo "== cargo fmt --check =="
 cargo fmt --all -- --check
