@@ -5,7 +5,9 @@
 Each is a single Gemm `obs @ W + b`, built with onnx.helper (no torch needed):
 - wrong-input.onnx: input [batch, 40] instead of [batch, 50];
 - wrong-output.onnx: output [batch, 3] instead of [batch, 2];
-- nan-output.onnx: the right shapes, but its bias is NaN, so every action is NaN.
+- nan-output.onnx: the right shapes, but its bias is NaN, so every action is NaN;
+- still.onnx: the right shapes, weights and bias zero, so every action is zero: a policy that
+  never moves, which the bridge's stall escape must still fly to its goal.
 """
 import os
 
@@ -16,8 +18,8 @@ from onnx import TensorProto, helper, numpy_helper
 OUT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "policy", "tests", "fixtures")
 
 
-def gemm_model(n_in, n_out, bias_value):
-    w = numpy_helper.from_array(np.full((n_in, n_out), 0.01, dtype=np.float32), "W")
+def gemm_model(n_in, n_out, bias_value, weight=0.01):
+    w = numpy_helper.from_array(np.full((n_in, n_out), weight, dtype=np.float32), "W")
     b = numpy_helper.from_array(np.full((n_out,), bias_value, dtype=np.float32), "b")
     node = helper.make_node("Gemm", ["obs", "W", "b"], ["action"])
     graph = helper.make_graph(
@@ -35,12 +37,13 @@ def gemm_model(n_in, n_out, bias_value):
 
 def main():
     os.makedirs(OUT, exist_ok=True)
-    for name, (n_in, n_out, bias) in {
-        "wrong-input.onnx": (40, 2, 0.0),
-        "wrong-output.onnx": (50, 3, 0.0),
-        "nan-output.onnx": (50, 2, float("nan")),
+    for name, (n_in, n_out, bias, weight) in {
+        "wrong-input.onnx": (40, 2, 0.0, 0.01),
+        "wrong-output.onnx": (50, 3, 0.0, 0.01),
+        "nan-output.onnx": (50, 2, float("nan"), 0.01),
+        "still.onnx": (50, 2, 0.0, 0.0),
     }.items():
-        onnx.save(gemm_model(n_in, n_out, bias), os.path.join(OUT, name))
+        onnx.save(gemm_model(n_in, n_out, bias, weight), os.path.join(OUT, name))
         print("wrote", os.path.join(OUT, name))
 
 

@@ -95,6 +95,8 @@ pub struct RunSummary {
     pub controller: String,
     pub policy_steps: u64,
     pub policy_failures: u64,
+    /// Control steps the navigator flew to get the learned controller out of a stall.
+    pub escape_steps: u64,
     /// The streams of `[px4] mute_streams` PX4 turned off on the bridge's link.
     pub muted_streams: Vec<String>,
     /// Loop latency over the run: from the instant a setpoint tick was due to the instant its
@@ -381,6 +383,7 @@ impl Shell {
             controller: bridge.controller_name().to_string(),
             policy_steps: c.policy_steps,
             policy_failures: c.policy_failures,
+            escape_steps: c.escape_steps,
             muted_streams: bridge
                 .muted_streams()
                 .iter()
@@ -530,6 +533,14 @@ fn log_event(id: u32, ev: &Event) {
         Event::PolicyFailed { reason } => {
             tracing::warn!(uav = id, "policy gave no usable action ({reason}); holding")
         }
+        Event::Escape(crate::escape::Change::Started { dist }) => tracing::warn!(
+            uav = id,
+            "policy stalled {dist:.2} units from the goal; the navigator flies the way out"
+        ),
+        Event::Escape(crate::escape::Change::Ended { dist }) => tracing::info!(
+            uav = id,
+            "stall escaped ({dist:.2} units from the goal); the policy flies again"
+        ),
         Event::Guidance(g) => match g {
             GuidanceEvent::Associated {
                 term,

@@ -18,6 +18,7 @@
 
 pub mod controller;
 pub mod daemon;
+pub mod escape;
 pub mod guidance;
 pub mod latency;
 pub mod learned;

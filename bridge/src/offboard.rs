@@ -20,6 +20,7 @@
 //! re-arms and never asks for OFFBOARD again; flying that vehicle again is a new run.
 
 use crate::controller::{CircleObstacle, Gains};
+use crate::escape::StallEscape;
 use crate::guidance::GuidanceState;
 use crate::learned::Learned;
 use crate::navigator::Navigator;
@@ -169,6 +170,9 @@ pub enum Event {
     PolicyFailed {
         reason: String,
     },
+    /// The learned controller stalled and the navigator flies the way out, or it has
+    /// ([`crate::escape`]).
+    Escape(crate::escape::Change),
     MissionComplete {
         reason: &'static str,
     },
@@ -241,6 +245,8 @@ pub struct Counters {
     pub foreign_messages: u64,
     /// Control steps flown by the learned policy, and steps it failed (held instead).
     pub policy_steps: u64,
+    /// Control steps the navigator flew to escape a stall of the learned controller.
+    pub escape_steps: u64,
     pub policy_failures: u64,
     /// ARM requests sent in this run.
     pub arm_requests: u64,
@@ -263,6 +269,8 @@ pub struct Bridge {
     all_done_since: Option<Duration>,
     airborne_since: Option<Duration>,
     navigator: Navigator,
+    /// When the learned controller has stalled, the navigator flies (`crate::escape`).
+    escape: StallEscape,
     /// The learned controller; `None` flies the fallback.
     learned: Option<Box<Learned>>,
     counters: Counters,
@@ -326,6 +334,7 @@ impl Bridge {
             all_done_since: None,
             airborne_since: None,
             navigator,
+            escape: StallEscape::new(),
             learned: None,
             counters: Counters::default(),
             launch: None,

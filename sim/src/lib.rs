@@ -84,6 +84,9 @@ pub struct SimOutcome {
     pub sim_time: Duration,
     /// Per UAV (fleet order): the goal its bridge flew to at the end.
     pub final_goals: Vec<laei_transforms::VmasPos>,
+    /// Per UAV (fleet order): control steps the navigator flew to get the learned controller out
+    /// of a stall (`laei_bridge::escape`).
+    pub escape_steps: Vec<u64>,
     /// The supervisor's events (with [`SimOptions::supervisor`]), with their times.
     pub supervisor_events: Vec<(Duration, supervisor::SupervisorEvent)>,
 }
@@ -233,6 +236,7 @@ pub fn fly(fleet: &Fleet, opts: &SimOptions) -> Result<SimOutcome, SimError> {
         finished,
         sim_time: now,
         final_goals: bridges.iter().map(|b| b.goal()).collect(),
+        escape_steps: bridges.iter().map(|b| b.counters().escape_steps).collect(),
         supervisor_events,
     })
 }

@@ -99,6 +99,37 @@ fn laei_reaches_goals_in_an_open_map() {
     check(&mut Learned::laei(model("laei")));
 }
 
+/// `laei eval`'s LAEI escapes a stall as the bridge does: with a policy that never moves
+/// (`still.onnx`, every action zero) the navigator flies each UAV out, again and again, and the
+/// open map is still completed without a collision (slower than a flying policy: each escape waits
+/// out `laei_bridge::escape::ESCAPE_AFTER_S` first).
+#[test]
+fn laei_with_a_policy_that_never_moves_completes_by_the_stall_escape() {
+    let still = Policy::load(
+        &root().join("policy/tests/fixtures/still.onnx"),
+        &root().join("models/laei/metadata.json"),
+    )
+    .expect("still.onnx")
+    .model();
+    let mut laei = Learned::laei(still);
+    let ep = episode::run(
+        &open_map(),
+        &mut laei,
+        &EpisodeOptions {
+            max_steps: 1500,
+            ..Default::default()
+        },
+    )
+    .expect("run");
+    assert!(ep.completed, "not completed in {} steps", ep.steps);
+    assert_eq!(ep.collisions(), 0);
+    assert!(
+        laei.notes().iter().any(|n| n.starts_with("stall escape")),
+        "{:?}",
+        laei.notes()
+    );
+}
+
 /// Commands a fixed velocity for everyone.
 #[derive(Debug)]
 struct Constant(VmasVel, Vec<VmasPos>);

@@ -51,11 +51,43 @@ fn killed_uav_is_avoided_by_the_policy() {
     for u in &m {
         eprintln!("{u:?}");
     }
+    eprintln!("escape steps per UAV: {:?}", out.escape_steps);
     assert!(out.finished, "phases {:?}", out.phases);
     assert!(
         m.iter()
             .all(|u| u.collisions == 0 && (u.reached || u.id == 3)),
         "{m:#?}"
+    );
+}
+
+/// A learned controller that never moves (`still.onnx`: every action zero) stalls every UAV at
+/// once; the bridge's stall escape (`laei_bridge::escape`) hands each to the navigator until it
+/// is closer, again and again, and without a mothership every UAV still reaches its goal.
+#[test]
+fn a_policy_that_never_moves_is_flown_out_by_the_stall_escape() {
+    let f = fleet();
+    let still = laei_policy::Policy::load(
+        &root().join("policy/tests/fixtures/still.onnx"),
+        &root().join("models/laei/metadata.json"),
+    )
+    .expect("still.onnx")
+    .model();
+    let opts = SimOptions {
+        policy: Some(still),
+        ..Default::default()
+    };
+    let out = fly(&f, &opts).expect("fly");
+    let m = evaluate(&f, &out.report);
+    for u in &m {
+        eprintln!("{u:?}");
+    }
+    eprintln!("escape steps per UAV: {:?}", out.escape_steps);
+    assert!(out.finished, "phases {:?}", out.phases);
+    assert!(m.iter().all(|u| u.reached && u.collisions == 0), "{m:#?}");
+    assert!(
+        out.escape_steps.iter().all(|&n| n > 0),
+        "{:?}",
+        out.escape_steps
     );
 }
 

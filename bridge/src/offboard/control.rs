@@ -1,8 +1,9 @@
-//! The control step (policy or fallback, terminal approach, safety filter), the mission's end,
-//! and the setpoint due each tick.
+//! The control step (the policy, or the navigator as fallback or stall escape; the terminal
+//! approach; the safety filter), the mission's end, and the setpoint due each tick.
 
 use super::{Bridge, Event, Output, Phase, secs, velocity_setpoint};
 use crate::controller::{ControlParams, Neighbor};
+use crate::escape::{self, Pilot};
 use crate::navigator::NeighborInfo;
 use crate::pipeline::{self, StepLimits};
 use crate::safety;
@@ -91,7 +92,23 @@ impl Bridge {
             })
             .collect();
         let lim = self.step_limits();
-        let (safe, iv) = match self.learned.as_mut() {
+        // The learned controller flies unless it has stalled (crate::escape): then the navigator.
+        let pilot = if self.learned.is_some() {
+            let (pilot, change) = self
+                .escape
+                .step(t_vmas, pos, goal, self.cfg.mission.goal_radius);
+            if let Some(c) = change {
+                out.push(Output::Event(Event::Escape(c)));
+            }
+            pilot
+        } else {
+            Pilot::Navigator
+        };
+        let learned = match pilot {
+            Pilot::Policy => self.learned.as_mut(),
+            Pilot::Navigator => None,
+        };
+        let (safe, iv) = match learned {
             Some(learned) => {
                 self.counters.policy_steps += 1;
                 match learned.command(pos, vel, goal, &moving, &self.cfg.obstacles, g.to_array()) {
@@ -122,12 +139,18 @@ impl Bridge {
                 }
             }
             None => {
+                let seen = if self.learned.is_some() {
+                    self.counters.escape_steps += 1;
+                    escape::escape_neighbors(&neighbors, g.v_max)
+                } else {
+                    neighbors
+                };
                 let nav = self.navigator.command(
                     t_vmas,
                     pos,
                     vel,
                     goal,
-                    &neighbors,
+                    &seen,
                     &self.cfg.obstacles,
                     &params,
                     self.cfg.mission.bounds,

@@ -12,14 +12,20 @@
 //!   describes it (velocity-loop lag, braking); here the evaluation world's point mass, which
 //!   reaches a setpoint in one step ([`Plant::point_mass`] from the scenario's physics). So the
 //!   filter keeps the reserves of the plant it commands, and no reserve for a lag this world
-//!   does not have.
+//!   does not have. A stalled policy is taken over by the navigator until it is out, as on the
+//!   bridge ([`laei_bridge::escape`]); a neighbour counts as stationary for the navigator when
+//!   it is lost, or within `goal_radius` of its goal below a fifth of `v_max` (the bridge's
+//!   "holding").
 
 use super::remote::{RemotePolicy, RemoteStats};
 use super::supervised::SupervisedLoop;
 use super::{Method, View};
 use crate::SimError;
 use crate::scenario::Scenario;
+use laei_bridge::controller::{ControlParams, Gains};
+use laei_bridge::escape::{self, Pilot, StallEscape};
 use laei_bridge::learned::Learned as Onboard;
+use laei_bridge::navigator::{Navigator, NeighborInfo};
 use laei_bridge::pipeline::{self, Plant, StepLimits};
 use laei_config::Guidance;
 use laei_policy::observation::Body;
@@ -33,6 +39,12 @@ pub struct Learned {
     model: Model,
     supervised: bool,
     onboard: Vec<Onboard>,
+    /// LAEI's per-UAV stall escape and the navigator that flies it.
+    escape: Vec<(StallEscape, Navigator)>,
+    escape_steps: u64,
+    goal_radius: f64,
+    uav_radius: f64,
+    bounds: [f64; 4],
     goals: Vec<VmasPos>,
     eta: Guidance,
     /// LAEI's step limits under the scenario's η (each step puts the η in force on them).
@@ -61,6 +73,11 @@ impl Learned {
             model,
             supervised,
             onboard: Vec::new(),
+            escape: Vec::new(),
+            escape_steps: 0,
+            goal_radius: 0.0,
+            uav_radius: 0.0,
+            bounds: [0.0; 4],
             goals: Vec::new(),
             eta: Guidance::default(),
             limits: None,
@@ -91,6 +108,13 @@ impl Method for Learned {
         for _ in 0..n {
             self.onboard.push(Onboard::new(self.model.instance()?));
         }
+        self.escape = (0..n)
+            .map(|_| (StallEscape::new(), Navigator::new(Gains::default())))
+            .collect();
+        self.escape_steps = 0;
+        self.goal_radius = scn.goal_radius();
+        self.uav_radius = scn.uav_radius();
+        self.bounds = scn.bounds();
         self.goals = scn.goals();
         self.eta = scn.eta();
         self.failures = 0;
@@ -139,34 +163,54 @@ impl Method for Learned {
                 })
                 .collect();
             let eta = self.sup.as_ref().and_then(|s| s.eta(i)).unwrap_or(self.eta);
-            let cmd = match onboard.command(
-                me.pos,
-                me.vel,
-                self.goals[i],
-                &others,
-                obstacles,
-                eta.to_array(),
-            ) {
-                Ok(v) => match (self.remote.as_mut(), onboard.last_action()) {
-                    (Some(r), Some(local)) => {
-                        let force = r.act(onboard.observation(), local.raw)?;
-                        dynamics::velocity_after_step(
-                            &onboard.policy().metadata().physics,
-                            me.vel,
-                            force,
-                        )
-                    }
-                    _ => v,
-                },
-                Err(e) => {
-                    // As the bridge: never a setpoint from a bad output; hold this step.
-                    self.failures += 1;
-                    if self.notes.len() < 3 {
-                        self.notes.push(format!("policy failed: {e}"));
-                    }
-                    VmasVel::ZERO
-                }
+            let goal = self.goals[i];
+            let pilot = match (self.limits.is_some(), self.escape.get_mut(i)) {
+                (true, Some((escape, _))) => escape.step(view.t, me.pos, goal, self.goal_radius).0,
+                _ => Pilot::Policy,
             };
+            if pilot == Pilot::Navigator
+                && let (Some(lim), Some((_, nav))) = (self.limits, self.escape.get_mut(i))
+            {
+                self.escape_steps += 1;
+                let cmd = escape_command(
+                    nav,
+                    view,
+                    i,
+                    &self.goals,
+                    &eta,
+                    [self.goal_radius, self.uav_radius],
+                    self.bounds,
+                );
+                let lim = lim.with_eta(&eta);
+                let (v, _) =
+                    pipeline::filtered_setpoint(cmd, me.pos, me.vel, &others, obstacles, &lim);
+                if let Some(o) = out.get_mut(i) {
+                    *o = v;
+                }
+                continue;
+            }
+            let cmd =
+                match onboard.command(me.pos, me.vel, goal, &others, obstacles, eta.to_array()) {
+                    Ok(v) => match (self.remote.as_mut(), onboard.last_action()) {
+                        (Some(r), Some(local)) => {
+                            let force = r.act(onboard.observation(), local.raw)?;
+                            dynamics::velocity_after_step(
+                                &onboard.policy().metadata().physics,
+                                me.vel,
+                                force,
+                            )
+                        }
+                        _ => v,
+                    },
+                    Err(e) => {
+                        // As the bridge: never a setpoint from a bad output; hold this step.
+                        self.failures += 1;
+                        if self.notes.len() < 3 {
+                            self.notes.push(format!("policy failed: {e}"));
+                        }
+                        VmasVel::ZERO
+                    }
+                };
             // LAEI's onboard layer after the policy is the bridge's own (laei_bridge::pipeline:
             // terminal approach, tracking safety filter, limits from this world's plant and the η
             // in force); PPO is the policy alone.
@@ -176,7 +220,7 @@ impl Method for Learned {
                         cmd,
                         me.pos,
                         me.vel,
-                        self.goals[i],
+                        goal,
                         &others,
                         obstacles,
                         &lim.with_eta(&eta),
@@ -197,7 +241,15 @@ impl Method for Learned {
     }
 
     fn notes(&self) -> Vec<String> {
-        self.notes.clone()
+        let mut notes = self.notes.clone();
+        if self.escape_steps > 0 {
+            let escapes: u64 = self.escape.iter().map(|(e, _)| e.escapes()).sum();
+            notes.push(format!(
+                "stall escape: {escapes} escapes, {} UAV-steps flown by the navigator",
+                self.escape_steps
+            ));
+        }
+        notes
     }
 
     fn remote_stats(&self) -> Option<RemoteStats> {
@@ -209,4 +261,59 @@ impl Method for Learned {
             .as_ref()
             .map_or_else(Vec::new, |s| s.events.clone())
     }
+}
+
+/// The navigator's command for UAV `i` escaping a stall, with the others as the bridge's
+/// neighbour table would give them (a lost UAV stationary where it was, a UAV holding on its goal
+/// stationary, the rest moving), then as the bridge's escape sees them
+/// ([`escape::escape_neighbors`]: slow ones planned around too). `radii` is `[goal_radius, uav_radius]`.
+fn escape_command(
+    nav: &mut Navigator,
+    view: &View<'_>,
+    i: usize,
+    goals: &[VmasPos],
+    eta: &Guidance,
+    radii: [f64; 2],
+    bounds: [f64; 4],
+) -> VmasVel {
+    let [goal_radius, uav_radius] = radii;
+    let neighbors: Vec<NeighborInfo> = view
+        .bodies
+        .iter()
+        .enumerate()
+        .filter(|(j, _)| *j != i)
+        .map(|(j, b)| {
+            let alive = view.alive.get(j).copied().unwrap_or(false);
+            let holding = goals
+                .get(j)
+                .is_some_and(|g| b.pos.distance(*g) <= goal_radius)
+                && b.vel.norm() < 0.2 * eta.v_max;
+            NeighborInfo {
+                pos: b.pos,
+                vel: if alive { b.vel } else { VmasVel::ZERO },
+                stationary: !alive || holding,
+            }
+        })
+        .collect();
+    let neighbors = escape::escape_neighbors(&neighbors, eta.v_max);
+    let params = ControlParams {
+        v_max: eta.v_max,
+        alpha_safe: eta.alpha_safe,
+        alpha_avoid: eta.alpha_avoid,
+        uav_radius,
+        goal_radius,
+    };
+    let (Some(me), Some(goal)) = (view.bodies.get(i), goals.get(i)) else {
+        return VmasVel::ZERO;
+    };
+    nav.command(
+        view.t,
+        me.pos,
+        me.vel,
+        *goal,
+        &neighbors,
+        view.obstacles,
+        &params,
+        bounds,
+    )
 }
