@@ -350,6 +350,10 @@ fn fly_mock(dir: &Path, stall: Option<Stall>) -> std::path::PathBuf {
         Command::new(exe)
             .current_dir(root())
             .args(["bridge", "--fleet", "fleet.toml", "--uav", "1"])
+            // The recordings were flown by the LAEI model of their day (v1): the same policy
+            // here, so the timelines differ only by the vehicle.
+            .arg("--model")
+            .arg(root().join("models/candidates/laei-v1"))
             .args(["--px4", &format!("udpout:{px4}")])
             .args(["--auto-launch", "--exit-after-landing"])
             .args(["--swarm-bind", "127.0.0.1:0"])
