@@ -135,7 +135,10 @@ class Stub:
         self.scenario = "pilot" if args.failsafe_test else args.scenario
         self.gcs_seen, self.arms_while_unready = False, 0
         self.event_t, self.event_grace, self.watch_until = None, 0.0, None
-        self.sp_after_event, self.cmds_after_event = 0, []
+        self.sp_read_after_event, self.cmds_after_event = 0, []
+        # (arrival, the bridge's time_boot_ms) of every setpoint: what the bridge sent after an
+        # event is judged by when it sent it, not by when this stub got round to reading it.
+        self.sp_stamps = []
         self.failsafe_rtl, self.took_back_t = False, None
         self.disarm_at = self.switch_at = None
         self.stall_t = self.resume_t = None
@@ -191,8 +194,9 @@ class Stub:
             (not all(math.isfinite(v) for v in vel), "non-finite velocity %s" % (vel,))) if bad]
         if problems:
             self.sp_bad.append("t=%.2f %s" % (t, " ".join(problems)))
+        self.sp_stamps.append((t, m.time_boot_ms / 1000.0))
         if self.event_t is not None and t > self.event_t + self.event_grace:
-            self.sp_after_event += 1
+            self.sp_read_after_event += 1
         if self.takeover_t is not None and t > self.takeover_t:
             self.sp_after_takeover += 1
             in_watch = self.takeover_t + TAKEOVER_GRACE < t <= self.takeover_t + TAKEOVER_GRACE + TAKEOVER_WATCH
@@ -206,6 +210,20 @@ class Stub:
         if self.sp_t is None or t - self.sp_t > STREAM_GAP:
             self.stream_start = t
         self.sp, self.sp_t = m, t
+
+    @property
+    def sp_after_event(self):
+        """Setpoints the bridge sent more than the grace after the event, on this stub's clock.
+
+        The bridge stamps each with its own clock (time_boot_ms, ms since it started); the
+        smallest arrival - stamp is the two clocks' offset (the setpoint that waited least), so
+        stamp + offset is when it was sent. A setpoint sent before the event but read after it,
+        because this stub (a Python process on a loaded machine) was descheduled, is not counted.
+        """
+        if self.event_t is None or not self.sp_stamps:
+            return 0
+        offset = min(t - stamp for t, stamp in self.sp_stamps)
+        return sum(1 for _, stamp in self.sp_stamps if stamp + offset > self.event_t + self.event_grace)
 
     def stream_ok(self, t):
         """PX4's offboard signal: setpoints above 2 Hz, continuously for at least 1 s."""
@@ -555,6 +573,7 @@ class Stub:
             landed_t=r3(self.landed_t), disarm_t=r3(self.disarm_t), takeover_t=r3(self.takeover_t),
             setpoints_after_takeover=self.sp_after_takeover, motion_setpoints_after_takeover=len(self.sp_motion_after),
             event_t=r3(self.event_t), setpoints_after_event=self.sp_after_event,
+            setpoints_read_after_event=self.sp_read_after_event,
             commands_after_event=self.cmds_after_event, took_back_t=r3(self.took_back_t),
             stall_t=r3(self.stall_t), resume_t=r3(self.resume_t), flooded=self.flooded,
             operator=self.op.stats() if self.op else None, modes=self.modes)
