@@ -2,7 +2,7 @@
 //! way PX4's velocity loop does: to first order with a 0.55 s time constant (1 / MPC_XY_VEL_P_ACC
 //! at PX4's default 1.8) and at most 3 m/s², the command changing at the control rate and reaching
 //! the vehicle one setpoint period late. The bridge's side uses the fleet file as it is (its
-//! `velocity_lag_s` is 0.4 s, less than this vehicle's lag), and the safety filter comes after the
+//! `velocity_lag_s` is 0.6 s, a little more than this vehicle's lag), and the safety filter comes after the
 //! approach as in the bridge. From several bearings, speeds and headings just inside the
 //! approach's range, the vehicle must settle inside `goal_radius` without running past the goal
 //! or reversing; the former profile (`terminal::approach`) is flown beside it for comparison.

@@ -266,7 +266,8 @@ pub struct Control {
     pub reaction_s: f64,
     /// Time constant of the autopilot's velocity loop (s): a vehicle closing at `u` covers about
     /// `u` times this before a lower setpoint takes hold, and the safety filter keeps that in
-    /// reserve too. PX4: 1 / MPC_XY_VEL_P_ACC (0.55 s at its default 1.8); the mock: 0.4 s.
+    /// reserve too. PX4: 1 / MPC_XY_VEL_P_ACC (0.55 s at its default 1.8); the mock, fitted to
+    /// the real PX4 recordings: 0.6 s. An underestimate lets closing pairs run past `α_safe`.
     pub velocity_lag_s: f64,
     /// Seconds from OFFBOARD to the mission altitude after which the bridge gives up the climb
     /// and lands.
@@ -284,7 +285,7 @@ impl Default for Control {
             neighbor_timeout_s: 3.0,
             brake_mps2: 1.5,
             reaction_s: 0.3,
-            velocity_lag_s: 0.4,
+            velocity_lag_s: 0.6,
             climb_timeout_s: 30.0,
         }
     }

@@ -16,7 +16,7 @@
 //! | R3 final approach | `progress ≥ 0.9` | `τ_reassign ×2` (no late goal churn), `v_max ×0.8` |
 //! | R4 swarm lost UAVs | `failures_in_swarm ≥ 1` | `ρ_recover + 0.2·failures`, `τ_reassign ×0.5` (take over orphaned goals readily) |
 //! | R5 recovering | `recovering` | `ρ_recover = max(ρ_recover, 0.8)` (it slowed too, `v_max ×0.85` and `α_safe ×1.2`, until measured: with UAV 3 lost at step 40 on seeds 1–100 that cost 28 steps, 159.8 against 131.6, and two completions, 95 against 97, for no collision avoided, 0 either way, and the same minimum separation, 0.21; `docs/evaluation.md`) |
-//! | R6 squeeze | `stalled`: short of its goal, no progress for 3 s, no parked neighbour to swap goals with (`supervisor::stall`) | `α_safe ×0.8`, `v_max ×0.5` (through a gap the full margin closes, slowly; undone once it moves; the supervisor floors `α_safe` at `2.5·uav_radius`, so two discs never touch) |
+//! | R6 squeeze | `stalled`: short of its goal, no progress for 3 s, no parked neighbour to swap goals with and no other UAV within 2.5·α_safe (`supervisor::stall`) | `α_safe ×0.8`, `v_max ×0.5` (through a gap the full margin closes, slowly; undone once it moves; the supervisor floors `α_safe` at `2.5·uav_radius`, so two discs never touch) |
 //! | clamp | always | each entry into `[min, max]` of [`EtaBounds`] |
 //!
 //! Default bounds: `α_safe ∈ [0.05, 0.6]`, `α_avoid ∈ [0, 5]`, `v_max ∈ [0.05, 1]`,

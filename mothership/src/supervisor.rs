@@ -655,6 +655,17 @@ impl Supervisor {
     }
 
     /// Operational UAVs with a known position, in id order.
+    /// Whether any other UAV (operational or failed, at its last reported position) is within
+    /// `radius` of `p`.
+    fn uav_near(&self, id: u8, p: VmasPos, radius: f64) -> bool {
+        self.uavs.values().any(|r| {
+            r.id != id
+                && r.state.as_ref().is_some_and(|s| {
+                    VmasPos::new(f64::from(s.x), f64::from(s.y)).distance(p) <= radius
+                })
+        })
+    }
+
     fn operational(&self) -> Vec<(u8, VmasPos)> {
         self.uavs
             .values()
@@ -885,7 +896,13 @@ impl Supervisor {
                 .min_by(|a, b| p.distance(a.1).total_cmp(&p.distance(b.1)))
                 .copied();
             let Some((v, q)) = partner else {
-                self.squeezed.insert(u);
+                // R6 squeezes past the static world only (an obstacle, the geofence): with
+                // another UAV within reach, the squeeze would bring two airframes inside the
+                // fleet's α_safe, so a stall in traffic is left to clear (or to the bridge's
+                // own stall escape, which keeps α_safe).
+                if !self.uav_near(u, p, near) {
+                    self.squeezed.insert(u);
+                }
                 continue;
             };
             let (Some(gu), Some(gv)) = (self.goals.get(&u).copied(), self.goals.get(&v).copied())

@@ -551,6 +551,41 @@ fn a_uav_stalled_with_no_parked_neighbour_is_squeezed_and_released_once_it_moves
     );
 }
 
+/// R6 squeezes past the static world only: two UAVs stalled side by side (a jam, each the
+/// other's obstacle, neither on its goal to swap with) keep the fleet's α_safe between them.
+#[test]
+fn uavs_stalled_beside_each_other_are_not_squeezed_together() {
+    let f = fleet();
+    let mut s = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Primary));
+    let base = f.guidance;
+    let goals: Vec<(u8, laei_transforms::VmasPos)> =
+        s.goals().iter().map(|(u, g)| (*u, g.vmas())).collect();
+    let (a, b) = (goals[0].0, goals[1].0);
+    let mut pa = goals[0].1;
+    pa.x -= 1.0;
+    // Within PARKED_NEAR·α_safe of each other (2.5 × 0.15), 2 α_safe apart.
+    let pb = laei_transforms::VmasPos::new(pa.x, pa.y + 2.0 * base.alpha_safe);
+    for k in 0..=100u64 {
+        let t = ms(k * 100);
+        for (u, g) in &goals {
+            let p = match *u {
+                u if u == a => pa,
+                u if u == b => pb,
+                _ => *g,
+            };
+            let _ = s.on_message(t, *u, &state(*u, p.x as f32, p.y as f32, flying(), 90));
+        }
+        let _ = s.tick(t);
+        for id in [a, b] {
+            let e = s.eta_of(id).copied().expect("eta");
+            assert!(
+                e.alpha_safe >= base.alpha_safe,
+                "UAV {id} squeezed beside another at {t:?}: {e:?}"
+            );
+        }
+    }
+}
+
 #[test]
 fn a_uav_on_the_ground_or_climbing_is_never_taken_for_stalled() {
     let f = fleet();

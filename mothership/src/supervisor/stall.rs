@@ -11,8 +11,12 @@
 //!   the stalled UAV takes its place, which it was beside. The two are then held out of the
 //!   pairwise exchange for [`SWAP_HOLD`] (it would undo the swap at once: the parked one was at
 //!   distance zero), and out of a second stall swap;
-//! * with no parked neighbour, **R6 squeeze**: its η gets a smaller `α_safe` at a lower `v_max`
-//!   until it moves again (see `eta.rs`).
+//! * with no parked neighbour and no other UAV within [`PARKED_NEAR`]`·α_safe` at all, **R6
+//!   squeeze**: its η gets a smaller `α_safe` at a lower `v_max` until it moves again (see
+//!   `eta.rs`). The squeeze is for the static world (an obstacle, the geofence): beside another
+//!   UAV it would bring two airframes inside the fleet's `α_safe` (at 50 UAVs every pair that
+//!   came closer than 1.5 m had a squeezed member), so a jam is left to clear, or to the bridge's
+//!   stall escape.
 //!
 //! Only UAVs in the mission phase count (on the ground, priming, climbing or landing a UAV makes
 //! no horizontal progress and is not stalled). [`StallWatch`] is the bookkeeping: per UAV, when
