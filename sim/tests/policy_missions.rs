@@ -3,7 +3,7 @@
 use laei_config::Fleet;
 use laei_policy::Model;
 use laei_sim::compare;
-use laei_sim::{SimOptions, evaluate, fly};
+use laei_sim::{SimOptions, SimOutcome, UavMetrics, evaluate, fly};
 use std::path::Path;
 
 fn root() -> &'static Path {
@@ -18,41 +18,42 @@ fn policy() -> Model {
     Model::load_dir(&root().join("models/laei")).expect("models/laei")
 }
 
-#[test]
-fn canonical_mission_flown_by_the_policy() {
-    let f = fleet();
+/// Flies `f` with `policy` (and `kill`), printing each UAV's metrics and the stall escape's
+/// steps, and checks that every bridge that was not killed landed.
+fn fly_checked(
+    f: &Fleet,
+    policy: Model,
+    kill: Option<(u32, std::time::Duration)>,
+) -> (SimOutcome, Vec<UavMetrics>) {
     let opts = SimOptions {
-        policy: Some(policy()),
+        policy: Some(policy),
+        kill,
         ..Default::default()
     };
-    let out = fly(&f, &opts).expect("fly");
-    let m = evaluate(&f, &out.report);
+    let out = fly(f, &opts).expect("fly");
+    let m = evaluate(f, &out.report);
     for u in &m {
         eprintln!("{u:?}");
     }
+    eprintln!("escape steps per UAV: {:?}", out.escape_steps);
     assert!(
         out.finished,
         "phases {:?} after {:?}",
         out.phases, out.sim_time
     );
+    (out, m)
+}
+
+#[test]
+fn canonical_mission_flown_by_the_policy() {
+    let (_, m) = fly_checked(&fleet(), policy(), None);
     assert!(m.iter().all(|u| u.reached && u.collisions == 0), "{m:#?}");
 }
 
 #[test]
 fn killed_uav_is_avoided_by_the_policy() {
-    let f = fleet();
-    let opts = SimOptions {
-        policy: Some(policy()),
-        kill: Some((3, std::time::Duration::from_secs(12))),
-        ..Default::default()
-    };
-    let out = fly(&f, &opts).expect("fly");
-    let m = evaluate(&f, &out.report);
-    for u in &m {
-        eprintln!("{u:?}");
-    }
-    eprintln!("escape steps per UAV: {:?}", out.escape_steps);
-    assert!(out.finished, "phases {:?}", out.phases);
+    let kill = Some((3, std::time::Duration::from_secs(12)));
+    let (_, m) = fly_checked(&fleet(), policy(), kill);
     assert!(
         m.iter()
             .all(|u| u.collisions == 0 && (u.reached || u.id == 3)),
@@ -65,24 +66,13 @@ fn killed_uav_is_avoided_by_the_policy() {
 /// is closer, again and again, and without a mothership every UAV still reaches its goal.
 #[test]
 fn a_policy_that_never_moves_is_flown_out_by_the_stall_escape() {
-    let f = fleet();
     let still = laei_policy::Policy::load(
         &root().join("policy/tests/fixtures/still.onnx"),
         &root().join("models/laei/metadata.json"),
     )
     .expect("still.onnx")
     .model();
-    let opts = SimOptions {
-        policy: Some(still),
-        ..Default::default()
-    };
-    let out = fly(&f, &opts).expect("fly");
-    let m = evaluate(&f, &out.report);
-    for u in &m {
-        eprintln!("{u:?}");
-    }
-    eprintln!("escape steps per UAV: {:?}", out.escape_steps);
-    assert!(out.finished, "phases {:?}", out.phases);
+    let (out, m) = fly_checked(&fleet(), still, None);
     assert!(m.iter().all(|u| u.reached && u.collisions == 0), "{m:#?}");
     assert!(
         out.escape_steps.iter().all(|&n| n > 0),
