@@ -654,27 +654,20 @@ impl Supervisor {
         }
     }
 
-    /// Operational UAVs with a known position, in id order.
     /// Whether any other UAV (operational or failed, at its last reported position) is within
     /// `radius` of `p`.
     fn uav_near(&self, id: u8, p: VmasPos, radius: f64) -> bool {
-        self.uavs.values().any(|r| {
-            r.id != id
-                && r.state.as_ref().is_some_and(|s| {
-                    VmasPos::new(f64::from(s.x), f64::from(s.y)).distance(p) <= radius
-                })
-        })
+        self.uavs
+            .values()
+            .any(|r| r.id != id && r.pos().is_some_and(|q| q.distance(p) <= radius))
     }
 
+    /// Operational UAVs with a known position, in id order.
     fn operational(&self) -> Vec<(u8, VmasPos)> {
         self.uavs
             .values()
             .filter(|r| !self.failed.contains(&r.id) && self.goals.contains_key(&r.id))
-            .filter_map(|r| {
-                r.state
-                    .as_ref()
-                    .map(|s| (r.id, VmasPos::new(f64::from(s.x), f64::from(s.y))))
-            })
+            .filter_map(|r| Some((r.id, r.pos()?)))
             .collect()
     }
 

@@ -441,12 +441,23 @@ fn a_failed_uav_heard_healthy_again_is_offered_and_reinstated_with_a_goal_of_its
     assert!(s.reinstate(ms(6100), 3).is_err());
 }
 
+/// The stall tests' world: fleet.toml, a primary supervisor over it, and its UAVs' goals in id
+/// order.
+fn stall_scene() -> (Fleet, Supervisor, Vec<(u8, laei_transforms::VmasPos)>) {
+    let f = fleet();
+    let s = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Primary));
+    let goals = s.goals().iter().map(|(u, g)| (*u, g.vmas())).collect();
+    (f, s, goals)
+}
+
+/// UAV `u` reports itself flying the mission at `p`.
+fn report(s: &mut Supervisor, t: Duration, u: u8, p: laei_transforms::VmasPos) -> Vec<Output> {
+    s.on_message(t, u, &state(u, p.x as f32, p.y as f32, flying(), 90))
+}
+
 #[test]
 fn a_uav_stalled_beside_a_parked_neighbour_swaps_goals_with_it_and_the_swap_is_held() {
-    let f = fleet();
-    let mut s = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Primary));
-    let goals: Vec<(u8, laei_transforms::VmasPos)> =
-        s.goals().iter().map(|(u, g)| (*u, g.vmas())).collect();
+    let (_, mut s, goals) = stall_scene();
     let (stalled, parked) = (goals[0].0, goals[1].0);
     let (g_stalled, g_parked) = (goals[0].1, goals[1].1);
     // Held 0.15 short of the parked UAV, towards its own goal: every other UAV is on its goal.
@@ -463,8 +474,7 @@ fn a_uav_stalled_beside_a_parked_neighbour_swaps_goals_with_it_and_the_swap_is_h
                 _ if *u == stalled => stuck,
                 _ => *g,
             };
-            let msg = state(*u, at.x as f32, at.y as f32, flying(), 90);
-            out.extend(s.on_message(t, *u, &msg).into_iter().map(|o| (t, o)));
+            out.extend(report(&mut s, t, *u, at).into_iter().map(|o| (t, o)));
         }
         out.extend(s.tick(t).into_iter().map(|o| (t, o)));
     }
@@ -500,11 +510,8 @@ fn a_uav_stalled_beside_a_parked_neighbour_swaps_goals_with_it_and_the_swap_is_h
 
 #[test]
 fn a_uav_stalled_with_no_parked_neighbour_is_squeezed_and_released_once_it_moves() {
-    let f = fleet();
-    let mut s = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Primary));
+    let (f, mut s, goals) = stall_scene();
     let base = f.guidance;
-    let goals: Vec<(u8, laei_transforms::VmasPos)> =
-        s.goals().iter().map(|(u, g)| (*u, g.vmas())).collect();
     let stalled = goals[0].0;
     // Every other UAV on its goal; the stalled one held 1 unit short of its own, far from all.
     let mut stuck = goals[0].1;
@@ -522,7 +529,7 @@ fn a_uav_stalled_with_no_parked_neighbour_is_squeezed_and_released_once_it_moves
         };
         for (u, g) in &goals {
             let p = if *u == stalled { at } else { *g };
-            let _ = s.on_message(t, *u, &state(*u, p.x as f32, p.y as f32, flying(), 90));
+            let _ = report(&mut s, t, *u, p);
         }
         let _ = s.tick(t);
         let e = s.eta_of(stalled).copied().expect("eta");
@@ -555,11 +562,8 @@ fn a_uav_stalled_with_no_parked_neighbour_is_squeezed_and_released_once_it_moves
 /// other's obstacle, neither on its goal to swap with) keep the fleet's α_safe between them.
 #[test]
 fn uavs_stalled_beside_each_other_are_not_squeezed_together() {
-    let f = fleet();
-    let mut s = Supervisor::new(SupervisorConfig::from_fleet(&f, Role::Primary));
+    let (f, mut s, goals) = stall_scene();
     let base = f.guidance;
-    let goals: Vec<(u8, laei_transforms::VmasPos)> =
-        s.goals().iter().map(|(u, g)| (*u, g.vmas())).collect();
     let (a, b) = (goals[0].0, goals[1].0);
     let mut pa = goals[0].1;
     pa.x -= 1.0;
@@ -573,7 +577,7 @@ fn uavs_stalled_beside_each_other_are_not_squeezed_together() {
                 u if u == b => pb,
                 _ => *g,
             };
-            let _ = s.on_message(t, *u, &state(*u, p.x as f32, p.y as f32, flying(), 90));
+            let _ = report(&mut s, t, *u, p);
         }
         let _ = s.tick(t);
         for id in [a, b] {

@@ -92,21 +92,21 @@ impl Bridge {
             })
             .collect();
         let lim = self.step_limits();
-        // The learned controller flies unless it has stalled (crate::escape): then the navigator.
-        let pilot = if self.learned.is_some() {
+        // The learned controller flies unless it has stalled (crate::escape): then the navigator,
+        // which also flies a bridge without one.
+        let escaping = self.learned.is_some() && {
             let (pilot, change) = self
                 .escape
                 .step(t_vmas, pos, goal, self.cfg.mission.goal_radius);
             if let Some(c) = change {
                 out.push(Output::Event(Event::Escape(c)));
             }
-            pilot
-        } else {
-            Pilot::Navigator
+            pilot == Pilot::Navigator
         };
-        let learned = match pilot {
-            Pilot::Policy => self.learned.as_mut(),
-            Pilot::Navigator => None,
+        let learned = if escaping {
+            None
+        } else {
+            self.learned.as_mut()
         };
         let (safe, iv) = match learned {
             Some(learned) => {
@@ -139,7 +139,7 @@ impl Bridge {
                 }
             }
             None => {
-                let seen = if self.learned.is_some() {
+                let seen = if escaping {
                     self.counters.escape_steps += 1;
                     escape::escape_neighbors(&neighbors, g.v_max)
                 } else {

@@ -205,10 +205,7 @@ impl Supervisor {
             .uavs
             .values()
             .filter(|r| !self.failed.contains(&r.id))
-            .filter_map(|r| {
-                let s = r.state.as_ref()?;
-                Some((r.id, VmasPos::new(f64::from(s.x), f64::from(s.y))))
-            })
+            .filter_map(|r| Some((r.id, r.pos()?)))
             .collect();
         let goals: Vec<VmasPos> = if self.failed.is_empty() {
             ops.iter()

@@ -140,6 +140,15 @@ pub struct UavRecord {
     pub last_text: Option<(Duration, String)>,
 }
 
+impl UavRecord {
+    /// Where its last state put it, if it has sent one.
+    pub fn pos(&self) -> Option<VmasPos> {
+        self.state
+            .as_ref()
+            .map(|s| VmasPos::new(f64::from(s.x), f64::from(s.y)))
+    }
+}
+
 /// Counters.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default)]

@@ -13,9 +13,7 @@
 //!   reaches a setpoint in one step ([`Plant::point_mass`] from the scenario's physics). So the
 //!   filter keeps the reserves of the plant it commands, and no reserve for a lag this world
 //!   does not have. A stalled policy is taken over by the navigator until it is out, as on the
-//!   bridge ([`laei_bridge::escape`]); a neighbour counts as stationary for the navigator when
-//!   it is lost, or within `goal_radius` of its goal below a fifth of `v_max` (the bridge's
-//!   "holding").
+//!   bridge ([`laei_bridge::escape`], which plans round every slow neighbour).
 
 use super::remote::{RemotePolicy, RemoteStats};
 use super::supervised::SupervisedLoop;
@@ -164,21 +162,27 @@ impl Method for Learned {
                 .collect();
             let eta = self.sup.as_ref().and_then(|s| s.eta(i)).unwrap_or(self.eta);
             let goal = self.goals[i];
-            let pilot = match (self.limits.is_some(), self.escape.get_mut(i)) {
-                (true, Some((escape, _))) => escape.step(view.t, me.pos, goal, self.goal_radius).0,
-                _ => Pilot::Policy,
-            };
-            if pilot == Pilot::Navigator
-                && let (Some(lim), Some((_, nav))) = (self.limits, self.escape.get_mut(i))
+            // LAEI's stall escape, as the bridge's (laei_bridge::escape): the navigator flies a
+            // stalled UAV out, through the same filter.
+            if let (Some(lim), Some((escape, nav))) = (self.limits, self.escape.get_mut(i))
+                && escape.step(view.t, me.pos, goal, self.goal_radius).0 == Pilot::Navigator
             {
                 self.escape_steps += 1;
+                let params = ControlParams {
+                    v_max: eta.v_max,
+                    alpha_safe: eta.alpha_safe,
+                    alpha_avoid: eta.alpha_avoid,
+                    uav_radius: self.uav_radius,
+                    goal_radius: self.goal_radius,
+                };
                 let cmd = escape_command(
                     nav,
-                    view,
-                    i,
-                    &self.goals,
-                    &eta,
-                    [self.goal_radius, self.uav_radius],
+                    view.t,
+                    me,
+                    goal,
+                    &others,
+                    obstacles,
+                    &params,
                     self.bounds,
                 );
                 let lim = lim.with_eta(&eta);
@@ -263,57 +267,28 @@ impl Method for Learned {
     }
 }
 
-/// The navigator's command for UAV `i` escaping a stall, with the others as the bridge's
-/// neighbour table would give them (a lost UAV stationary where it was, a UAV holding on its goal
-/// stationary, the rest moving), then as the bridge's escape sees them
-/// ([`escape::escape_neighbors`]: slow ones planned around too). `radii` is `[goal_radius, uav_radius]`.
+/// The navigator's command for a UAV (`me`) escaping a stall toward `goal`, with the `others`
+/// (a lost one still, at its last position) as the bridge's escape sees them
+/// ([`escape::escape_neighbors`]: every slow one, so a lost or holding one too, is planned round).
+#[allow(clippy::too_many_arguments)]
 fn escape_command(
     nav: &mut Navigator,
-    view: &View<'_>,
-    i: usize,
-    goals: &[VmasPos],
-    eta: &Guidance,
-    radii: [f64; 2],
+    t: f64,
+    me: Body,
+    goal: VmasPos,
+    others: &[Body],
+    obstacles: &[laei_policy::observation::Disc],
+    params: &ControlParams,
     bounds: [f64; 4],
 ) -> VmasVel {
-    let [goal_radius, uav_radius] = radii;
-    let neighbors: Vec<NeighborInfo> = view
-        .bodies
+    let seen: Vec<NeighborInfo> = others
         .iter()
-        .enumerate()
-        .filter(|(j, _)| *j != i)
-        .map(|(j, b)| {
-            let alive = view.alive.get(j).copied().unwrap_or(false);
-            let holding = goals
-                .get(j)
-                .is_some_and(|g| b.pos.distance(*g) <= goal_radius)
-                && b.vel.norm() < 0.2 * eta.v_max;
-            NeighborInfo {
-                pos: b.pos,
-                vel: if alive { b.vel } else { VmasVel::ZERO },
-                stationary: !alive || holding,
-            }
+        .map(|b| NeighborInfo {
+            pos: b.pos,
+            vel: b.vel,
+            stationary: false,
         })
         .collect();
-    let neighbors = escape::escape_neighbors(&neighbors, eta.v_max);
-    let params = ControlParams {
-        v_max: eta.v_max,
-        alpha_safe: eta.alpha_safe,
-        alpha_avoid: eta.alpha_avoid,
-        uav_radius,
-        goal_radius,
-    };
-    let (Some(me), Some(goal)) = (view.bodies.get(i), goals.get(i)) else {
-        return VmasVel::ZERO;
-    };
-    nav.command(
-        view.t,
-        me.pos,
-        me.vel,
-        *goal,
-        &neighbors,
-        view.obstacles,
-        &params,
-        bounds,
-    )
+    let seen = escape::escape_neighbors(&seen, params.v_max);
+    nav.command(t, me.pos, me.vel, goal, &seen, obstacles, params, bounds)
 }
