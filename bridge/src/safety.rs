@@ -7,13 +7,18 @@
 //! centre) or an obstacle surface at clearance `c`, the closing speed is limited to what the
 //! vehicle can still stop from before reaching `α_safe`, less the speed at which the other one
 //! is coming (each UAV takes the whole closing speed on itself), so within `α_safe` nothing
-//! closes at all. Both envelopes are [`brakeable_speed`] of the distance left (to the fence, or
+//! closes at all; there (less what the vehicle still covers before a new command takes hold, see
+//! below) the filter asks for an opening speed instead, the shortfall over [`RESTORE_S`], so a
+//! pair carried inside the envelope moves apart again. Both envelopes are [`brakeable_speed`] of the distance left (to the fence, or
 //! `c − α_safe`): reacting after `t_r`, then braking at `a`, the `v` with
 //! `v·t_r + v²/(2a) = distance`. Each limit is taken off in turn, the fence first, in up to four
 //! rounds (where two meet at an angle, taking off one can leave a closing part on the other); a
-//! command they still disagree on becomes a stop. The output therefore keeps every envelope, and
-//! since each limit is a half-plane of velocities that holds zero, the filter never adds speed:
-//! `|out| ≤ min(|in|, v_max)` always holds.
+//! command they still disagree on becomes a stop. Every limit but an opening one is a half-plane
+//! of velocities that holds zero; an opening can lengthen the command, so the result is scaled
+//! back to the command's speed (which keeps every other limit and leaves the opening part
+//! opening). The output therefore closes on nothing within `α_safe`, keeps every envelope, and
+//! never adds speed: `|out| ≤ min(|in|, v_max)` always holds. A command of zero stays zero: a UAV
+//! holding still opens no gap (the one that moves does).
 //!
 //! A neighbour (or an obstacle's centre) at the vehicle's own position, where the line between
 //! the two is undefined, is guarded along [`coincident_away`]: the relative velocity, which the
@@ -172,8 +177,12 @@ fn filter_inner(
         // Covered before a new command takes hold: both closings, for one time constant.
         let ahead = vel.map_or(0.0, |_| reserve(n) + approach * lag);
         let margin = clearance - lim.alpha_safe - ahead;
-        let max_closing = brakeable_speed(margin, lim.brake_accel, lim.reaction);
-        let allowed = (max_closing - approach).max(0.0);
+        let allowed = if margin < 0.0 {
+            // Inside the envelope (or about to be carried into it): open again.
+            -(-margin / RESTORE_S).min(lim.v_max)
+        } else {
+            (brakeable_speed(margin, lim.brake_accel, lim.reaction) - approach).max(0.0)
+        };
         (Limit { n, allowed }, Kind::Separation)
     };
     let limits: Vec<(Limit, Kind)> = fence_limits(pos, lim, reserve)
@@ -208,7 +217,16 @@ fn filter_inner(
             break;
         }
     }
-    if let Some((_, kind)) = limits.iter().find(|(l, _)| -v.dot(l.n) > l.allowed + 1e-12) {
+    // An opening asked for can lengthen the command: keep its speed (the restoring part shrinks
+    // with it but stays opening, and every other limit is a half-plane holding zero).
+    let budget = cmd.norm().min(lim.v_max);
+    if v.norm() > budget {
+        v = v.clamp_norm(budget);
+    }
+    if let Some((_, kind)) = limits
+        .iter()
+        .find(|(l, _)| -v.dot(l.n) > l.allowed.max(0.0) + 1e-12)
+    {
         v = VmasVel::ZERO;
         kind.mark(&mut iv);
     }
@@ -217,6 +235,14 @@ fn filter_inner(
 
 /// Rounds of the limits before a command they still disagree on becomes a stop.
 const PASSES: usize = 4;
+
+/// Inside `α_safe` (less what the vehicle still covers before a new command takes hold), the
+/// filter asks for an opening speed of the shortfall over this time (VMAS seconds), at most
+/// `v_max` and never more than the command's own speed. Only forbidding closing there is not
+/// enough: between two UAVs passing each other the line between them turns, so a velocity that
+/// was square to it a step ago closes a little now, and a lagging vehicle never catches up with
+/// the limit (at 50 UAVs a pair sat 1.38 m apart for seconds with α_safe = 1.5 m).
+pub const RESTORE_S: f64 = 0.5;
 
 #[derive(Debug, Clone, Copy)]
 enum Kind {

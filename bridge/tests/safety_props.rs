@@ -318,15 +318,17 @@ fn a_lagging_vehicle_at_full_speed_stops_before_the_fence() {
 #[test]
 fn a_neighbour_at_the_same_position_is_not_skipped() {
     let me = VmasPos::new(0.0, 0.0);
-    // Still, and so is the neighbour: neither may go toward -x.
+    // Still, and so is the neighbour: neither may go toward -x, and inside α_safe this one
+    // opens toward +x at no more than the command's speed.
     let on_me = [Neighbor {
         pos: me,
         vel: VmasVel::ZERO,
     }];
-    let (out, iv) = filter(me, VmasVel::new(-0.2, 0.1), &on_me, &[], &LIM);
-    assert_eq!(out, VmasVel::new(0.0, 0.1));
+    let cmd = VmasVel::new(-0.2, 0.1);
+    let (out, iv) = filter(me, cmd, &on_me, &[], &LIM);
+    assert!(out.x > 0.0 && out.norm() <= cmd.norm() + 1e-12, "{out:?}");
     assert!(iv.separation);
-    // The neighbour moving +y: this one, still, keeps out of its way (no +y).
+    // The neighbour moving +y: this one, still, keeps out of its way (toward -y).
     let moving = [Neighbor {
         pos: me,
         vel: VmasVel::new(0.0, 0.2),
@@ -340,7 +342,7 @@ fn a_neighbour_at_the_same_position_is_not_skipped() {
         &LIM,
     );
     assert!(
-        out.is_finite() && out.y <= 1e-12 && (out.x - 0.1).abs() < 1e-12,
+        out.is_finite() && out.y < 0.0 && out.norm() <= VmasVel::new(0.1, 0.2).norm() + 1e-12,
         "{out:?}"
     );
 }
@@ -383,4 +385,83 @@ fn a_vehicle_already_closing_fast_is_held_back_harder() {
     // Moving away, the measurement changes nothing.
     let (away, _) = filter_tracking(me, VmasVel::new(-0.2, 0.0), cmd, &ahead, &[], &LIM);
     assert_eq!(away, plain);
+}
+
+/// Two UAVs behind a first-order velocity loop (`LIM.lag`) at 10 Hz, each filtered against what
+/// it last heard of the other (one step old) and commanded at its speed toward its own point for
+/// `steps`: the closest the centres came, and where they ended.
+fn fly_pair(a: (VmasPos, VmasPos, f64), b: (VmasPos, VmasPos, f64), steps: usize) -> (f64, f64) {
+    let dt = 0.1f64;
+    let cmd = |p: VmasPos, to: VmasPos, s: f64| {
+        let d = p.to(to);
+        if d.norm() < 1e-6 {
+            VmasVel::ZERO
+        } else {
+            d * (s.min(d.norm()) / d.norm())
+        }
+    };
+    let (mut pa, mut pb) = (a.0, b.0);
+    let (mut va, mut vb) = (VmasVel::ZERO, VmasVel::ZERO);
+    let mut closest = f64::INFINITY;
+    for _ in 0..steps {
+        let (heard_a, heard_b) = (Neighbor { pos: pa, vel: va }, Neighbor { pos: pb, vel: vb });
+        let (ca, _) = filter_tracking(pa, va, cmd(pa, a.1, a.2), &[heard_b], &[], &LIM);
+        let (cb, _) = filter_tracking(pb, vb, cmd(pb, b.1, b.2), &[heard_a], &[], &LIM);
+        va = va + (ca - va) * (dt / LIM.lag);
+        vb = vb + (cb - vb) * (dt / LIM.lag);
+        pa = pa.advanced(va, dt);
+        pb = pb.advanced(vb, dt);
+        closest = closest.min(pa.distance(pb));
+    }
+    (closest, pa.distance(pb))
+}
+
+#[test]
+fn an_overtaking_pair_never_comes_inside_alpha_safe() {
+    for (off, fast, slow) in [
+        (0.0, 0.3, 0.1),
+        (0.05, 0.3, 0.15),
+        (0.1, 0.3, 0.2),
+        (0.14, 0.25, 0.1),
+    ] {
+        let (closest, _) = fly_pair(
+            (VmasPos::new(-1.4, 0.0), VmasPos::new(1.4, 0.0), fast),
+            (VmasPos::new(-0.9, off), VmasPos::new(1.4, 0.0), slow),
+            400,
+        );
+        assert!(closest >= LIM.alpha_safe - 1e-6, "offset {off}: {closest}");
+    }
+}
+
+/// A pair that finds itself inside α_safe (a position jump, a pilot's nudge, a lagging vehicle
+/// carried in) moves apart again while it flies on, instead of only not closing further.
+#[test]
+fn a_pair_inside_alpha_safe_separates_while_flying_on() {
+    for gap in [0.06, 0.1, 0.14] {
+        let (_, end) = fly_pair(
+            (VmasPos::new(-1.0, 0.0), VmasPos::new(1.4, 0.0), 0.2),
+            (VmasPos::new(-1.0, gap), VmasPos::new(1.4, gap), 0.2),
+            60,
+        );
+        assert!(end >= LIM.alpha_safe - 0.005, "from {gap}: {end} after 6 s");
+    }
+}
+
+proptest! {
+    /// With one neighbour inside α_safe and nothing else near, any command with speed opens
+    /// the gap (plain filter and tracking alike), at no more than its own speed.
+    #[test]
+    fn inside_alpha_safe_a_moving_command_opens(d in 0.01f64..0.149, angle in 0.0f64..6.283,
+        v in vel(), u in vel(), w in vel()) {
+        prop_assume!(v.norm() > 1e-3);
+        let me = VmasPos::new(0.0, 0.0);
+        let other = Neighbor { pos: VmasPos::new(d * angle.cos(), d * angle.sin()), vel: w * 0.15 };
+        let n = other.pos.to(me) * (1.0 / d);
+        let (out, _) = filter(me, v, &[other], &[], &LIM);
+        prop_assert!(out.dot(n) > 0.0, "{out:?}");
+        prop_assert!(out.norm() <= v.norm().min(LIM.v_max) + 1e-9);
+        let (out, _) = filter_tracking(me, u * 0.15, v, &[other], &[], &LIM);
+        prop_assert!(out.dot(n) > 0.0, "{out:?}");
+        prop_assert!(out.norm() <= v.norm().min(LIM.v_max) + 1e-9);
+    }
 }
