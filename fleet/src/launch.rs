@@ -45,7 +45,7 @@ pub async fn launch_when_go(c: &Client, n: usize, within: Duration) -> Result<f6
     let answer = c
         .call("POST", "/launch", Some(serde_json::json!({})))
         .await?;
-    let report = launch_answers(c, &answer, 3.0).await?;
+    let report = launch_answers(c, &answer, answer_wait(n)).await?;
     let refused: Vec<String> = report
         .iter()
         .filter(|(_, r)| r["launched"] != true)
@@ -55,6 +55,13 @@ pub async fn launch_when_go(c: &Client, n: usize, within: Duration) -> Result<f6
         return Err(FleetError::LaunchRefused(refused.join("; ")));
     }
     Ok(waited)
+}
+
+/// How long [`launch_when_go`] waits for every UAV's answer: `laei fleet launch`'s default 3 s,
+/// and 0.2 s more per UAV beyond 15. At 50 UAVs on two cores (`laei scale`), every bridge
+/// launched but some answers took over 3 s to come back through the loaded machine.
+pub fn answer_wait(n: usize) -> f64 {
+    3.0 + 0.2 * n.saturating_sub(15) as f64
 }
 
 /// `go`, or `no-go: check, check` from the UAV's checklist while it waits on the ground; once

@@ -123,6 +123,9 @@ struct Summary {
     final_goals: Vec<[f64; 2]>,
     /// What the relay did to the swarm link (`--swarm-*`), if anything.
     swarm_impairment: Option<serde_json::Value>,
+    /// The relay's own load: datagrams in, copies sent on, and what the kernel dropped at its
+    /// socket because the relay was behind (a harness limit, not the swarm's).
+    relay: serde_json::Value,
     /// `--cut-px4`: the cut, and how the cut UAV's bridge ended.
     px4_cut: Option<serde_json::Value>,
     /// `--garbage-at`: what was sprayed and what each process counted and dropped.
@@ -329,6 +332,7 @@ async fn finish(a: &DemoArgs, s: &Setup, mut w: World, watched: watch::Watched) 
             a.impair.swarm_cut_supervisors,
             &w.relay.stats,
         ),
+        relay: relay_json(&w.relay),
         px4_cut: chaos.px4_cut,
         garbage: chaos.garbage,
         journal_audit: chaos.journal_audit,
@@ -518,6 +522,21 @@ async fn end_world(
         }
     }
     Ok((final_status, report))
+}
+
+/// The relay's counters and its socket's kernel drops, for the summary; printed when the kernel
+/// dropped any.
+fn relay_json(relay: &world::Relay) -> serde_json::Value {
+    let st = relay.stats.lock().map(|g| *g).unwrap_or_default();
+    let drops = crate::procfs::udp_drops(relay.addr.port());
+    if let Some(d) = drops.filter(|d| *d > 0) {
+        println!(
+            "swarm relay: {d} datagrams dropped by the kernel at its socket (the relay fell \
+             behind its load; copies sent on: {})",
+            st.delivered
+        );
+    }
+    serde_json::json!({ "copies_in": st.received, "copies_sent": st.delivered, "kernel_drops": drops })
 }
 
 /// What the relay did to the swarm link, for the summary (`None` on a clear link).

@@ -143,6 +143,42 @@ impl ImpairArgs {
 /// The counters a relay or proxy keeps while it runs.
 pub type SharedStats = Arc<Mutex<ImpairStats>>;
 
+/// [`relay`] with nothing to impair: each datagram goes to every other peer straight from the
+/// receive buffer, with no copy or queue per peer. At 50 UAVs a datagram has 51 other peers and
+/// about 600 arrive a second; the queued path fell behind there on two loaded cores and the
+/// socket dropped whole bursts (a launch to eight UAVs, all three copies).
+async fn pass_through(
+    sock: UdpSocket,
+    stats: SharedStats,
+    tap: Option<tokio::sync::mpsc::UnboundedSender<(std::time::SystemTime, Vec<u8>)>>,
+) {
+    let mut peers: Vec<SocketAddr> = Vec::new();
+    let mut st = ImpairStats::default();
+    let mut buf = vec![0u8; 4096];
+    loop {
+        let Ok((n, from)) = sock.recv_from(&mut buf).await else {
+            continue;
+        };
+        if let Some(t) = &tap {
+            let _ = t.send((std::time::SystemTime::now(), buf[..n].to_vec()));
+        }
+        if !peers.contains(&from) {
+            peers.push(from);
+        }
+        for p in peers.iter().filter(|p| **p != from) {
+            st.received += 1;
+            let sent = match sock.try_send_to(&buf[..n], *p) {
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    sock.send_to(&buf[..n], *p).await.is_ok()
+                }
+                r => r.is_ok(),
+            };
+            st.delivered += u64::from(sent);
+        }
+        publish(&stats, st);
+    }
+}
+
 fn publish(stats: &SharedStats, s: ImpairStats) {
     if let Ok(mut g) = stats.lock() {
         *g = s;
@@ -173,6 +209,9 @@ pub async fn relay(
     let mut imp: Impairment<(Vec<u8>, SocketAddr)> = Impairment::new(core, 2024);
     let mut cut_dropped = 0u64;
     let mut buf = vec![0u8; 4096];
+    if params.is_clear() && cut_only.is_none() {
+        return pass_through(sock, stats, tap).await;
+    }
     loop {
         let due = imp.next_due();
         let wake = async {

@@ -41,3 +41,34 @@ pub(crate) fn proc_sample(pid: u32) -> Option<ProcSample> {
         hwm_kb: status_kb(&status, "VmHWM:"),
     })
 }
+
+/// The kernel's drop count of the IPv4 UDP socket bound to `port` (the last field of its
+/// `/proc/net/udp` line): datagrams that arrived while its receive buffer was full.
+pub(crate) fn udp_drops(port: u16) -> Option<u64> {
+    let table = std::fs::read_to_string("/proc/net/udp").ok()?;
+    udp_drops_in(&table, port)
+}
+
+/// [`udp_drops`] of a `/proc/net/udp` text.
+pub(crate) fn udp_drops_in(table: &str, port: u16) -> Option<u64> {
+    let want = format!(":{port:04X}");
+    table.lines().skip(1).find_map(|l| {
+        let f: Vec<&str> = l.split_whitespace().collect();
+        (f.get(1)?.ends_with(&want)).then(|| f.last()?.parse().ok())?
+    })
+}
+
+#[cfg(test)]
+mod udp_tests {
+    use super::udp_drops_in;
+
+    #[test]
+    fn reads_the_drops_of_the_socket_on_a_port() {
+        let t = "   sl  local_address rem_address   st tx_queue rx_queue tr tm->when retrnsmt   uid  timeout inode ref pointer drops\n\
+  1: 0100007F:DC1A 00000000:0000 07 00000000:0018DEC0 00:00000000 00000000  1000        0 123 2 0000000000000000 3732\n\
+  2: 00000000:0044 00000000:0000 07 00000000:00000000 00:00000000 00000000     0        0 124 2 0000000000000000 0\n";
+        assert_eq!(udp_drops_in(t, 56346), Some(3732));
+        assert_eq!(udp_drops_in(t, 68), Some(0));
+        assert_eq!(udp_drops_in(t, 1), None);
+    }
+}

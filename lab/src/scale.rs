@@ -240,6 +240,7 @@ async fn fly(
         load_avg_1m_before,
         ..Default::default()
     };
+    row.relay_kernel_drops = demo["relay"]["kernel_drops"].as_u64();
     record_survivors(&mut row, &demo);
     let primary = &demo["supervision"]["primary"];
     row.supervisor = primary["timing"].clone();

@@ -147,6 +147,10 @@ pub fn markdown(rows: &[Row], command: &str) -> String {
     line("all processes' RSS at once, peak (MB)", &|r| {
         format!("{:.0}", r.peak_total_rss_mb)
     });
+    line(
+        "swarm relay: datagrams the kernel dropped (relay behind)",
+        &|r| r.relay_kernel_drops.map_or("-".into(), |d| d.to_string()),
+    );
     line("load average before the run (1 min)", &|r| {
         f(r.load_avg_1m_before, 2)
     });

@@ -76,4 +76,8 @@ pub struct Row {
     /// The most RSS of all these processes at once (MB).
     pub peak_total_rss_mb: f64,
     pub load_avg_1m_before: Option<f64>,
+    /// Datagrams the kernel dropped at the demo's swarm relay (it fell behind): the harness's
+    /// limit on this machine, not the swarm's.
+    #[serde(default)]
+    pub relay_kernel_drops: Option<u64>,
 }

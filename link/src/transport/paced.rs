@@ -2,7 +2,7 @@
 //! owner's turn instead of by a task of its own: one wake-up per tick reads what arrived, runs the
 //! owner's step and sends its output, with no hand-over between tasks.
 //!
-//! Its receive buffer is made as large as the kernel allows, up to [`RECEIVE_BUFFER`]: an owner
+//! Its receive buffer is made as large as the kernel allows, up to [`super::RECEIVE_BUFFER`]: an owner
 //! that stalls for a few seconds then finds what PX4 sent meanwhile (about 470 datagrams a second
 //! on SITL's onboard link, up to 280 bytes each) instead of losing the newest of it. A pinned link
 //! ([`super::Pin`]) drops other addresses' datagrams before decoding them.
@@ -17,32 +17,6 @@ use tokio::sync::mpsc;
 
 /// Datagrams read in one pace at most (a flood cannot hold the owner).
 const PACED_BURST: usize = 4096;
-
-/// The receive buffer asked for (bytes). Linux grants at most `net.core.rmem_max`.
-pub(super) const RECEIVE_BUFFER: usize = 4 << 20;
-
-/// Asks for [`RECEIVE_BUFFER`], halving on refusal (some kernels refuse instead of capping) down
-/// to 64 KiB, and returns what the kernel reports it granted.
-fn size_receive_buffer(sock: &UdpSocket) -> Option<usize> {
-    let s = socket2::SockRef::from(sock);
-    let mut ask = RECEIVE_BUFFER;
-    while ask >= 64 << 10 && s.set_recv_buffer_size(ask).is_err() {
-        ask /= 2;
-    }
-    match s.recv_buffer_size() {
-        Ok(granted) => {
-            tracing::info!(
-                "udp receive buffer: asked {ask} bytes, the kernel granted {granted} \
-                 (Linux caps it at net.core.rmem_max and reports it doubled)"
-            );
-            Some(granted)
-        }
-        Err(e) => {
-            tracing::warn!("udp receive buffer unknown: {e}");
-            None
-        }
-    }
-}
 
 #[derive(Debug)]
 pub(super) struct PacedUdp {
@@ -76,7 +50,7 @@ impl PacedUdp {
         stats: Arc<LinkStats>,
     ) -> std::io::Result<Self> {
         sock.set_nonblocking(true)?;
-        let receive_buffer = size_receive_buffer(&sock);
+        let receive_buffer = super::grow_receive_buffer(&sock, super::RECEIVE_BUFFER);
         if let Some(to) = remote {
             sock.connect(to)?;
         }
