@@ -53,8 +53,18 @@ impl SwarmState {
 #[derive(Debug, Clone)]
 struct Entry {
     state: SwarmState,
+    /// When the state was sent, on our clock: received, less how long it waited on the way
+    /// beyond the quickest delivery seen from this peer (see [`NeighborTable::update`]).
     received: Duration,
+    /// The least `our clock − its clock` (s) seen from this peer: the quickest delivery.
+    floor: f64,
+    /// Our clock at the last update (for the floor's creep).
+    heard: Duration,
 }
+
+/// How fast the quickest-delivery floor may rise (s per s): follows the two clocks' drift and a
+/// path that became slower for good, far slower than any queue builds.
+const FLOOR_CREEP: f64 = 1e-3;
 
 /// The last known state of every peer.
 /// A peer silent this long is forgotten: its last position says nothing of where it is now (a
@@ -89,6 +99,15 @@ impl NeighborTable {
 
     /// Takes a peer's state; out-of-order (older `t`) states and our own echo are ignored, ids
     /// outside the fleet refused, and peers silent for [`NEIGHBOR_EXPIRY`] forgotten.
+    ///
+    /// A state's age counts the time it waited on the way: `now − t` (our clock less the
+    /// sender's, which share no epoch) is the path's delay plus a constant, so its excess over
+    /// the least value seen from that peer is how much longer than the quickest delivery this
+    /// one took, queued in a relay or a radio. The state is dated that much earlier, and the
+    /// control loop carries it forward by that age (or holds it as stale) instead of placing a
+    /// peer where it was that long ago. Found at 50 UAVs, where the lab's relay fell behind its
+    /// load: a converging pair came to 1.30 m with α_safe = 1.5 m, each flying on the other's
+    /// delayed position.
     pub fn update(&mut self, now: Duration, state: SwarmState) {
         if state.id == self.own_id {
             return;
@@ -98,18 +117,28 @@ impl NeighborTable {
             return;
         }
         self.peers
-            .retain(|_, e| now.saturating_sub(e.received) <= NEIGHBOR_EXPIRY);
-        if let Some(e) = self.peers.get(&state.id)
-            && state.t < e.state.t
-            && now.saturating_sub(e.received) < Duration::from_secs(5)
-        {
-            return;
+            .retain(|_, e| now.saturating_sub(e.heard) <= NEIGHBOR_EXPIRY);
+        let offset = now.as_secs_f64() - state.t;
+        let mut floor = offset;
+        if let Some(e) = self.peers.get(&state.id) {
+            if state.t < e.state.t && now.saturating_sub(e.heard) < Duration::from_secs(5) {
+                return;
+            }
+            // The same run of the sender (its clock went on): keep its floor, crept up.
+            if state.t >= e.state.t {
+                let creep = FLOOR_CREEP * now.saturating_sub(e.heard).as_secs_f64();
+                floor = (e.floor + creep).min(offset);
+            }
         }
+        let waited = (offset - floor).clamp(0.0, NEIGHBOR_EXPIRY.as_secs_f64());
+        let received = now.saturating_sub(Duration::from_secs_f64(waited));
         self.peers.insert(
             state.id,
             Entry {
                 state,
-                received: now,
+                received,
+                floor,
+                heard: now,
             },
         );
     }
@@ -191,5 +220,50 @@ mod tests {
         n.update(later, state(3, 1.0));
         assert_eq!(n.len(), 1);
         assert!(n.all(later).all(|(s, _)| s.id == 3));
+    }
+
+    fn ms(t: u64) -> Duration {
+        Duration::from_millis(t)
+    }
+
+    fn age_of(n: &NeighborTable, id: u32, now: Duration) -> Duration {
+        n.all(now)
+            .find(|(s, _)| s.id == id)
+            .map(|(_, a)| a)
+            .unwrap_or(Duration::MAX)
+    }
+
+    #[test]
+    fn a_state_that_waited_on_the_way_is_that_much_older() {
+        // The sender's clock is 1000 s ahead of ours: only differences in delay count.
+        let mut n = NeighborTable::new(1);
+        for k in 0..50u64 {
+            n.update(ms(100 * k + 5), state(2, 1000.0 + 0.1 * k as f64));
+            assert!(age_of(&n, 2, ms(100 * k + 5)) < ms(1));
+        }
+        // The next one sat 300 ms in a relay's queue.
+        n.update(ms(5000 + 305), state(2, 1005.0));
+        let age = age_of(&n, 2, ms(5305));
+        assert!(age >= ms(299) && age <= ms(301), "{age:?}");
+        // Quick again: fresh again.
+        n.update(ms(5405), state(2, 1005.4));
+        assert!(age_of(&n, 2, ms(5405)) < ms(1));
+    }
+
+    #[test]
+    fn a_restarted_sender_starts_a_new_floor() {
+        let mut n = NeighborTable::new(1);
+        n.update(ms(10_000), state(2, 10.0));
+        // Silent for 6 s, then back with its clock from zero: a new run, not a 16 s delay.
+        n.update(ms(16_000), state(2, 0.5));
+        assert!(age_of(&n, 2, ms(16_000)) < ms(1));
+        // And the floor creeps up with time (a slower path for good is not a queue forever).
+        let mut n = NeighborTable::new(1);
+        n.update(ms(0), state(2, 0.0));
+        for k in 1..=600u64 {
+            // Every delivery from now on 50 ms slower than the first.
+            n.update(ms(100 * k + 50), state(2, 0.1 * k as f64));
+        }
+        assert!(age_of(&n, 2, ms(60_050)) < ms(1));
     }
 }
