@@ -451,7 +451,7 @@ proptest! {
     /// With one neighbour inside α_safe and nothing else near, any command with speed opens
     /// the gap (plain filter and tracking alike), at no more than its own speed.
     #[test]
-    fn inside_alpha_safe_a_moving_command_opens(d in 0.01f64..0.149, angle in 0.0f64..6.283,
+    fn inside_alpha_safe_a_moving_command_opens(d in 0.01f64..0.149, angle in 0.0f64..std::f64::consts::TAU,
         v in vel(), u in vel(), w in vel()) {
         prop_assume!(v.norm() > 1e-3);
         let me = VmasPos::new(0.0, 0.0);
