@@ -7,10 +7,11 @@
 //! centre) or an obstacle surface at clearance `c`, the closing speed is limited to what the
 //! vehicle can still stop from before reaching `α_safe`, less the speed at which the other one
 //! is coming (each UAV takes the whole closing speed on itself), so within `α_safe` nothing
-//! closes at all; there (less what the vehicle still covers before a new command takes hold, see
-//! below) the filter asks for an opening speed instead, the shortfall over [`RESTORE_S`], so a
-//! pair carried inside the envelope moves apart again. Both envelopes are [`brakeable_speed`] of the distance left (to the fence, or
-//! `c − α_safe`): reacting after `t_r`, then braking at `a`, the `v` with
+//! closes at all; there (less what the vehicle still covers before a new command takes hold,
+//! see below) the filter asks for an opening speed instead, the shortfall over [`RESTORE_S`], so
+//! a pair carried inside the envelope moves apart again. Both envelopes are [`brakeable_speed`]
+//! of the distance left (to the fence, or `c − α_safe`): reacting after `t_r`, then braking at
+//! `a`, the `v` with
 //! `v·t_r + v²/(2a) = distance`. Each limit is taken off in turn, the fence first, in up to four
 //! rounds (where two meet at an angle, taking off one can leave a closing part on the other); a
 //! command they still disagree on becomes a stop. Every limit but an opening one is a half-plane
