@@ -144,9 +144,9 @@ impl ImpairArgs {
 pub type SharedStats = Arc<Mutex<ImpairStats>>;
 
 /// [`relay`] with nothing to impair: each datagram goes to every other peer straight from the
-/// receive buffer, with no copy or queue per peer. At 50 UAVs a datagram has 51 other peers and
-/// about 600 arrive a second; the queued path fell behind there on two loaded cores and the
-/// socket dropped whole bursts (a launch to eight UAVs, all three copies).
+/// receive buffer, with no copy, random draw or queue entry per peer. At 50 UAVs a datagram has
+/// 51 other peers (≈ 4 M copies in a `laei scale` run); even so one task cannot keep up there on
+/// two loaded cores, and the kernel drops at its socket (the demo reports how many).
 async fn pass_through(
     sock: UdpSocket,
     stats: SharedStats,
@@ -199,6 +199,9 @@ pub async fn relay(
     stats: SharedStats,
     tap: Option<tokio::sync::mpsc::UnboundedSender<(std::time::SystemTime, Vec<u8>)>>,
 ) {
+    if params.is_clear() && cut_only.is_none() {
+        return pass_through(sock, stats, tap).await;
+    }
     let start = tokio::time::Instant::now();
     let mut peers: Vec<(SocketAddr, Option<u8>)> = Vec::new();
     let selective = cut_only.is_some();
@@ -209,9 +212,6 @@ pub async fn relay(
     let mut imp: Impairment<(Vec<u8>, SocketAddr)> = Impairment::new(core, 2024);
     let mut cut_dropped = 0u64;
     let mut buf = vec![0u8; 4096];
-    if params.is_clear() && cut_only.is_none() {
-        return pass_through(sock, stats, tap).await;
-    }
     loop {
         let due = imp.next_due();
         let wake = async {
