@@ -110,7 +110,7 @@ pub async fn run(a: MothershipArgs) -> Result<()> {
     config.seed = a.seed;
     let swarm = std::net::UdpSocket::bind(&a.bind)
         .with_context(|| format!("bind the swarm socket {}", a.bind))?;
-    laei_link::transport::grow_receive_buffer(&swarm, laei_link::transport::RECEIVE_BUFFER);
+    laei_link::transport::grow_receive_buffer(&swarm, "swarm");
     let names = if a.endpoints.is_empty() {
         fleet.swarm.endpoints.clone()
     } else {

@@ -200,7 +200,7 @@ impl Shell {
                     what: format!("swarm socket {}", opts.swarm_bind),
                     source,
                 })?;
-        laei_link::transport::grow_receive_buffer(&swarm, laei_link::transport::RECEIVE_BUFFER);
+        laei_link::transport::grow_receive_buffer(&swarm, "swarm");
         swarm
             .set_broadcast(true)
             .map_err(|source| BridgeError::Socket {

@@ -11,8 +11,7 @@
 //! see below) the filter asks for an opening speed instead, the shortfall over [`RESTORE_S`], so
 //! a pair carried inside the envelope moves apart again. Both envelopes are [`brakeable_speed`]
 //! of the distance left (to the fence, or `c − α_safe`): reacting after `t_r`, then braking at
-//! `a`, the `v` with
-//! `v·t_r + v²/(2a) = distance`. Each limit is taken off in turn, the fence first, in up to four
+//! `a`, the `v` with `v·t_r + v²/(2a) = distance`. Each limit is taken off in turn, the fence first, in up to four
 //! rounds (where two meet at an angle, taking off one can leave a closing part on the other); a
 //! command they still disagree on becomes a stop. Every limit but an opening one is a half-plane
 //! of velocities that holds zero; an opening can lengthen the command, so the result is scaled

@@ -55,7 +55,7 @@ struct Entry {
     state: SwarmState,
     /// When the state was sent, on our clock: received, less how long it waited on the way
     /// beyond the quickest delivery seen from this peer (see [`NeighborTable::update`]).
-    received: Duration,
+    sent: Duration,
     /// The least `our clock − its clock` (s) seen from this peer: the quickest delivery.
     floor: f64,
     /// Our clock at the last update (for the floor's creep).
@@ -121,22 +121,21 @@ impl NeighborTable {
         let offset = now.as_secs_f64() - state.t;
         let mut floor = offset;
         if let Some(e) = self.peers.get(&state.id) {
-            if state.t < e.state.t && now.saturating_sub(e.heard) < Duration::from_secs(5) {
-                return;
-            }
-            // The same run of the sender (its clock went on): keep its floor, crept up.
             if state.t >= e.state.t {
+                // The same run of the sender (its clock went on): keep its floor, crept up.
                 let creep = FLOOR_CREEP * now.saturating_sub(e.heard).as_secs_f64();
                 floor = (e.floor + creep).min(offset);
+            } else if now.saturating_sub(e.heard) < Duration::from_secs(5) {
+                return;
             }
         }
         let waited = (offset - floor).clamp(0.0, NEIGHBOR_EXPIRY.as_secs_f64());
-        let received = now.saturating_sub(Duration::from_secs_f64(waited));
+        let sent = now.saturating_sub(Duration::from_secs_f64(waited));
         self.peers.insert(
             state.id,
             Entry {
                 state,
-                received,
+                sent,
                 floor,
                 heard: now,
             },
@@ -160,7 +159,7 @@ impl NeighborTable {
     pub fn all(&self, now: Duration) -> impl Iterator<Item = (&SwarmState, Duration)> {
         self.peers
             .values()
-            .map(move |e| (&e.state, now.saturating_sub(e.received)))
+            .map(move |e| (&e.state, now.saturating_sub(e.sent)))
             .filter(|(_, age)| *age <= NEIGHBOR_EXPIRY)
     }
 

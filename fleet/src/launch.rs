@@ -60,7 +60,7 @@ pub async fn launch_when_go(c: &Client, n: usize, within: Duration) -> Result<f6
 /// How long [`launch_when_go`] waits for every UAV's answer: `laei fleet launch`'s default 3 s,
 /// and 0.2 s more per UAV beyond 15. At 50 UAVs on two cores (`laei scale`), every bridge
 /// launched but some answers took over 3 s to come back through the loaded machine.
-pub fn answer_wait(n: usize) -> f64 {
+fn answer_wait(n: usize) -> f64 {
     3.0 + 0.2 * n.saturating_sub(15) as f64
 }
 

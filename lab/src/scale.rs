@@ -238,9 +238,9 @@ async fn fly(
         console_cli: Latency::of(&w.cli, w.cli_failures),
         peak_total_rss_mb: w.peak_total_kb as f64 / 1024.0,
         load_avg_1m_before,
+        relay_kernel_drops: demo["relay"]["kernel_drops"].as_u64(),
         ..Default::default()
     };
-    row.relay_kernel_drops = demo["relay"]["kernel_drops"].as_u64();
     record_survivors(&mut row, &demo);
     let primary = &demo["supervision"]["primary"];
     row.supervisor = primary["timing"].clone();

@@ -20,31 +20,31 @@ use tokio::task::JoinHandle;
 
 mod paced;
 
-/// The receive buffer a link's UDP socket asks for (bytes; [`grow_receive_buffer`]). Linux
-/// grants at most `net.core.rmem_max`.
+/// The receive buffer [`grow_receive_buffer`] asks for (bytes). Linux grants at most
+/// `net.core.rmem_max`.
 pub const RECEIVE_BUFFER: usize = 4 << 20;
 
-/// Asks for a receive buffer of `ask` bytes on a UDP socket, halving on refusal (some kernels
+/// Asks for a receive buffer of [`RECEIVE_BUFFER`] on a UDP socket (`what`, for the log), halving on refusal (some kernels
 /// refuse instead of capping) down to 64 KiB, and returns what the kernel reports it granted. A
 /// socket that many peers send to (a mothership's, a bridge's or a relay's swarm socket at 50 UAVs:
 /// a launch alone is three datagrams per UAV, on top of every UAV's state at 10 Hz) otherwise
 /// drops a burst whole while its owner waits for a core, at the default of about 200 KB.
-pub fn grow_receive_buffer<S: std::os::fd::AsFd>(sock: &S, ask: usize) -> Option<usize> {
+pub fn grow_receive_buffer<S: std::os::fd::AsFd>(sock: &S, what: &str) -> Option<usize> {
     let s = socket2::SockRef::from(sock);
-    let mut ask = ask;
+    let mut ask = RECEIVE_BUFFER;
     while ask >= 64 << 10 && s.set_recv_buffer_size(ask).is_err() {
         ask /= 2;
     }
     match s.recv_buffer_size() {
         Ok(granted) => {
             tracing::info!(
-                "udp receive buffer: asked {ask} bytes, the kernel granted {granted} \
+                "{what} udp receive buffer: asked {ask} bytes, the kernel granted {granted} \
                  (Linux caps it at net.core.rmem_max and reports it doubled)"
             );
             Some(granted)
         }
         Err(e) => {
-            tracing::warn!("udp receive buffer unknown: {e}");
+            tracing::warn!("{what} udp receive buffer unknown: {e}");
             None
         }
     }

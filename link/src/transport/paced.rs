@@ -2,9 +2,10 @@
 //! owner's turn instead of by a task of its own: one wake-up per tick reads what arrived, runs the
 //! owner's step and sends its output, with no hand-over between tasks.
 //!
-//! Its receive buffer is made as large as the kernel allows, up to [`super::RECEIVE_BUFFER`]: an owner
-//! that stalls for a few seconds then finds what PX4 sent meanwhile (about 470 datagrams a second
-//! on SITL's onboard link, up to 280 bytes each) instead of losing the newest of it. A pinned link
+//! Its receive buffer is made as large as the kernel allows, up to [`super::RECEIVE_BUFFER`]:
+//! an owner that stalls for a few seconds then finds what PX4 sent meanwhile (about 470
+//! datagrams a second on SITL's onboard link, up to 280 bytes each) instead of losing the newest
+//! of it. A pinned link
 //! ([`super::Pin`]) drops other addresses' datagrams before decoding them.
 
 use super::{LinkStats, Pin};
@@ -50,7 +51,7 @@ impl PacedUdp {
         stats: Arc<LinkStats>,
     ) -> std::io::Result<Self> {
         sock.set_nonblocking(true)?;
-        let receive_buffer = super::grow_receive_buffer(&sock, super::RECEIVE_BUFFER);
+        let receive_buffer = super::grow_receive_buffer(&sock, "link");
         if let Some(to) = remote {
             sock.connect(to)?;
         }

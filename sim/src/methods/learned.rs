@@ -175,12 +175,23 @@ impl Method for Learned {
                     uav_radius: self.uav_radius,
                     goal_radius: self.goal_radius,
                 };
-                let cmd = escape_command(
-                    nav,
+                // The others as the bridge's escape sees them (escape::escape_neighbors: every
+                // slow one, a lost one at its last position included, is planned round).
+                let seen: Vec<NeighborInfo> = others
+                    .iter()
+                    .map(|b| NeighborInfo {
+                        pos: b.pos,
+                        vel: b.vel,
+                        stationary: false,
+                    })
+                    .collect();
+                let seen = escape::escape_neighbors(&seen, eta.v_max);
+                let cmd = nav.command(
                     view.t,
-                    me,
+                    me.pos,
+                    me.vel,
                     goal,
-                    &others,
+                    &seen,
                     obstacles,
                     &params,
                     self.bounds,
@@ -265,30 +276,4 @@ impl Method for Learned {
             .as_ref()
             .map_or_else(Vec::new, |s| s.events.clone())
     }
-}
-
-/// The navigator's command for a UAV (`me`) escaping a stall toward `goal`, with the `others`
-/// (a lost one still, at its last position) as the bridge's escape sees them
-/// ([`escape::escape_neighbors`]: every slow one, so a lost or holding one too, is planned round).
-#[allow(clippy::too_many_arguments)]
-fn escape_command(
-    nav: &mut Navigator,
-    t: f64,
-    me: Body,
-    goal: VmasPos,
-    others: &[Body],
-    obstacles: &[laei_policy::observation::Disc],
-    params: &ControlParams,
-    bounds: [f64; 4],
-) -> VmasVel {
-    let seen: Vec<NeighborInfo> = others
-        .iter()
-        .map(|b| NeighborInfo {
-            pos: b.pos,
-            vel: b.vel,
-            stationary: false,
-        })
-        .collect();
-    let seen = escape::escape_neighbors(&seen, params.v_max);
-    nav.command(t, me.pos, me.vel, goal, &seen, obstacles, params, bounds)
 }
