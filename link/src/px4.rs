@@ -55,6 +55,10 @@ impl Px4Mode {
         main: main_mode::AUTO,
         sub: auto_sub::TAKEOFF,
     };
+    pub const ALTCTL: Px4Mode = Px4Mode {
+        main: main_mode::ALTCTL,
+        sub: 0,
+    };
     pub const POSCTL: Px4Mode = Px4Mode {
         main: main_mode::POSCTL,
         sub: 0,

@@ -44,6 +44,7 @@
       <entry value="5" name="LAEI_YIELD_REASON_OWN_STALL"><description>This bridge sent no setpoint for longer than PX4's offboard-loss time: PX4 has failed safe.</description></entry>
       <entry value="6" name="LAEI_YIELD_REASON_OPERATOR_RTL"><description>The operator sent the vehicle home (PX4 AUTO.RTL).</description></entry>
       <entry value="7" name="LAEI_YIELD_REASON_ALREADY_FLYING"><description>The vehicle was armed and flying under another controller.</description></entry>
+      <entry value="8" name="LAEI_YIELD_REASON_UNKNOWN"><description>PX4's report lacked what the authority rule needs (its mode): the bridge cannot tell who flies the vehicle.</description></entry>
     </enum>
     <enum name="LAEI_COMMAND_FLAGS" bitmask="true">
       <entry value="1" name="LAEI_COMMAND_FLAGS_FORCE"><description>LAUNCH even though checks that an operator may override (fleet match, neighbours) fail.</description></entry>
@@ -62,6 +63,7 @@
       <entry value="9" name="LAEI_PHASE_YIELDED"/>
       <entry value="10" name="LAEI_PHASE_READY"><description>On the ground, waiting for a launch: sends PX4 only its heartbeat.</description></entry>
       <entry value="11" name="LAEI_PHASE_RETURNING"><description>Asked PX4 for RTL on an operator's command; yields once PX4 flies it.</description></entry>
+      <entry value="12" name="LAEI_PHASE_DISARMING"><description>A launch aborted on the ground: disarming the vehicle this launch armed, then ready.</description></entry>
     </enum>
     <enum name="LAEI_SUPERVISOR_ROLE">
       <entry value="1" name="LAEI_SUPERVISOR_ROLE_PRIMARY"><description>Configured as the primary mothership.</description></entry>
