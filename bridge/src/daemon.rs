@@ -478,6 +478,13 @@ fn handle_queued(bridge: &mut Bridge, link: &mut Link, now: Duration, outs: &mut
     }
 }
 
+fn detail_suffix(detail: &Option<String>) -> String {
+    detail
+        .as_ref()
+        .map(|d| format!(": {d}"))
+        .unwrap_or_default()
+}
+
 fn log_event(id: u32, ev: &Event) {
     use laei_link::monitor::LinkEvent;
     match ev {
@@ -499,6 +506,19 @@ fn log_event(id: u32, ev: &Event) {
         Event::CommandTimedOut { command, attempts } => tracing::warn!(
             uav = id,
             "no COMMAND_ACK for {command:?} after {attempts} attempts"
+        ),
+        Event::CommandSuperseded { command, by } => tracing::warn!(
+            uav = id,
+            "{command:?} retired unanswered: the operator's {by} comes first"
+        ),
+        Event::Blocking { checks, detail } if checks.is_empty() => {
+            tracing::info!(uav = id, "launch checklist: go{}", detail_suffix(detail))
+        }
+        Event::Blocking { checks, detail } => tracing::warn!(
+            uav = id,
+            "launch checklist: no-go ({}){}",
+            crate::offboard::launch_check_names(*checks),
+            detail_suffix(detail)
         ),
         Event::Yielded { reason } => tracing::warn!(uav = id, "stopped commanding: {reason}"),
         Event::LaunchAccepted { forced } => tracing::info!(

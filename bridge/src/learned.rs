@@ -15,6 +15,14 @@ pub struct Learned {
     last: Option<laei_policy::Action>,
 }
 
+/// Only so that a test bridge (which the model check clones) is `Clone`; those fly the fallback.
+#[cfg(test)]
+impl Clone for Learned {
+    fn clone(&self) -> Self {
+        unreachable!("the model check clones bridges without a learned policy")
+    }
+}
+
 impl Learned {
     pub fn new(policy: Policy) -> Self {
         let builder = ObservationBuilder::new(policy.metadata().obs_spec());

@@ -4,20 +4,11 @@
 //! messages to send, the state to publish to the swarm, and events to log. The tokio shell calls
 //! [`Bridge::tick`] at the setpoint rate; the core decides what is due.
 //!
-//! ```text
-//! WaitPx4 ─heartbeat─▶ WaitPosition ─valid LOCAL_POSITION_NED─▶ Ready (on the ground: heartbeat
-//!   and swarm state only; the go/no-go checklist)
-//! Ready ─LAUNCH from the leading supervisor (or --auto-launch), checklist go─▶ Priming
-//!   (setpoints ≥ 20 Hz for prime_s) ─PX4's pre-arm checks pass─▶ Arming (ARM, at most
-//!   arm_attempts per launch) ─ACCEPTED─▶ EnteringOffboard ─heartbeat OFFBOARD + armed─▶ Climbing
-//!   ─at altitude─▶ Mission (control loop; hold at goal) ─every UAV done + hold_s─▶ Landing
-//!   ─landed and disarmed─▶ Landed
-//! Priming/Arming/EnteringOffboard ─refused too often, HOLD, lost position─▶ Ready (abandoned)
-//! from the first ARM on ─a disarm or mode change not asked for, the PX4 link lost, or no
-//!   setpoint for PX4's offboard-loss time─▶ Yielded (final)
-//! ```
+//! The phases, what moves the bridge between them and the authority rule are drawn once, as the
+//! table the model check explores, in `docs/architecture.md` ("The offboard state machine").
 //! In `Yielded` the bridge sends PX4 nothing but its heartbeat: no setpoint, no command. It never
-//! re-arms and never asks for OFFBOARD again; flying that vehicle again is a new run.
+//! re-arms and never asks for OFFBOARD again; flying that vehicle again is a new run. After a
+//! landing of its own it is `Ready` again, and the next launch is a new sortie.
 
 use crate::controller::{CircleObstacle, Gains};
 use crate::escape::StallEscape;
@@ -27,7 +18,7 @@ use crate::navigator::Navigator;
 use crate::streams::{StreamEvent, StreamTrimmer};
 use crate::swarm::NeighborTable;
 use laei_config::{Control, Guidance, Mission, Px4Link};
-use laei_link::command::{CommandOutcome, CommandTracker, command_long};
+use laei_link::command::command_long;
 use laei_link::monitor::{HeartbeatMonitor, LinkEvent};
 use laei_link::px4::{self, Px4Mode};
 use laei_proto::dialect::LaeiCheck;
@@ -36,50 +27,99 @@ use mavlink::dialects::common::*;
 use mavlink::{MavHeader, Message};
 use std::time::Duration;
 
+mod abort;
 mod authority;
 mod boot_clock;
+mod command_slot;
 mod control;
 mod launch;
 mod swarm_io;
-pub use authority::YieldReason;
-pub use launch::{Checklist, check_names as launch_check_names};
+pub use abort::Stop;
+pub use authority::{Verdict, YieldReason, verdict};
+pub use command_slot::{Busy, CommandSlot, Outcome as CommandOutcome};
+pub use launch::{Checklist, Launch, check_names as launch_check_names};
 pub use swarm_io::GuidanceEvent;
 
 /// Velocity-only `SET_POSITION_TARGET_LOCAL_NED`: position, acceleration, yaw and yaw rate ignored.
 pub const VELOCITY_ONLY_MASK: u16 = 0x0DC7;
+/// Position-only `SET_POSITION_TARGET_LOCAL_NED`: velocity, acceleration, yaw and yaw rate ignored.
+pub const POSITION_ONLY_MASK: u16 = 0x0DF8;
+
+/// What the control step asks PX4 to fly until the next one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Command {
+    /// A velocity (the mission, the climb, a zero on the ground).
+    Velocity(NedVel),
+    /// Hold this position (an operator's HOLD, a UAV marked failed).
+    HoldAt(NedPos),
+}
 /// MAVLink component id of an onboard computer.
 pub const ONBOARD_COMPONENT: u8 = 191;
 const AUTOPILOT_COMPONENT: u8 = 1;
 const RETRY_AFTER_REJECT: Duration = Duration::from_secs(2);
 
-/// Where the bridge is in its mission.
+/// How the bridge knows the vehicle it is launching is armed by its ARM.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ArmProof {
+    /// Not known yet (an ARM in flight or unanswered).
+    Unknown,
+    /// PX4 acknowledged ARM (ACCEPTED) at `at`; no heartbeat has shown it armed yet.
+    Acked { at: Duration },
+    /// A heartbeat has shown the vehicle armed since the ARM.
+    Seen,
+}
+
+/// Where the bridge is in its mission. The launch phases carry their launch: it exists exactly
+/// while they last.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Phase {
     WaitPx4,
     WaitPosition,
     /// On the ground, waiting for a launch; sends PX4 only its heartbeat.
     Ready,
-    /// Launched: streaming setpoints before the first ARM.
+    /// Launched: streaming setpoints before the (next) ARM.
     Priming {
         since: Duration,
+        launch: Launch,
     },
-    /// ARM sent at `since`, waiting for PX4's answer.
+    /// ARM sent at `since`, waiting for PX4's answer (or a heartbeat that shows it armed).
     Arming {
         since: Duration,
+        launch: Launch,
     },
-    /// Armed by this bridge; OFFBOARD asked for at `since`.
+    /// Armed by this launch; OFFBOARD last asked for at `since`.
     EnteringOffboard {
         since: Duration,
+        launch: Launch,
+        proof: ArmProof,
+    },
+    /// A launch aborted on the ground (an operator's HOLD, LAND or RTL, or OFFBOARD refused):
+    /// disarming what it armed, then `Ready`; `why` is reported then.
+    Disarming {
+        since: Duration,
+        launch: Launch,
+        proof: ArmProof,
+        why: String,
+        /// DISARM requests sent (each with its copies).
+        disarms: u32,
     },
     /// In OFFBOARD since `since`, climbing to the mission altitude.
     Climbing {
         since: Duration,
     },
     Mission,
-    Landing,
+    /// NAV_LAND asked of PX4 while it was in mode `from` (the only mode beside AUTO.LAND it may
+    /// be in now); asked again at `retry_at` after a refusal.
+    Landing {
+        retry_at: Option<Duration>,
+        from: Option<Px4Mode>,
+    },
     /// RTL asked of PX4 on an operator's command; yields once PX4 flies it.
     Returning,
-    Landed,
+    /// Landed and disarmed at `since` after a sortie of this bridge's; `Ready` again soon.
+    Landed {
+        since: Duration,
+    },
     Yielded {
         reason: YieldReason,
     },
@@ -94,11 +134,12 @@ impl Phase {
             Phase::Priming { .. } => "priming",
             Phase::Arming { .. } => "arming",
             Phase::EnteringOffboard { .. } => "entering_offboard",
+            Phase::Disarming { .. } => "disarming",
             Phase::Climbing { .. } => "climbing",
             Phase::Mission => "mission",
-            Phase::Landing => "landing",
+            Phase::Landing { .. } => "landing",
             Phase::Returning => "returning",
-            Phase::Landed => "landed",
+            Phase::Landed { .. } => "landed",
             Phase::Yielded { .. } => "yielded",
         }
     }
@@ -115,6 +156,7 @@ impl Phase {
             Phase::Priming { .. }
                 | Phase::Arming { .. }
                 | Phase::EnteringOffboard { .. }
+                | Phase::Disarming { .. }
                 | Phase::Climbing { .. }
                 | Phase::Mission
         )
@@ -142,6 +184,17 @@ pub enum Event {
     CommandTimedOut {
         command: MavCmd,
         attempts: u32,
+    },
+    /// A command in flight was retired unanswered for an operator's command (`by`).
+    CommandSuperseded {
+        command: MavCmd,
+        by: &'static str,
+    },
+    /// The checks that block a launch changed (empty: go), with what differs when it is the
+    /// fleet file.
+    Blocking {
+        checks: LaeiCheck,
+        detail: Option<String>,
     },
     Yielded {
         reason: YieldReason,
@@ -250,21 +303,39 @@ pub struct Counters {
     pub policy_failures: u64,
     /// ARM requests sent in this run.
     pub arm_requests: u64,
+    /// Sorties flown to a landing of this bridge's in this run.
+    pub sorties: u64,
+}
+
+/// Test-only switches: the model check clones bridges, flies no controller (the authority rules
+/// do not depend on it) and can re-introduce an old rule to show it finds the bug.
+#[cfg(test)]
+#[derive(Debug, Clone, Default)]
+pub(crate) struct TestKnobs {
+    /// No horizontal controller: the mission command is zero.
+    pub no_controller: bool,
+    /// The rule of issue 29's item 1, as the code had it: an unanswered ARM goes back to
+    /// priming and ARMs again 2 s later.
+    pub legacy_rearm_after_unanswered: bool,
 }
 
 #[derive(Debug)]
+#[cfg_attr(test, derive(Clone))]
 pub struct Bridge {
     cfg: BridgeConfig,
     phase: Phase,
     px4: Px4State,
     monitor: HeartbeatMonitor,
-    commands: CommandTracker,
+    commands: CommandSlot,
+    /// When PX4's last heartbeat arrived (after the authority rule has judged it).
+    heard_at: Option<Duration>,
     neighbors: NeighborTable,
     next_heartbeat: Duration,
     next_control: Duration,
-    /// The last control output (NED velocity) and when it was computed.
-    command: Option<(Duration, NedVel)>,
-    retry_at: Option<Duration>,
+    /// The last control output and when it was computed.
+    command: Option<(Duration, Command)>,
+    /// Where a hold in the air holds (latched when it began).
+    hold_at: Option<NedPos>,
     at_goal_since: Option<Duration>,
     all_done_since: Option<Duration>,
     airborne_since: Option<Duration>,
@@ -281,8 +352,8 @@ pub struct Bridge {
     battery_pct: i8,
     link: swarm_io::LinkQuality,
     streams: StreamTrimmer,
-    /// The launch in progress (from LAUNCH until OFFBOARD holds or it is abandoned).
-    launch: Option<launch::Launch>,
+    /// The blocking checks last logged (`None` before the first).
+    blocking_logged: Option<LaeiCheck>,
     /// An automatic launch reached ARM in this run (there is never a second).
     auto_launch_used: bool,
     /// When `tick` last ran and when the last setpoint went out.
@@ -291,13 +362,14 @@ pub struct Bridge {
     boot_clock: boot_clock::BootClock,
     /// The answer to the last mission command, for its copies.
     last_command_result: laei_proto::dialect::LaeiAckResult,
+    #[cfg(test)]
+    pub(crate) knobs: TestKnobs,
 }
 
 impl Bridge {
     pub fn new(cfg: BridgeConfig) -> Self {
         let monitor = HeartbeatMonitor::new(secs(cfg.px4.heartbeat_timeout_s));
-        let commands =
-            CommandTracker::new(secs(cfg.px4.command_timeout_s), cfg.px4.command_attempts);
+        let commands = CommandSlot::new(secs(cfg.px4.command_timeout_s), cfg.px4.command_attempts);
         let neighbors = NeighborTable::new(cfg.id).with_allowed(&cfg.peers);
         let navigator = Navigator::new(cfg.gains);
         let streams = StreamTrimmer::new(
@@ -325,11 +397,12 @@ impl Bridge {
             px4: Px4State::default(),
             monitor,
             commands,
+            heard_at: None,
             neighbors,
             next_heartbeat: Duration::ZERO,
             next_control: Duration::ZERO,
             command: None,
-            retry_at: None,
+            hold_at: None,
             at_goal_since: None,
             all_done_since: None,
             airborne_since: None,
@@ -337,12 +410,14 @@ impl Bridge {
             escape: StallEscape::new(),
             learned: None,
             counters: Counters::default(),
-            launch: None,
+            blocking_logged: None,
             auto_launch_used: false,
             last_tick: None,
             last_setpoint: None,
             boot_clock: boot_clock::BootClock::default(),
             last_command_result: laei_proto::dialect::LaeiAckResult::LAEI_ACK_RESULT_ACCEPTED,
+            #[cfg(test)]
+            knobs: TestKnobs::default(),
         }
     }
 
@@ -387,8 +462,10 @@ impl Bridge {
     pub fn muted_streams(&self) -> Vec<&'static str> {
         self.streams.muted()
     }
+    /// A sortie of this bridge's has ended landed and disarmed, and it is on the ground (landed
+    /// or ready for the next).
     pub fn finished(&self) -> bool {
-        matches!(self.phase, Phase::Landed)
+        self.counters.sorties > 0 && matches!(self.phase, Phase::Landed { .. } | Phase::Ready)
     }
 
     /// The reason, when the bridge has yielded.
@@ -439,6 +516,8 @@ impl Bridge {
                 self.px4.armed = px4::is_armed(hb.base_mode);
                 self.px4.system_status = Some(hb.system_status);
                 self.check_authority(now, &mut out);
+                // Judged by the authority rule: a command may now be resent on its evidence.
+                self.heard_at = Some(now);
             }
             MavMessage::LOCAL_POSITION_NED(p) => {
                 let pos = NedPos::new(f64::from(p.x), f64::from(p.y), f64::from(p.z));
@@ -481,33 +560,32 @@ impl Bridge {
         out
     }
 
-    /// Advances time: heartbeats, command retries, the state machine, the control loop and the
-    /// setpoint for this tick.
+    /// Advances time: first every reason to stop (its own stall, PX4's link, the setpoint gap),
+    /// then heartbeats, command copies, the state machine, the control loop and the setpoint for
+    /// this tick.
     #[must_use]
     pub fn tick(&mut self, now: Duration) -> Vec<Output> {
         let mut out = Vec::new();
         self.check_own_stall(now, &mut out);
         self.last_tick = Some(now);
-        if now >= self.next_heartbeat {
-            self.next_heartbeat = now + Duration::from_secs(1);
-            out.push(Output::Mavlink(own_heartbeat()));
-        }
         if let Some(ev) = self.monitor.poll(now) {
             out.push(Output::Event(Event::Px4Link(ev)));
             self.on_px4_link_lost(&mut out);
         }
-        // Yielded: no retried command either.
+        self.check_setpoint_gap(now, &mut out);
+        if now >= self.next_heartbeat {
+            self.next_heartbeat = now + Duration::from_secs(1);
+            out.push(Output::Mavlink(own_heartbeat()));
+        }
+        // Yielded: no command, no copy of one in flight, no stream muting.
         if !matches!(self.phase, Phase::Yielded { .. }) {
-            let (resend, outcome) = self.commands.poll(now);
-            if let Some(cmd) = resend {
+            let (copy, outcome) = self.commands.poll(now, self.heard_at);
+            if let Some(cmd) = copy {
                 out.push(Output::Mavlink(MavMessage::COMMAND_LONG(cmd)));
             }
             if let Some(outcome) = outcome {
                 self.on_command_outcome(now, outcome, &mut out);
             }
-        }
-        // Not in `Yielded`: the bridge sends PX4 no command once it has stopped commanding.
-        if !matches!(self.phase, Phase::Yielded { .. }) {
             let (cmd, ev) = self.streams.poll(now);
             out.extend(cmd.map(|c| Output::Mavlink(MavMessage::COMMAND_LONG(c))));
             out.extend(ev.map(|e| Output::Event(Event::Stream(e))));
@@ -518,25 +596,24 @@ impl Bridge {
             self.control_step(now, &mut out);
         }
         self.swarm_tick(now, &mut out);
-        match self.setpoint(now) {
-            Some(sp) => {
-                self.counters.setpoints += 1;
-                self.last_setpoint = Some(now);
-                out.push(Output::Mavlink(MavMessage::SET_POSITION_TARGET_LOCAL_NED(
-                    sp,
-                )));
-            }
-            None => self.check_setpoint_gap(now, &mut out),
+        if let Some(sp) = self.setpoint(now) {
+            self.counters.setpoints += 1;
+            self.last_setpoint = Some(now);
+            out.push(Output::Mavlink(MavMessage::SET_POSITION_TARGET_LOCAL_NED(
+                sp,
+            )));
         }
         out
     }
 
     fn set_phase(&mut self, to: Phase, out: &mut Vec<Output>) {
         if to != self.phase {
-            out.push(Output::Event(Event::Phase {
-                from: self.phase.name(),
-                to: to.name(),
-            }));
+            if to.name() != self.phase.name() {
+                out.push(Output::Event(Event::Phase {
+                    from: self.phase.name(),
+                    to: to.name(),
+                }));
+            }
             if let Phase::Yielded { reason } = &to {
                 out.push(Output::Event(Event::Yielded { reason: *reason }));
             }
@@ -549,24 +626,34 @@ impl Bridge {
         (now.saturating_sub(at) <= secs(self.cfg.px4.position_timeout_s)).then_some((p, v))
     }
 
+    /// Sends `command` unless another is in flight (then it is not sent: the caller's phase asks
+    /// again on a later tick). Returns whether it went out.
     fn send_command(
         &mut self,
         now: Duration,
         command: MavCmd,
         params: [f32; 7],
         out: &mut Vec<Output>,
-    ) {
-        let cmd = self.commands.start(
-            now,
-            command_long(self.cfg.px4_sysid, AUTOPILOT_COMPONENT, command, params),
-        );
-        out.push(Output::Mavlink(MavMessage::COMMAND_LONG(cmd)));
+    ) -> bool {
+        let cmd = command_long(self.cfg.px4_sysid, AUTOPILOT_COMPONENT, command, params);
+        match self.commands.start(now, cmd, None) {
+            Ok(cmd) => {
+                out.push(Output::Mavlink(MavMessage::COMMAND_LONG(cmd)));
+                true
+            }
+            Err(_) => false,
+        }
     }
 
     /// NAV_LAND at the current position (PX4 reads NaN as "here").
     fn request_land(&mut self, now: Duration, out: &mut Vec<Output>) {
         let params = [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN];
-        self.send_command(now, MavCmd::MAV_CMD_NAV_LAND, params, out);
+        if !self.send_command(now, MavCmd::MAV_CMD_NAV_LAND, params, out) {
+            // Asked again as soon as the slot is free.
+            if let Phase::Landing { retry_at, .. } = &mut self.phase {
+                *retry_at = Some(now);
+            }
+        }
     }
 
     fn on_command_outcome(
@@ -575,36 +662,45 @@ impl Bridge {
         outcome: CommandOutcome,
         out: &mut Vec<Output>,
     ) {
-        let (command, result) = match outcome {
-            CommandOutcome::Acked {
-                command, result, ..
-            } => {
-                if result != MavResult::MAV_RESULT_ACCEPTED {
-                    out.push(Output::Event(Event::CommandRejected {
-                        command,
-                        result: px4::result_name(result),
-                    }));
-                }
-                (command, Some(result))
+        let command = outcome.command();
+        let result = outcome.result();
+        match outcome {
+            CommandOutcome::Answered { result, .. } if result != MavResult::MAV_RESULT_ACCEPTED => {
+                out.push(Output::Event(Event::CommandRejected {
+                    command,
+                    result: px4::result_name(result),
+                }));
             }
-            CommandOutcome::TimedOut { command, attempts } => {
-                out.push(Output::Event(Event::CommandTimedOut { command, attempts }));
-                (command, None)
+            CommandOutcome::TimedOut { copies, .. } => {
+                out.push(Output::Event(Event::CommandTimedOut {
+                    command,
+                    attempts: copies,
+                }));
             }
-        };
+            CommandOutcome::Answered { .. } => {}
+        }
         let accepted = result == Some(MavResult::MAV_RESULT_ACCEPTED);
-        match (&self.phase, command) {
+        match (&mut self.phase, command) {
             (Phase::Arming { .. }, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM) => {
                 self.on_arm_answer(now, result, out)
             }
-            (Phase::EnteringOffboard { .. }, MavCmd::MAV_CMD_DO_SET_MODE) if !accepted => {
-                if let Some(l) = self.launch.as_mut() {
-                    l.last_refusal = Some(result.map_or("no answer".to_string(), px4::result_name));
+            (Phase::Disarming { proof, why, .. }, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM)
+                if *proof == ArmProof::Unknown && result.is_some() =>
+            {
+                if accepted {
+                    // The launch's ARM, answered after the abort: the vehicle is armed.
+                    *proof = ArmProof::Acked { at: now };
+                } else {
+                    // Refused: nothing was armed, the abort is done.
+                    let why = why.clone();
+                    self.abandon_launch(why, out);
                 }
-                self.retry_at = Some(now + RETRY_AFTER_REJECT);
             }
-            (Phase::Landing, MavCmd::MAV_CMD_NAV_LAND) if !accepted => {
-                self.retry_at = Some(now + RETRY_AFTER_REJECT)
+            (Phase::EnteringOffboard { .. }, MavCmd::MAV_CMD_DO_SET_MODE) if !accepted => {
+                self.on_offboard_refused(now, result)
+            }
+            (Phase::Landing { retry_at, .. }, MavCmd::MAV_CMD_NAV_LAND) if !accepted => {
+                *retry_at = Some(now + RETRY_AFTER_REJECT)
             }
             (Phase::Returning, MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH) => {
                 // Accepted or not, the bridge has stopped streaming: PX4 flies home either way
@@ -616,7 +712,6 @@ impl Bridge {
     }
 
     fn advance(&mut self, now: Duration, out: &mut Vec<Output>) {
-        let retry_due = self.retry_at.is_some_and(|t| now >= t);
         match self.phase.clone() {
             Phase::WaitPx4 => {
                 if self.monitor.alive() {
@@ -624,23 +719,15 @@ impl Bridge {
                 }
             }
             Phase::WaitPosition => {
-                if self.flying_without_us() {
-                    self.yield_control(YieldReason::AlreadyFlying, out);
-                } else if self.position_valid(now).is_some() {
+                if self.position_valid(now).is_some() {
                     self.set_phase(Phase::Ready, out);
                 }
             }
             Phase::Ready => self.advance_ready(now, out),
-            Phase::Priming { since } => self.advance_priming(now, since, out),
-            Phase::Arming { .. } => {
-                // A lost ACK: PX4's heartbeat says armed (by our ARM).
-                if self.px4.armed {
-                    self.on_arm_answer(now, Some(MavResult::MAV_RESULT_ACCEPTED), out);
-                }
-            }
-            Phase::EnteringOffboard { since } => {
-                self.advance_entering_offboard(now, since, retry_due, out)
-            }
+            Phase::Priming { since, .. } => self.advance_priming(now, since, out),
+            Phase::Arming { since, .. } => self.advance_arming(now, since, out),
+            Phase::EnteringOffboard { .. } => self.advance_entering_offboard(now, out),
+            Phase::Disarming { .. } => self.advance_disarming(now, out),
             Phase::Climbing { since } => {
                 if let Some((p, _)) = self.position_valid(now)
                     && (p.altitude() - self.cfg.transform.altitude()).abs()
@@ -649,39 +736,96 @@ impl Bridge {
                     self.set_phase(Phase::Mission, out);
                 } else if now.saturating_sub(since) > secs(self.cfg.control.climb_timeout_s) {
                     out.push(Output::Event(Event::ClimbTimedOut));
-                    self.command = None;
-                    self.request_land(now, out);
-                    self.set_phase(Phase::Landing, out);
+                    self.land(now, out);
                 }
             }
             Phase::Mission => {
                 if let Some(reason) = self.mission_over(now) {
                     out.push(Output::Event(Event::MissionComplete { reason }));
-                    self.command = None;
-                    self.request_land(now, out);
-                    self.set_phase(Phase::Landing, out);
+                    self.land(now, out);
                 }
             }
-            Phase::Landing => {
-                if retry_due && self.commands.pending().is_none() {
-                    self.retry_at = None;
-                    self.request_land(now, out);
-                }
-                if !self.px4.armed
-                    && self.px4.landed == Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND)
+            Phase::Landing { retry_at, from } => {
+                if !self.px4.armed && self.on_ground() {
+                    self.counters.sorties += 1;
+                    self.commands.supersede();
+                    self.set_phase(Phase::Landed { since: now }, out);
+                } else if retry_at.is_some_and(|t| now >= t) && self.commands.in_flight().is_none()
                 {
-                    self.set_phase(Phase::Landed, out);
+                    self.set_phase(
+                        Phase::Landing {
+                            retry_at: None,
+                            from,
+                        },
+                        out,
+                    );
+                    self.request_land(now, out);
                 }
             }
-            Phase::Returning | Phase::Landed | Phase::Yielded { .. } => {}
+            Phase::Landed { since } => {
+                // The next launch is a new sortie: ready again once the vehicle has settled.
+                if now.saturating_sub(since) >= LANDED_SETTLE
+                    && !self.px4.armed
+                    && self.on_ground()
+                    && self.position_valid(now).is_some()
+                {
+                    self.set_phase(Phase::Ready, out);
+                }
+            }
+            Phase::Returning | Phase::Yielded { .. } => {}
+        }
+        if matches!(self.phase, Phase::Ready) {
+            self.log_blocking(now, out);
         }
     }
 
-    /// Armed and in the air, and not by this bridge.
-    fn flying_without_us(&self) -> bool {
-        self.px4.armed && self.px4.landed != Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND)
+    /// Landing, from PX4's mode now.
+    fn landing_phase(&self) -> Phase {
+        Phase::Landing {
+            retry_at: None,
+            from: self.px4.mode,
+        }
+    }
+
+    /// Stops the mission and asks PX4 to land here.
+    fn land(&mut self, now: Duration, out: &mut Vec<Output>) {
+        self.command = None;
+        self.set_phase(self.landing_phase(), out);
+        self.request_land(now, out);
+    }
+
+    /// Forgets the last sortie's progress: a launch begins a new one.
+    fn new_sortie(&mut self) {
+        self.at_goal_since = None;
+        self.all_done_since = None;
+        self.airborne_since = None;
+        self.command = None;
+        self.last_setpoint = None;
+        self.escape = StallEscape::new();
+    }
+
+    /// Logs the checks that block a launch whenever they change.
+    fn log_blocking(&mut self, now: Duration, out: &mut Vec<Output>) {
+        let checks = self.launch_blocking(now, self.cfg.auto_launch);
+        if self.blocking_logged == Some(checks) {
+            return;
+        }
+        self.blocking_logged = Some(checks);
+        let detail = checks
+            .contains(LaeiCheck::LAEI_CHECK_FLEET_MATCH)
+            .then(|| {
+                let theirs = self.guidance.leader_fleet_hash(now).unwrap_or(0);
+                format!(
+                    "this UAV's fleet file hashes to {:08x}, the leader's to {theirs:08x}: copy the leader's fleet.toml to this board",
+                    self.cfg.fleet_hash
+                )
+            });
+        out.push(Output::Event(Event::Blocking { checks, detail }));
     }
 }
+
+/// How long a landed vehicle rests in `Landed` before the bridge reports it ready again.
+const LANDED_SETTLE: Duration = Duration::from_secs(2);
 
 pub(crate) fn secs(s: f64) -> Duration {
     Duration::from_secs_f64(s.max(0.0))
@@ -716,6 +860,25 @@ pub fn own_heartbeat() -> MavMessage {
         system_status: MavState::MAV_STATE_ACTIVE,
         mavlink_version: 3,
     })
+}
+
+/// A position-only setpoint in `MAV_FRAME_LOCAL_NED`: PX4 holds `p`.
+pub fn position_setpoint(
+    now: Duration,
+    target: u8,
+    p: NedPos,
+) -> SET_POSITION_TARGET_LOCAL_NED_DATA {
+    SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms: now.as_millis() as u32,
+        target_system: target,
+        target_component: AUTOPILOT_COMPONENT,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        type_mask: PositionTargetTypemask::from_bits_truncate(POSITION_ONLY_MASK),
+        x: p.north as f32,
+        y: p.east as f32,
+        z: p.down as f32,
+        ..Default::default()
+    }
 }
 
 /// A velocity-only setpoint in `MAV_FRAME_LOCAL_NED`.

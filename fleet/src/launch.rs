@@ -71,6 +71,7 @@ pub fn go_column(u: &UavStatus) -> String {
     match u.phase.as_str() {
         "priming" | "arming" | "entering_offboard" | "climbing" | "mission" | "landing"
         | "returning" => return "launched".into(),
+        "disarming" => return "aborted: disarming".into(),
         "landed" => return "landed".into(),
         "yielded" => return "yielded".into(),
         _ => {}

@@ -257,7 +257,7 @@ pub fn check_outputs(before: &Phase, outputs: &[Output]) {
                     ),
                 "a bridge not launched sent {o:?}"
             ),
-            Phase::Landed => assert!(!setpoint, "a landed bridge sent {o:?}"),
+            Phase::Landed { .. } => assert!(!setpoint, "a landed bridge sent {o:?}"),
             _ => {}
         }
     }

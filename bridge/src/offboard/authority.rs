@@ -1,37 +1,42 @@
 //! When the bridge has lost the vehicle for good: control it was given ends, and never comes
-//! back by itself.
+//! back by itself. The rule is one pure function, [`verdict`], of the phase and what PX4 last
+//! reported; it fails closed: a piece of state it needs and does not have ends the launch or the
+//! flight, it never skips the check.
 //!
-//! From the first ARM of a launch on, each of these ends in [`Phase::Yielded`]:
-//! * a disarm the bridge did not ask for, in any phase ([`YieldReason::OutsideDisarm`]);
-//! * a mode the bridge did not ask for: before OFFBOARD took, anything but the mode PX4 was in at
-//!   the first ARM or OFFBOARD; from then on, anything but OFFBOARD; while landing, anything but
-//!   OFFBOARD or AUTO.LAND; while returning, anything but OFFBOARD or AUTO.RTL
-//!   ([`YieldReason::Failsafe`] or [`YieldReason::ModeChanged`]);
-//! * PX4's heartbeats stopping while the bridge commands it ([`YieldReason::Px4LinkLost`]);
-//! * this loop itself not running, or the setpoint stream not going out, for 90 % of PX4's
-//!   offboard-loss time (`[px4] offboard_loss_s`, PX4's `COM_OF_LOSS_T`): PX4 has failed safe, or
-//!   is about to, whatever stale frames read after the stall say ([`YieldReason::OwnStall`],
-//!   [`YieldReason::NoPosition`]). Real PX4 puts a vehicle back in OFFBOARD by itself when
-//!   setpoints resume after its offboard-loss RTL, so resuming would take the vehicle back from
-//!   PX4's failsafe.
+//! * Before the vehicle was armed by this launch (`Priming`, after the LAUNCH): PX4's mode must
+//!   stay the one it was in when the launch began and the vehicle disarmed, else the launch is
+//!   abandoned (back to `Ready`, nothing armed).
+//! * From the first ARM on, each of these ends in [`Phase::Yielded`]:
+//!   * a disarm the bridge did not ask for ([`YieldReason::OutsideDisarm`]);
+//!   * a mode the bridge did not ask for: until OFFBOARD shows, anything but the launch's mode
+//!     or OFFBOARD; from then on, anything but OFFBOARD; while landing, anything but AUTO.LAND or
+//!     the mode it was asked to land from; while returning, anything but OFFBOARD or AUTO.RTL ([`YieldReason::Failsafe`]
+//!     or [`YieldReason::ModeChanged`]);
+//!   * PX4's heartbeats stopping while the bridge commands it ([`YieldReason::Px4LinkLost`]);
+//!   * this loop itself not running, or the setpoint stream not going out, for 90 % of PX4's
+//!     offboard-loss time (`[px4] offboard_loss_s`, PX4's `COM_OF_LOSS_T`): PX4 has failed safe,
+//!     or is about to, whatever stale frames read after the stall say ([`YieldReason::OwnStall`],
+//!     [`YieldReason::NoPosition`]). Real PX4 puts a vehicle back in OFFBOARD by itself when
+//!     setpoints resume after its offboard-loss RTL, so resuming would take the vehicle back from
+//!     PX4's failsafe.
 //!
 //! In `Yielded` the bridge sends PX4 its heartbeat only: no setpoint and no command, not even a
 //! retry of one in flight.
 
-use super::{Bridge, Output, Phase, secs};
+use super::{ArmProof, Bridge, Output, Phase, Px4State, secs};
 use laei_link::px4::Px4Mode;
 use laei_proto::dialect::LaeiYieldReason;
-use mavlink::dialects::common::{MavLandedState, MavState};
+use mavlink::dialects::common::{MavCmd, MavLandedState, MavState};
 use std::time::Duration;
 
 /// Share of `offboard_loss_s` after which a gap in the stream counts as lost: PX4 measures the
 /// gap on its own clock, and the link adds its jitter.
 const LOSS_SHARE: f64 = 0.9;
 /// A heartbeat this long after PX4's ARM ACK was sent after the vehicle armed.
-const DISARM_AFTER_ACK: Duration = Duration::from_millis(250);
+pub(super) const DISARM_AFTER_ACK: Duration = Duration::from_millis(250);
 
 /// Why the bridge gave up control for the rest of its run.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum YieldReason {
     /// PX4 left the mode the bridge flew in for a failsafe (`mode`: where it went).
     Failsafe { mode: Px4Mode },
@@ -49,6 +54,9 @@ pub enum YieldReason {
     OperatorRtl,
     /// The vehicle was armed and flying under another controller when the bridge found it.
     AlreadyFlying,
+    /// What PX4 reports lacked a piece the authority rule needs (`what`): the bridge cannot
+    /// tell who flies the vehicle, so it does not.
+    Unknown { what: &'static str },
 }
 
 impl YieldReason {
@@ -65,6 +73,7 @@ impl YieldReason {
             }
             YieldReason::OperatorRtl => LAEI_YIELD_REASON_OPERATOR_RTL,
             YieldReason::AlreadyFlying => LAEI_YIELD_REASON_ALREADY_FLYING,
+            YieldReason::Unknown { .. } => LAEI_YIELD_REASON_UNKNOWN,
         }
     }
 
@@ -105,16 +114,166 @@ impl std::fmt::Display for YieldReason {
             YieldReason::AlreadyFlying => {
                 f.write_str("vehicle already armed and flying under another controller")
             }
+            YieldReason::Unknown { what } => write!(
+                f,
+                "PX4's {what} is unknown, so who flies the vehicle is unknown; not commanding it"
+            ),
         }
     }
 }
 
+/// What the authority rule says of the phase, given what PX4 reports.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Verdict {
+    /// The bridge keeps the authority the phase has.
+    Keep,
+    /// Before anything was armed by this launch: end it, back to `Ready` (the reason).
+    Abandon(String),
+    /// Control ends for the rest of the run.
+    Yield(YieldReason),
+}
+
+/// The authority rule: what the bridge may go on doing in `phase`, given PX4's last report.
+/// Pure; every phase that commands the vehicle needs PX4's mode, and its landed state where a
+/// disarm's meaning depends on it, and fails closed without them.
+pub fn verdict(phase: &Phase, px4: &Px4State, now: Duration) -> Verdict {
+    let armed = px4.armed;
+    let on_ground = px4.landed == Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND);
+    let unknown = |what| Verdict::Yield(YieldReason::Unknown { what });
+    match phase {
+        Phase::WaitPx4 | Phase::Yielded { .. } => Verdict::Keep,
+        // Armed and in the air (or in an unknown landed state), and not by this bridge.
+        Phase::WaitPosition | Phase::Ready | Phase::Landed { .. } if armed && !on_ground => {
+            Verdict::Yield(YieldReason::AlreadyFlying)
+        }
+        Phase::WaitPosition | Phase::Ready | Phase::Landed { .. } => Verdict::Keep,
+        Phase::Priming { launch, .. } => {
+            let Some(mode) = px4.mode else {
+                return Verdict::Abandon("PX4's mode is unknown".into());
+            };
+            if armed {
+                Verdict::Abandon("the vehicle was armed by someone else".into())
+            } else if mode != launch.mode {
+                Verdict::Abandon(format!(
+                    "PX4's mode changed to {mode} during the launch (pilot or GCS)"
+                ))
+            } else {
+                Verdict::Keep
+            }
+        }
+        Phase::Arming { launch, .. } => {
+            let Some(mode) = px4.mode else {
+                return unknown("mode");
+            };
+            if mode != launch.mode {
+                // The ARM in flight may arm the vehicle in the pilot's mode: it is theirs.
+                Verdict::Yield(classify(px4, mode))
+            } else {
+                Verdict::Keep
+            }
+        }
+        Phase::EnteringOffboard { launch, proof, .. } | Phase::Disarming { launch, proof, .. } => {
+            let Some(mode) = px4.mode else {
+                return unknown("mode");
+            };
+            let disarming = matches!(phase, Phase::Disarming { .. });
+            // PX4 acknowledges ARM once the vehicle is armed: a heartbeat that says disarmed
+            // well after that ACK is a disarm, even if no heartbeat in between said armed.
+            let was_armed = match proof {
+                ArmProof::Seen => true,
+                ArmProof::Acked { at } => now.saturating_sub(*at) >= DISARM_AFTER_ACK,
+                ArmProof::Unknown => false,
+            };
+            let allowed = (mode.is_offboard() && launch.offboards > 0)
+                || (!launch.seen_offboard && mode == launch.mode);
+            if !armed && was_armed && !disarming {
+                Verdict::Yield(YieldReason::OutsideDisarm)
+            } else if !allowed {
+                Verdict::Yield(classify(px4, mode))
+            } else {
+                Verdict::Keep
+            }
+        }
+        Phase::Climbing { .. } | Phase::Mission => {
+            let Some(mode) = px4.mode else {
+                return unknown("mode");
+            };
+            if !armed {
+                Verdict::Yield(YieldReason::OutsideDisarm)
+            } else if !mode.is_offboard() {
+                Verdict::Yield(classify(px4, mode))
+            } else {
+                Verdict::Keep
+            }
+        }
+        // Landing ends in PX4's own disarm on the ground (see `advance`); in the air a disarm is
+        // someone else's, and so is any mode but the one asked for.
+        Phase::Landing { from, .. } => {
+            let Some(mode) = px4.mode else {
+                return unknown("mode");
+            };
+            if !armed && !on_ground {
+                Verdict::Yield(YieldReason::OutsideDisarm)
+            } else if armed && !(mode == Px4Mode::LAND || Some(mode) == *from) {
+                Verdict::Yield(classify(px4, mode))
+            } else {
+                Verdict::Keep
+            }
+        }
+        Phase::Returning => {
+            let Some(mode) = px4.mode else {
+                return unknown("mode");
+            };
+            if mode == Px4Mode::RTL {
+                Verdict::Yield(YieldReason::OperatorRtl)
+            } else if !armed {
+                // Before PX4 shows RTL, no disarm is PX4's own.
+                Verdict::Yield(YieldReason::OutsideDisarm)
+            } else if armed && !mode.is_offboard() {
+                Verdict::Yield(classify(px4, mode))
+            } else {
+                Verdict::Keep
+            }
+        }
+    }
+}
+
+/// A mode change the bridge did not ask for: PX4's failsafe, or someone else's choice.
+fn classify(px4: &Px4State, mode: Px4Mode) -> YieldReason {
+    let critical = matches!(
+        px4.system_status,
+        Some(MavState::MAV_STATE_CRITICAL | MavState::MAV_STATE_EMERGENCY)
+    );
+    if critical || mode == Px4Mode::RTL || mode == Px4Mode::LAND {
+        YieldReason::Failsafe { mode }
+    } else {
+        YieldReason::ModeChanged { mode }
+    }
+}
+
 impl Bridge {
+    /// A command in flight whose effect the heartbeat shows is done: no copy of it goes out.
+    fn answered_by_heartbeat(&mut self) {
+        let (armed, mode) = (self.px4.armed, self.px4.mode);
+        let done = match self.commands.in_flight() {
+            Some(MavCmd::MAV_CMD_DO_SET_MODE) => mode.is_some_and(|m| m.is_offboard()),
+            Some(MavCmd::MAV_CMD_NAV_LAND) => {
+                mode == Some(Px4Mode::LAND) || (!armed && self.on_ground())
+            }
+            Some(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM) => {
+                matches!(self.phase, Phase::Disarming { .. }) && !armed
+            }
+            _ => false,
+        };
+        if done {
+            self.commands.supersede();
+        }
+    }
+
     /// Ends control for the rest of the run.
     pub(super) fn yield_control(&mut self, reason: YieldReason, out: &mut Vec<Output>) {
-        self.commands.cancel();
+        self.commands.supersede();
         self.command = None;
-        self.launch = None;
         self.set_phase(Phase::Yielded { reason }, out);
     }
 
@@ -145,8 +304,8 @@ impl Bridge {
     /// PX4's heartbeats stopped.
     pub(super) fn on_px4_link_lost(&mut self, out: &mut Vec<Output>) {
         match self.phase {
-            Phase::WaitPosition | Phase::Ready => {
-                self.commands.cancel();
+            Phase::WaitPosition | Phase::Ready | Phase::Landed { .. } => {
+                self.commands.supersede();
                 self.set_phase(Phase::WaitPx4, out);
             }
             Phase::Priming { .. } => {
@@ -155,82 +314,74 @@ impl Bridge {
             }
             Phase::Arming { .. }
             | Phase::EnteringOffboard { .. }
+            | Phase::Disarming { .. }
             | Phase::Climbing { .. }
             | Phase::Mission => self.yield_control(YieldReason::Px4LinkLost, out),
             // PX4 flies what it was asked for (land, RTL); nothing is commanded meanwhile.
-            Phase::WaitPx4
-            | Phase::Landing
-            | Phase::Returning
-            | Phase::Landed
-            | Phase::Yielded { .. } => {}
+            Phase::WaitPx4 | Phase::Landing { .. } | Phase::Returning | Phase::Yielded { .. } => {}
         }
     }
 
-    /// A heartbeat arrived: a disarm or mode change the bridge did not ask for ends its control.
+    /// A heartbeat arrived: what it shows is noted in the phase, then the authority rule runs.
     pub(super) fn check_authority(&mut self, now: Duration, out: &mut Vec<Output>) {
-        let Some(mode) = self.px4.mode else { return };
-        let armed = self.px4.armed;
-        let on_ground = self.px4.landed == Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND);
-        let yielded = match self.phase {
-            Phase::Arming { .. } | Phase::EnteringOffboard { .. } => {
-                let entering = matches!(self.phase, Phase::EnteringOffboard { .. });
-                let Some(launch) = self.launch.as_mut() else {
-                    return;
-                };
-                let Some(launch_mode) = launch.launch_mode else {
-                    return;
-                };
-                launch.seen_armed |= armed;
-                launch.seen_offboard |= mode.is_offboard() && entering;
-                // PX4 acknowledges ARM once the vehicle is armed: a heartbeat that says disarmed
-                // well after that ACK is a disarm, even if no heartbeat in between said armed.
-                let disarmed_after_ack = launch
-                    .arm_accepted_at
-                    .is_some_and(|t| now.saturating_sub(t) >= DISARM_AFTER_ACK);
-                // Until OFFBOARD takes the vehicle stays in the mode it was in at the first ARM.
-                let allowed = if entering {
-                    mode.is_offboard() || (!launch.seen_offboard && mode == launch_mode)
-                } else {
-                    mode == launch_mode
-                };
-                if !armed && (launch.seen_armed || disarmed_after_ack) {
-                    Some(YieldReason::OutsideDisarm)
-                } else if !allowed {
-                    Some(self.classify(mode))
-                } else {
-                    None
-                }
+        let (armed, mode) = (self.px4.armed, self.px4.mode);
+        match &mut self.phase {
+            Phase::Arming { launch, .. }
+            | Phase::EnteringOffboard { launch, .. }
+            | Phase::Disarming { launch, .. } => {
+                launch.seen_offboard |=
+                    mode.is_some_and(|m| m.is_offboard()) && launch.offboards > 0;
             }
-            Phase::Climbing { .. } | Phase::Mission if !armed => Some(YieldReason::OutsideDisarm),
-            Phase::Climbing { .. } | Phase::Mission if !mode.is_offboard() => {
-                Some(self.classify(mode))
-            }
-            // Landing ends in PX4's own disarm on the ground (see `advance`); in the air a disarm
-            // is someone else's, and so is any mode but the one asked for.
-            Phase::Landing if !armed && !on_ground => Some(YieldReason::OutsideDisarm),
-            Phase::Landing if armed && !(mode.is_offboard() || mode == Px4Mode::LAND) => {
-                Some(self.classify(mode))
-            }
-            Phase::Returning if mode == Px4Mode::RTL => Some(YieldReason::OperatorRtl),
-            Phase::Returning if !armed && !on_ground => Some(YieldReason::OutsideDisarm),
-            Phase::Returning if armed && !mode.is_offboard() => Some(self.classify(mode)),
-            _ => None,
-        };
-        if let Some(reason) = yielded {
-            self.yield_control(reason, out);
+            _ => {}
         }
-    }
-
-    /// A mode change the bridge did not ask for: PX4's failsafe, or someone else's choice.
-    fn classify(&self, mode: Px4Mode) -> YieldReason {
-        let critical = matches!(
-            self.px4.system_status,
-            Some(MavState::MAV_STATE_CRITICAL | MavState::MAV_STATE_EMERGENCY)
-        );
-        if critical || mode == Px4Mode::RTL || mode == Px4Mode::LAND {
-            YieldReason::Failsafe { mode }
-        } else {
-            YieldReason::ModeChanged { mode }
+        // An aborted launch whose vehicle a heartbeat shows disarmed, after it was armed, is
+        // done (by our DISARM or anyone's): an ARM after that is someone else's.
+        if let Phase::Disarming { proof, why, .. } = &self.phase
+            && !armed
+            && match proof {
+                ArmProof::Seen => true,
+                ArmProof::Acked { at } => now.saturating_sub(*at) >= DISARM_AFTER_ACK,
+                ArmProof::Unknown => false,
+            }
+        {
+            let why = why.clone();
+            return self.abandon_launch(why, out);
+        }
+        if let Phase::EnteringOffboard { proof, .. } | Phase::Disarming { proof, .. } =
+            &mut self.phase
+            && armed
+        {
+            *proof = ArmProof::Seen;
+        }
+        // Once PX4 shows AUTO.LAND, the mode it was asked to land from is someone else's.
+        if let Phase::Landing { from, .. } = &mut self.phase
+            && mode == Some(Px4Mode::LAND)
+        {
+            *from = None;
+        }
+        let verdict = verdict(&self.phase, &self.px4, now);
+        self.answered_by_heartbeat();
+        // An ARM in flight answered by a heartbeat: armed from now on, so that a disarm shown
+        // by the next one is an outside disarm.
+        if verdict == Verdict::Keep && armed && matches!(self.phase, Phase::Arming { .. }) {
+            self.armed_by_launch(now, ArmProof::Seen, out);
+            return;
+        }
+        // PX4 has landed and disarmed the vehicle it was asked to land: the sortie is over.
+        if verdict == Verdict::Keep
+            && !armed
+            && self.on_ground()
+            && matches!(self.phase, Phase::Landing { .. })
+        {
+            self.counters.sorties += 1;
+            self.commands.supersede();
+            self.set_phase(Phase::Landed { since: now }, out);
+            return;
+        }
+        match verdict {
+            Verdict::Keep => {}
+            Verdict::Abandon(why) => self.abandon_launch(why, out),
+            Verdict::Yield(reason) => self.yield_control(reason, out),
         }
     }
 }

@@ -1,7 +1,7 @@
 //! The control step (the policy, or the navigator as fallback or stall escape; the terminal
 //! approach; the safety filter), the mission's end, and the setpoint due each tick.
 
-use super::{Bridge, Event, Output, Phase, secs, velocity_setpoint};
+use super::{Bridge, Command, Event, Output, Phase, position_setpoint, secs, velocity_setpoint};
 use crate::controller::{ControlParams, Neighbor};
 use crate::escape::{self, Pilot};
 use crate::navigator::NeighborInfo;
@@ -45,18 +45,37 @@ impl Bridge {
         let Some((p_ned, v_ned)) = self.position_valid(now) else {
             return; // no fresh state: no output, so the setpoint stream stalls and PX4 fails safe
         };
-        let cmd_vmas =
-            if self.phase == Phase::Mission && !self.holding && !self.guidance.marked_failed() {
-                self.mission_command(now, p_ned, v_ned, out)
-            } else {
-                VmasVel::ZERO
-            };
+        // An operator's HOLD and a UAV a supervisor marked failed hold a position in the air,
+        // latched when the hold began: a position setpoint, which PX4 holds against drift.
+        let airborne = matches!(
+            self.phase,
+            Phase::EnteringOffboard { .. } | Phase::Climbing { .. } | Phase::Mission
+        ) && !self.on_ground();
+        if airborne && (self.holding || self.guidance.marked_failed()) {
+            let at = *self.hold_at.get_or_insert(p_ned);
+            self.command = Some((now, Command::HoldAt(at)));
+            return;
+        }
+        self.hold_at = None;
+        #[cfg(test)]
+        let controller = !self.knobs.no_controller;
+        #[cfg(not(test))]
+        let controller = true;
+        let cmd_vmas = if controller
+            && self.phase == Phase::Mission
+            && !self.holding
+            && !self.guidance.marked_failed()
+        {
+            self.mission_command(now, p_ned, v_ned, out)
+        } else {
+            VmasVel::ZERO
+        };
         let mut v = self.cfg.transform.vel_to_ned(cmd_vmas);
         v.down = self.vertical_speed(p_ned);
         if v.is_finite() {
-            self.command = Some((now, v));
+            self.command = Some((now, Command::Velocity(v)));
         } else {
-            self.command = Some((now, NedVel::ZERO));
+            self.command = Some((now, Command::Velocity(NedVel::ZERO)));
         }
     }
 
@@ -236,10 +255,13 @@ impl Bridge {
         if !self.phase.streaming() {
             return None;
         }
-        let (at, v) = self.command?;
+        let (at, cmd) = self.command?;
         if now.saturating_sub(at) > secs(self.cfg.control.stall_s) {
             return None; // the loop stalled: stop commanding so PX4's offboard-loss failsafe acts
         }
-        Some(velocity_setpoint(now, self.cfg.px4_sysid, v))
+        Some(match cmd {
+            Command::Velocity(v) => velocity_setpoint(now, self.cfg.px4_sysid, v),
+            Command::HoldAt(p) => position_setpoint(now, self.cfg.px4_sysid, p),
+        })
     }
 }

@@ -6,19 +6,23 @@
 //!   position, the controller, disarmed on the ground, no operator HOLD — these must pass; the
 //!   fleet-file hash against the leader's and every peer heard must pass too unless the operator
 //!   forces the launch; a leading supervisor heard is needed unless the bridge launches itself
-//!   (`auto_launch`); signing is reported.
+//!   (`auto_launch`); signing is reported. PX4 left in OFFBOARD on the ground (after a landing,
+//!   or after its offboard-loss failsafe) fails its pre-arm check until it hears an offboard
+//!   setpoint stream: there the check is deferred to the launch, whose priming stream is that
+//!   signal, and it must pass before ARM.
 //! * **Launch**: `LAEI_MISSION_COMMAND` LAUNCH from the leader (acknowledged ACCEPTED or NO_GO),
 //!   or with `auto_launch` the first time the checklist is go (the overridable checks count as
 //!   overridden: an automatic launch is the operator's go given in advance). Only one automatic
 //!   launch that reached ARM per run.
 //! * **Arming**: setpoints for `prime_s`, then ARM only while PX4 reports its pre-arm checks
-//!   passing, at most `[px4] arm_attempts` times per launch (each ARM on the wire counts, so a
-//!   timed-out one is not resent); after that the launch is abandoned back to `Ready` with PX4's
-//!   answer and its last STATUSTEXT. An ARM accepted goes on to OFFBOARD, asked for at most
-//!   `arm_attempts` times too; a launch that cannot get OFFBOARD disarms the vehicle it armed
-//!   (still on the ground, still in its mode) and is abandoned.
+//!   passing and its mode is still the one of the launch, at most `[px4] arm_attempts` times per
+//!   launch; a refused ARM may be followed by another after 2 s, an unanswered one never: PX4 may
+//!   have armed and been disarmed since, which no heartbeat need show, so the launch waits 3 s for
+//!   a heartbeat that says armed and is otherwise abandoned. An ARM accepted goes on to OFFBOARD,
+//!   asked for at most `arm_attempts` times too; a launch that cannot get OFFBOARD disarms the
+//!   vehicle it armed (still on the ground, still in its mode) and is abandoned.
 
-use super::{Bridge, Event, Output, Phase, RETRY_AFTER_REJECT, secs, set_mode_params};
+use super::{ArmProof, Bridge, Event, Output, Phase, RETRY_AFTER_REJECT, secs, set_mode_params};
 use laei_link::px4::{self, Px4Mode};
 use laei_proto::dialect::LaeiCheck;
 use mavlink::dialects::common::{MavCmd, MavLandedState, MavResult};
@@ -28,9 +32,9 @@ use std::time::Duration;
 const PREARM_WAIT: Duration = Duration::from_secs(10);
 /// A SYS_STATUS older than this says nothing about PX4's pre-arm checks now.
 const PREARM_STALE: Duration = Duration::from_secs(3);
-/// How long after OFFBOARD was accepted (or ARM, for the armed state) PX4's heartbeat may take
-/// to show it (PX4 sends its heartbeat at 1 Hz).
-const CONFIRM: Duration = Duration::from_secs(3);
+/// How long after OFFBOARD was accepted (or ARM sent, for the armed state) PX4's heartbeat may
+/// take to show it (PX4 sends its heartbeat at 1 Hz).
+pub(super) const CONFIRM: Duration = Duration::from_secs(3);
 /// A STATUSTEXT this recent is taken to explain a refusal.
 const TEXT_RECENT: Duration = Duration::from_secs(2);
 
@@ -84,23 +88,37 @@ pub fn check_names(c: LaeiCheck) -> String {
         .join(", ")
 }
 
-/// A launch in progress.
-#[derive(Debug, Clone, Default)]
-pub(super) struct Launch {
+/// A launch in progress: it lives inside the launch phases and ends with them.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct Launch {
+    /// PX4's mode when the launch began: the only one it may be in until OFFBOARD shows.
+    pub mode: Px4Mode,
     /// ARM and OFFBOARD requests sent in this launch.
     pub arms: u32,
     pub offboards: u32,
-    /// PX4's mode when the first ARM went out (`None` before it).
-    pub launch_mode: Option<Px4Mode>,
-    /// PX4's heartbeat has shown the vehicle armed, and in OFFBOARD, since the first ARM.
-    pub seen_armed: bool,
+    /// PX4's heartbeat has shown the vehicle armed in OFFBOARD since the launch's ARM.
     pub seen_offboard: bool,
+    /// No ARM before this (after a refusal), no OFFBOARD request before this (after one).
+    pub retry_at: Option<Duration>,
     /// PX4's last refusal, for the report when the launch is abandoned.
     pub last_refusal: Option<String>,
-    /// When the last ARM went unanswered: the vehicle armed soon after is armed by it.
-    pub arm_unanswered_at: Option<Duration>,
-    /// When PX4 acknowledged ARM (ACCEPTED).
-    pub arm_accepted_at: Option<Duration>,
+}
+
+impl Launch {
+    pub(super) fn new(mode: Px4Mode) -> Self {
+        Self {
+            mode,
+            arms: 0,
+            offboards: 0,
+            seen_offboard: false,
+            retry_at: None,
+            last_refusal: None,
+        }
+    }
+
+    fn retry_ok(&self, now: Duration) -> bool {
+        self.retry_at.is_none_or(|t| now >= t)
+    }
 }
 
 impl Bridge {
@@ -111,12 +129,17 @@ impl Bridge {
             failed: LaeiCheck::empty(),
         };
         c.set(LaeiCheck::LAEI_CHECK_PX4_LINK, Some(self.monitor.alive()));
-        let prearm = self
-            .px4
-            .prearm
-            .filter(|(at, _)| now.saturating_sub(*at) <= PREARM_STALE)
-            .is_some_and(|(_, ok)| ok);
-        c.set(LaeiCheck::LAEI_CHECK_PX4_PREARM, Some(prearm));
+        let prearm = self.prearm_passing(now);
+        // PX4 in OFFBOARD on the ground refuses to arm until it hears setpoints, which only a
+        // launch sends: that check waits for the launch's priming (and must pass before ARM).
+        let deferred = !prearm
+            && self.px4.mode.is_some_and(|m| m.is_offboard())
+            && !self.px4.armed
+            && self.on_ground();
+        c.set(
+            LaeiCheck::LAEI_CHECK_PX4_PREARM,
+            (!deferred).then_some(prearm),
+        );
         c.set(
             LaeiCheck::LAEI_CHECK_POSITION,
             Some(self.position_valid(now).is_some()),
@@ -150,22 +173,44 @@ impl Bridge {
         );
         c.set(
             LaeiCheck::LAEI_CHECK_ON_GROUND,
-            Some(
-                !self.px4.armed
-                    && self.px4.landed == Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND),
-            ),
+            Some(!self.px4.armed && self.on_ground()),
         );
         c.set(LaeiCheck::LAEI_CHECK_NOT_HOLDING, Some(!self.holding));
         c
     }
 
+    fn prearm_passing(&self, now: Duration) -> bool {
+        self.px4
+            .prearm
+            .filter(|(at, _)| now.saturating_sub(*at) <= PREARM_STALE)
+            .is_some_and(|(_, ok)| ok)
+    }
+
+    pub(super) fn on_ground(&self) -> bool {
+        self.px4.landed == Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND)
+    }
+
+    /// The checks that block a launch now (`forced`: past the overridable ones).
+    pub(super) fn launch_blocking(&self, now: Duration, forced: bool) -> LaeiCheck {
+        let c = self.checklist(now);
+        let mut blocking = c.blocking(forced, false);
+        // A deferred pre-arm check (neither passed nor failed) is not missing.
+        if !c.passed.contains(LaeiCheck::LAEI_CHECK_PX4_PREARM)
+            && !c.failed.contains(LaeiCheck::LAEI_CHECK_PX4_PREARM)
+            && self.px4.mode.is_some_and(|m| m.is_offboard())
+        {
+            blocking -= LaeiCheck::LAEI_CHECK_PX4_PREARM;
+        }
+        blocking
+    }
+
     /// Ready on the ground and a launch from a supervisor would be accepted now.
     pub fn go(&self, now: Duration) -> bool {
-        self.phase == Phase::Ready
-            && self
-                .checklist(now)
-                .blocking(false, !self.cfg.auto_launch)
-                .is_empty()
+        let mut blocking = self.launch_blocking(now, false);
+        if !self.cfg.auto_launch && !self.guidance.leader_fresh(now) {
+            blocking |= LaeiCheck::LAEI_CHECK_SUPERVISOR;
+        }
+        self.phase == Phase::Ready && blocking.is_empty()
     }
 
     /// A LAUNCH from the leading supervisor: `Ok` when it starts, else the blocking checks (or
@@ -179,27 +224,39 @@ impl Bridge {
         if self.phase != Phase::Ready {
             return Err(LaeiCheck::empty());
         }
-        let blocking = self.checklist(now).blocking(forced, false);
+        let blocking = self.launch_blocking(now, forced);
         if !blocking.is_empty() {
             out.push(Output::Event(Event::LaunchRefused { failed: blocking }));
             return Err(blocking);
         }
-        self.start_launch(now, forced, out);
-        Ok(())
+        self.start_launch(now, forced, out)
     }
 
-    fn start_launch(&mut self, now: Duration, forced: bool, out: &mut Vec<Output>) {
+    fn start_launch(
+        &mut self,
+        now: Duration,
+        forced: bool,
+        out: &mut Vec<Output>,
+    ) -> Result<(), LaeiCheck> {
+        // Fail closed: a launch needs PX4's mode, the one it must stay in until OFFBOARD.
+        let Some(mode) = self.px4.mode else {
+            return Err(LaeiCheck::LAEI_CHECK_PX4_LINK);
+        };
         out.push(Output::Event(Event::LaunchAccepted { forced }));
-        self.launch = Some(Launch::default());
-        self.retry_at = None;
-        self.set_phase(Phase::Priming { since: now }, out);
+        self.new_sortie();
+        self.set_phase(
+            Phase::Priming {
+                since: now,
+                launch: Launch::new(mode),
+            },
+            out,
+        );
+        Ok(())
     }
 
     /// The launch ends before OFFBOARD: back to `Ready`, reported to the log and the swarm.
     pub(super) fn abandon_launch(&mut self, reason: String, out: &mut Vec<Output>) {
-        self.commands.cancel();
-        self.launch = None;
-        self.retry_at = None;
+        self.commands.supersede();
         self.command = None;
         out.push(self.swarm_text(&format!("launch abandoned: {reason}")));
         out.push(Output::Event(Event::LaunchAbandoned { reason }));
@@ -207,17 +264,12 @@ impl Bridge {
     }
 
     pub(super) fn advance_ready(&mut self, now: Duration, out: &mut Vec<Output>) {
-        if self.flying_without_us() {
-            self.yield_control(super::YieldReason::AlreadyFlying, out);
-            return;
-        }
         if self.cfg.auto_launch && !self.auto_launch_used {
             // `--auto-launch` is the operator's go given in advance: what an operator may
             // override (a peer not heard, say, on a one-vehicle SITL) is logged, not waited for.
-            let c = self.checklist(now);
-            if c.blocking(true, false).is_empty() {
-                let forced = !c.blocking(false, false).is_empty();
-                self.start_launch(now, forced, out);
+            if self.launch_blocking(now, true).is_empty() {
+                let forced = !self.launch_blocking(now, false).is_empty();
+                let _ = self.start_launch(now, forced, out);
             }
         }
     }
@@ -234,28 +286,14 @@ impl Bridge {
         if self.position_valid(now).is_none() {
             return self.abandon_launch("no valid local position".into(), out);
         }
-        if self.px4.armed {
-            let ours = self
-                .launch
-                .as_ref()
-                .and_then(|l| l.arm_unanswered_at)
-                .is_some_and(|t| now.saturating_sub(t) <= CONFIRM);
-            if ours {
-                // Our ARM went through; its ACK was lost.
-                return self.request_offboard(now, out);
-            }
-            return self.abandon_launch("the vehicle was armed by someone else".into(), out);
-        }
+        let Phase::Priming { launch, .. } = &self.phase else {
+            return;
+        };
         let primed = now.saturating_sub(since) >= secs(self.cfg.control.prime_s);
-        let retry_ok = self.retry_at.is_none_or(|t| now >= t);
-        if !(primed && retry_ok) {
+        if !(primed && launch.retry_ok(now)) || self.commands.in_flight().is_some() {
             return;
         }
-        let prearm = self
-            .checklist(now)
-            .passed
-            .contains(LaeiCheck::LAEI_CHECK_PX4_PREARM);
-        if prearm {
+        if self.prearm_passing(now) {
             self.send_arm(now, out);
         } else if now.saturating_sub(since) > secs(self.cfg.control.prime_s) + PREARM_WAIT {
             let why = format!(
@@ -268,32 +306,50 @@ impl Bridge {
     }
 
     fn send_arm(&mut self, now: Duration, out: &mut Vec<Output>) {
-        let mode = self.px4.mode;
-        let Some(launch) = self.launch.as_mut() else {
+        let Phase::Priming { launch, .. } = &self.phase else {
             return;
         };
+        let mut launch = launch.clone();
+        // One copy per attempt: a resent ARM would be another ARM.
+        let cmd = laei_link::command::command_long(
+            self.cfg.px4_sysid,
+            super::AUTOPILOT_COMPONENT,
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        let Ok(cmd) = self.commands.start(now, cmd, Some(1)) else {
+            return; // another command in flight: the next tick asks again
+        };
         launch.arms += 1;
-        launch.launch_mode = launch.launch_mode.or(mode);
+        launch.retry_at = None;
         if self.cfg.auto_launch {
             self.auto_launch_used = true;
         }
-        self.retry_at = None;
         self.counters.arm_requests += 1;
-        // One copy per attempt: a resent ARM would be another ARM.
-        let cmd = self.commands.start_limited(
-            now,
-            laei_link::command::command_long(
-                self.cfg.px4_sysid,
-                super::AUTOPILOT_COMPONENT,
-                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-                [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-            ),
-            1,
-        );
         out.push(Output::Mavlink(
             mavlink::dialects::common::MavMessage::COMMAND_LONG(cmd),
         ));
-        self.set_phase(Phase::Arming { since: now }, out);
+        self.set_phase(Phase::Arming { since: now, launch }, out);
+    }
+
+    /// Arming: a heartbeat that shows the vehicle armed answers an ARM whose ACK was lost; an
+    /// unanswered ARM with no such heartbeat within [`CONFIRM`] ends the launch.
+    pub(super) fn advance_arming(&mut self, now: Duration, since: Duration, out: &mut Vec<Output>) {
+        if self.px4.armed {
+            return self.armed_by_launch(now, ArmProof::Seen, out);
+        }
+        let arm_in_flight = self.commands.in_flight() == Some(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM);
+        #[cfg(test)]
+        if self.knobs.legacy_rearm_after_unanswered && !arm_in_flight {
+            return self.on_arm_refused(now, MavResult::MAV_RESULT_FAILED, out);
+        }
+        if !arm_in_flight && now.saturating_sub(since) > CONFIRM {
+            let why = format!(
+                "ARM went unanswered and the vehicle never showed armed{}; not resending",
+                self.recent_text(now)
+            );
+            self.abandon_launch(why, out);
+        }
     }
 
     /// PX4's answer to ARM (`None`: no answer in time).
@@ -303,68 +359,109 @@ impl Bridge {
         result: Option<MavResult>,
         out: &mut Vec<Output>,
     ) {
-        if result == Some(MavResult::MAV_RESULT_ACCEPTED) {
-            if let Some(l) = self.launch.as_mut() {
-                l.arm_accepted_at = Some(now);
+        match result {
+            Some(MavResult::MAV_RESULT_ACCEPTED) => {
+                self.armed_by_launch(now, ArmProof::Acked { at: now }, out)
             }
-            self.commands.cancel();
-            self.request_offboard(now, out);
-            return;
+            // Unanswered: wait in Arming for a heartbeat (see `advance_arming`).
+            None => {}
+            Some(refused) => self.on_arm_refused(now, refused, out),
         }
-        let answer = result.map_or("no answer".to_string(), px4::result_name);
+    }
+
+    fn on_arm_refused(&mut self, now: Duration, refused: MavResult, out: &mut Vec<Output>) {
+        let answer = px4::result_name(refused);
         let text = self.recent_text(now);
         let max = self.cfg.px4.arm_attempts;
-        let Some(launch) = self.launch.as_mut() else {
+        let Phase::Arming { launch, .. } = &self.phase else {
             return;
         };
+        let mut launch = launch.clone();
         launch.last_refusal = Some(format!("{answer}{text}"));
-        launch.arm_unanswered_at = result.is_none().then_some(now);
         if launch.arms >= max {
             let why = format!("PX4 refused ARM {} times: {answer}{text}", launch.arms);
             return self.abandon_launch(why, out);
         }
         // Streaming on; the next ARM only once PX4 reports its checks passing again.
-        self.retry_at = Some(now + RETRY_AFTER_REJECT);
+        launch.retry_at = Some(now + RETRY_AFTER_REJECT);
         let since = now.saturating_sub(secs(self.cfg.control.prime_s));
-        self.set_phase(Phase::Priming { since }, out);
+        self.set_phase(Phase::Priming { since, launch }, out);
+    }
+
+    /// The launch's ARM took: ask for OFFBOARD.
+    pub(super) fn armed_by_launch(
+        &mut self,
+        now: Duration,
+        proof: ArmProof,
+        out: &mut Vec<Output>,
+    ) {
+        let Phase::Arming { launch, .. } = &self.phase else {
+            return;
+        };
+        let launch = launch.clone();
+        if self.commands.in_flight() == Some(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM) {
+            self.commands.supersede(); // answered by the heartbeat
+        }
+        self.set_phase(
+            Phase::EnteringOffboard {
+                since: now,
+                launch,
+                proof,
+            },
+            out,
+        );
+        self.request_offboard(now, out);
     }
 
     fn request_offboard(&mut self, now: Duration, out: &mut Vec<Output>) {
-        if let Some(l) = self.launch.as_mut() {
-            l.offboards += 1;
-        }
-        self.retry_at = None;
-        self.send_command(
-            now,
+        let cmd = laei_link::command::command_long(
+            self.cfg.px4_sysid,
+            super::AUTOPILOT_COMPONENT,
             MavCmd::MAV_CMD_DO_SET_MODE,
             set_mode_params(Px4Mode::OFFBOARD),
-            out,
         );
-        self.set_phase(Phase::EnteringOffboard { since: now }, out);
+        let Phase::EnteringOffboard { since, launch, .. } = &mut self.phase else {
+            return;
+        };
+        let Ok(cmd) = self.commands.start(now, cmd, None) else {
+            return;
+        };
+        launch.offboards += 1;
+        launch.retry_at = None;
+        *since = now;
+        out.push(Output::Mavlink(
+            mavlink::dialects::common::MavMessage::COMMAND_LONG(cmd),
+        ));
     }
 
-    pub(super) fn advance_entering_offboard(
-        &mut self,
-        now: Duration,
-        since: Duration,
-        retry_due: bool,
-        out: &mut Vec<Output>,
-    ) {
-        let Some(launch) = self.launch.as_ref() else {
+    /// PX4 refused OFFBOARD, or did not answer: ask again after 2 s.
+    pub(super) fn on_offboard_refused(&mut self, now: Duration, result: Option<MavResult>) {
+        if let Phase::EnteringOffboard { launch, .. } = &mut self.phase {
+            launch.last_refusal = Some(result.map_or("no answer".to_string(), px4::result_name));
+            launch.retry_at = Some(now + RETRY_AFTER_REJECT);
+        }
+    }
+
+    pub(super) fn advance_entering_offboard(&mut self, now: Duration, out: &mut Vec<Output>) {
+        let Phase::EnteringOffboard {
+            since,
+            launch,
+            proof,
+        } = &self.phase
+        else {
             return;
         };
         let confirmed = self.px4.mode.is_some_and(|m| m.is_offboard()) && self.px4.armed;
-        let waited = now.saturating_sub(since) > CONFIRM;
-        if confirmed && self.commands.pending().is_none() {
+        let waited = now.saturating_sub(*since) > CONFIRM;
+        let idle = self.commands.in_flight().is_none();
+        if confirmed && idle {
             // OFFBOARD holds: the launch is over, the flight begins.
-            self.launch = None;
-            self.retry_at = None;
             self.airborne_since = Some(now);
             self.set_phase(Phase::Climbing { since: now }, out);
-        } else if !launch.seen_armed && !self.px4.armed && waited {
+        } else if *proof != ArmProof::Seen && !self.px4.armed && waited {
             // ARM was accepted but the vehicle never showed armed: disarmed before we saw it.
             self.yield_control(super::YieldReason::OutsideDisarm, out);
-        } else if retry_due || (waited && self.commands.pending().is_none()) {
+        } else if idle && (launch.retry_at.is_some_and(|t| now >= t) || waited) {
             if launch.offboards >= self.cfg.px4.arm_attempts {
                 self.abandon_armed(now, out);
             } else {
@@ -376,26 +473,20 @@ impl Bridge {
     /// OFFBOARD never took: disarm the vehicle this launch armed, still on the ground in its
     /// mode, and abandon.
     fn abandon_armed(&mut self, now: Duration, out: &mut Vec<Output>) {
-        let launch_mode = self.launch.as_ref().and_then(|l| l.launch_mode);
-        let refusal = self
-            .launch
-            .as_ref()
-            .and_then(|l| l.last_refusal.clone())
+        let Phase::EnteringOffboard { launch, .. } = &self.phase else {
+            return;
+        };
+        let refusal = launch
+            .last_refusal
+            .clone()
             .unwrap_or_else(|| "no OFFBOARD".into());
-        let on_ground = self.px4.landed == Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND);
-        let disarm = self.px4.armed && on_ground && self.px4.mode == launch_mode;
         let attempts = self.cfg.px4.arm_attempts;
-        self.abandon_launch(
-            format!("PX4 did not enter OFFBOARD after {attempts} requests ({refusal}); disarming"),
-            out,
-        );
-        if disarm {
-            self.send_command(now, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [0.0; 7], out);
-        }
+        let why = format!("PX4 did not enter OFFBOARD after {attempts} requests ({refusal})");
+        self.start_disarming(now, why, out);
     }
 
     /// `": <PX4's text>"` when PX4 said something in the last couple of seconds.
-    fn recent_text(&self, now: Duration) -> String {
+    pub(super) fn recent_text(&self, now: Duration) -> String {
         match &self.px4.text {
             Some((at, t)) if now.saturating_sub(*at) <= TEXT_RECENT => format!(" (PX4: {t})"),
             _ => String::new(),

@@ -86,11 +86,12 @@ fn phase_code(p: &Phase) -> ld::LaeiPhase {
         Phase::Priming { .. } => LAEI_PHASE_PRIMING,
         Phase::Arming { .. } => LAEI_PHASE_ARMING,
         Phase::EnteringOffboard { .. } => LAEI_PHASE_ENTERING_OFFBOARD,
+        Phase::Disarming { .. } => LAEI_PHASE_DISARMING,
         Phase::Climbing { .. } => LAEI_PHASE_CLIMBING,
         Phase::Mission => LAEI_PHASE_MISSION,
-        Phase::Landing => LAEI_PHASE_LANDING,
+        Phase::Landing { .. } => LAEI_PHASE_LANDING,
         Phase::Returning => LAEI_PHASE_RETURNING,
-        Phase::Landed => LAEI_PHASE_LANDED,
+        Phase::Landed { .. } => LAEI_PHASE_LANDED,
         Phase::Yielded { .. } => LAEI_PHASE_YIELDED,
     }
 }
@@ -247,7 +248,9 @@ impl Bridge {
     }
 
     /// LAUNCH/START/HOLD/LAND/RTL: ACCEPTED, NO_GO (a launch the checklist blocks) or
-    /// UNSUPPORTED (not possible in this phase).
+    /// UNSUPPORTED (not possible in this phase). HOLD, LAND and RTL are honoured in every phase
+    /// that has something to stop ([`super::abort`]); what the UAV did goes to the swarm as a
+    /// STATUSTEXT.
     fn apply_command(
         &mut self,
         now: Duration,
@@ -257,51 +260,32 @@ impl Bridge {
     ) -> LaeiAckResult {
         use LaeiAckResult::*;
         use ld::LaeiCommand::*;
-        let flying = self.phase.in_control();
+        if let Some(stop) = super::Stop::from_command(cmd) {
+            let (result, did) = self.operator_stop(now, stop, out);
+            out.push(self.swarm_text(&did));
+            return result;
+        }
         match cmd {
             LAEI_COMMAND_LAUNCH => match self.request_launch(now, forced, out) {
                 Ok(()) => LAEI_ACK_RESULT_ACCEPTED,
                 Err(blocking) if !blocking.is_empty() => LAEI_ACK_RESULT_NO_GO,
                 Err(_) => LAEI_ACK_RESULT_UNSUPPORTED,
             },
-            // After landing or yielding there is no mission to start or hold: say so rather
-            // than accept and do nothing (a new flight is a new launch).
-            LAEI_COMMAND_START | LAEI_COMMAND_HOLD
+            // After landing or yielding there is no mission to start: say so rather than
+            // accept and do nothing (a new flight is a new launch).
+            LAEI_COMMAND_START
                 if matches!(
                     self.phase,
-                    Phase::Landing | Phase::Returning | Phase::Landed | Phase::Yielded { .. }
+                    Phase::Landing { .. }
+                        | Phase::Returning
+                        | Phase::Landed { .. }
+                        | Phase::Yielded { .. }
                 ) =>
             {
                 LAEI_ACK_RESULT_UNSUPPORTED
             }
             LAEI_COMMAND_START => {
                 self.holding = false;
-                LAEI_ACK_RESULT_ACCEPTED
-            }
-            LAEI_COMMAND_HOLD => {
-                self.holding = true;
-                LAEI_ACK_RESULT_ACCEPTED
-            }
-            LAEI_COMMAND_LAND if matches!(self.phase, Phase::Priming { .. }) => {
-                // Nothing armed yet: the launch simply ends.
-                self.abandon_launch("operator LAND before ARM".into(), out);
-                LAEI_ACK_RESULT_ACCEPTED
-            }
-            LAEI_COMMAND_LAND if flying => {
-                self.command = None;
-                self.request_land(now, out);
-                self.set_phase(Phase::Landing, out);
-                LAEI_ACK_RESULT_ACCEPTED
-            }
-            LAEI_COMMAND_RTL if flying => {
-                self.command = None;
-                self.send_command(
-                    now,
-                    mavlink::dialects::common::MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
-                    [0.0; 7],
-                    out,
-                );
-                self.set_phase(Phase::Returning, out);
                 LAEI_ACK_RESULT_ACCEPTED
             }
             _ => LAEI_ACK_RESULT_UNSUPPORTED,
@@ -392,7 +376,7 @@ impl Bridge {
         set(&mut flags, alive, LaeiUavFlags::LAEI_UAV_FLAGS_PX4_LINK_OK);
         set(
             &mut flags,
-            matches!(self.phase, Phase::Landed)
+            matches!(self.phase, Phase::Landed { .. })
                 || (!self.px4.armed
                     && self.px4.landed
                         == Some(

@@ -7,6 +7,7 @@ use laei_proto::dialect as ld;
 mod authority;
 mod launch;
 
+
 pub(super) const PX4: MavHeader = MavHeader {
     system_id: 1,
     component_id: 1,
@@ -254,8 +255,9 @@ impl Script {
 }
 
 pub(super) fn supervisor_heartbeat(b: &mut Bridge, t: u64, term: u32) -> Vec<Output> {
-    // The supervisor flies fleet.toml.
-    let fleet_hash = fleet().mission_hash();
+    // The supervisor flies fleet.toml (its hash computed once: it serialises the fleet).
+    static HASH: std::sync::OnceLock<u32> = std::sync::OnceLock::new();
+    let fleet_hash = *HASH.get_or_init(|| fleet().mission_hash());
     b.on_swarm(
         ms(t),
         SUPERVISOR,
@@ -524,7 +526,7 @@ fn a_stream_it_never_reads_is_asked_off_on_its_link_once_px4_accepts() {
         })))
     );
     assert_eq!(b.muted_streams(), ["ATTITUDE"]);
-    assert_eq!(b.commands.duplicate_acks(), 0, "not taken for a stray ACK");
+    assert_eq!(b.commands.in_flight(), None, "nothing else in flight");
 }
 
 #[test]

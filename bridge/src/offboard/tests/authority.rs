@@ -77,7 +77,11 @@ fn phases() -> Vec<(&'static str, Bridge, u64, Script)> {
     );
     let landing = ground.flying().mode(Px4Mode::LAND);
     landing.run(&mut b, t, t + 2000);
-    assert_eq!(b.phase(), &Phase::Landing);
+    assert!(
+        matches!(b.phase(), Phase::Landing { .. }),
+        "{:?}",
+        b.phase()
+    );
     v.push(("landing", b, t + 2000, landing));
     v
 }
@@ -304,7 +308,11 @@ fn the_climb_has_a_timeout() {
             .any(|o| matches!(o, Output::Event(Event::ClimbTimedOut)))
     );
     assert!(commands(&out).contains(&(MavCmd::MAV_CMD_NAV_LAND, 0.0, 0.0)));
-    assert_eq!(b.phase(), &Phase::Landing);
+    assert!(
+        matches!(b.phase(), Phase::Landing { .. }),
+        "{:?}",
+        b.phase()
+    );
 }
 
 #[test]
@@ -363,21 +371,26 @@ fn landing_ends_in_landed_when_px4_disarms_on_the_ground() {
         ..Script::ground().mode(Px4Mode::LAND)
     };
     touched.run(&mut b, t + 3000, t + 5000);
-    assert_eq!(b.phase(), &Phase::Landing);
+    assert!(
+        matches!(b.phase(), Phase::Landing { .. }),
+        "{:?}",
+        b.phase()
+    );
     Script::ground()
         .mode(Px4Mode::LAND)
         .run(&mut b, t + 5000, t + 7000);
-    assert_eq!(b.phase(), &Phase::Landed);
+    assert!(matches!(b.phase(), Phase::Landed { .. }), "{:?}", b.phase());
     let out = Script::ground()
         .mode(Px4Mode::OFFBOARD)
         .run(&mut b, t + 7000, t + 10_000);
     assert!(commands(&out).is_empty() && setpoints(&out).is_empty());
     assert!(b.finished());
-    // Landed: START and HOLD are answered UNSUPPORTED (issue 20: the console said "ok" and
-    // nothing happened).
+    // Landed and settled, the bridge is ready for the next sortie; START has nothing to resume
+    // there, LAND nothing to land.
+    assert_eq!(b.phase(), &Phase::Ready);
     for (seq, c) in [
-        (2, ld::LaeiCommand::LAEI_COMMAND_START),
-        (3, ld::LaeiCommand::LAEI_COMMAND_HOLD),
+        (2, ld::LaeiCommand::LAEI_COMMAND_LAND),
+        (3, ld::LaeiCommand::LAEI_COMMAND_RTL),
     ] {
         let out = mission_command(&mut b, t + 10_000, seq, c, ld::LaeiCommandFlags::empty());
         assert_eq!(

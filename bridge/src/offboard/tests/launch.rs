@@ -234,14 +234,22 @@ fn a_refusing_px4_gets_arm_attempts_arms_and_the_launch_is_abandoned_with_its_an
 }
 
 #[test]
-fn an_arm_without_an_answer_is_not_resent_but_counted() {
+fn an_arm_without_an_answer_is_never_followed_by_another_in_that_launch() {
     let mut b = auto_bridge();
     let px4 = Script::ground();
     let out = px4.run(&mut b, 0, 20_000);
-    // No ACK ever: each ARM times out after command_timeout_s and counts as an attempt.
-    assert_eq!(control_commands(&out).len(), 3);
+    // No ACK ever, and no heartbeat shows the vehicle armed: PX4 may have armed and been
+    // disarmed since (issue 29's re-arm race), so the launch ends after its one ARM.
+    assert_eq!(control_commands(&out).len(), 1);
     assert_eq!(b.phase(), &Phase::Ready);
-    assert_eq!(b.counters().arm_requests, 3);
+    assert_eq!(b.counters().arm_requests, 1);
+    assert!(
+        out.iter().any(
+            |o| matches!(o, Output::Event(Event::LaunchAbandoned { reason })
+            if reason.contains("unanswered"))
+        ),
+        "says why"
+    );
 }
 
 #[test]
@@ -273,8 +281,11 @@ fn offboard_refused_too_often_disarms_what_the_launch_armed_and_abandons() {
     };
     let mut out = Vec::new();
     let mut now = t;
+    let mut disarmed = false;
     while now < t + 20_000 {
-        let step = armed.run(&mut b, now, now + 20);
+        let px4 = if disarmed { &ground } else { &armed };
+        let step = px4.run(&mut b, now, now + 20);
+        disarmed |= commands(&step).contains(&(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 0.0));
         let refusals = commands(&step)
             .iter()
             .filter(|c| c.0 == MavCmd::MAV_CMD_DO_SET_MODE)
@@ -311,7 +322,11 @@ fn an_auto_launch_that_reached_arm_never_launches_again() {
     let mut b = auto_bridge();
     let px4 = Script::ground();
     let out = px4.run(&mut b, 0, 30_000);
-    assert_eq!(control_commands(&out).len(), 3, "one launch of 3 ARMs");
+    assert_eq!(
+        control_commands(&out).len(),
+        1,
+        "one launch, its ARM unanswered"
+    );
     let out = px4.run(&mut b, 30_000, 90_000);
     assert!(control_commands(&out).is_empty(), "and no second launch");
     assert!(setpoints(&out).is_empty());
@@ -338,5 +353,72 @@ fn link_loss_on_the_ground_returns_to_waiting_and_ends_a_launch() {
         matches!(b.phase(), Phase::Ready | Phase::Priming { .. }),
         "{:?}",
         b.phase()
+    );
+}
+
+#[test]
+fn a_pilots_mode_change_between_arm_attempts_ends_the_launch_without_another_arm() {
+    // Issue 29, item 2: the first ARM refused, the pilot switches to POSCTL; the bridge used to
+    // send two more ARMs in the pilot's mode.
+    let mut b = auto_bridge();
+    let ground = Script::ground();
+    let t = into_arming(&mut b, &ground);
+    let _ = b.on_mavlink(
+        ms(t),
+        &PX4,
+        &ack(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+        ),
+    );
+    assert!(
+        matches!(b.phase(), Phase::Priming { .. }),
+        "{:?}",
+        b.phase()
+    );
+    let pilot = ground.mode(Px4Mode::POSCTL);
+    let out = pilot.run(&mut b, t + 20, t + 20_000);
+    assert!(
+        control_commands(&out).is_empty(),
+        "no ARM in the pilot's mode"
+    );
+    assert!(
+        setpoints(&out).len() < 60,
+        "the stream stops with the launch"
+    );
+    assert_eq!(b.phase(), &Phase::Ready);
+    assert!(out.iter().any(
+        |o| matches!(o, Output::Event(Event::LaunchAbandoned { reason })
+        if reason.contains("POSCTL"))
+    ));
+}
+
+#[test]
+fn the_blocking_checks_are_logged_when_they_change_and_a_fleet_mismatch_names_both_hashes() {
+    // Issue 29, item 9: a blocked launch used to be silent.
+    let mut b = bridge();
+    b.cfg.fleet_hash ^= 1;
+    let px4 = Script::ground().with_supervisor();
+    let out = px4.run(&mut b, 0, 6000);
+    let logged: Vec<_> = out
+        .iter()
+        .filter_map(|o| match o {
+            Output::Event(Event::Blocking { checks, detail }) => Some((*checks, detail.clone())),
+            _ => None,
+        })
+        .collect();
+    let (checks, detail) = logged.last().expect("the blocking checks are logged");
+    assert!(
+        checks.contains(ld::LaeiCheck::LAEI_CHECK_FLEET_MATCH),
+        "{checks:?}"
+    );
+    let detail = detail.as_deref().expect("what differs");
+    assert!(
+        detail.contains(&format!("{:08x}", b.cfg.fleet_hash)) && detail.contains("fleet.toml"),
+        "{detail}"
+    );
+    assert!(
+        logged.len() <= 4,
+        "logged on change, not every tick: {logged:?}"
     );
 }
