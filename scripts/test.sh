@@ -52,6 +52,8 @@ cargo clippy --workspace --all-targets --quiet -- -D warnings
 echo "== cargo test =="
 mkdir -p target
 cargo test --workspace --no-fail-fast 2>&1 | tee target/test-output.txt
+echo "== the offboard state machine's model check: states explored =="
+cargo test -p laei-bridge --lib model_check::every_interleaving -- --nocapture 2>&1 | grep -E '^(depth|model check)'
 echo "== the vehicle build's crate tree holds no lab crate =="
 ./scripts/deploy-size.sh --tree
 echo "== aarch64: the vehicle binary (no lab) cross-builds; the policy tests run under qemu-aarch64 =="

@@ -6,7 +6,7 @@ use laei_proto::dialect as ld;
 
 mod authority;
 mod launch;
-
+mod model_check;
 
 pub(super) const PX4: MavHeader = MavHeader {
     system_id: 1,
