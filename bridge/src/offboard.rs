@@ -862,6 +862,18 @@ pub fn own_heartbeat() -> MavMessage {
     })
 }
 
+/// A `SET_POSITION_TARGET_LOCAL_NED` in `MAV_FRAME_LOCAL_NED` with `mask`, nothing set yet.
+fn setpoint_frame(now: Duration, target: u8, mask: u16) -> SET_POSITION_TARGET_LOCAL_NED_DATA {
+    SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms: now.as_millis() as u32,
+        target_system: target,
+        target_component: AUTOPILOT_COMPONENT,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        type_mask: PositionTargetTypemask::from_bits_truncate(mask),
+        ..Default::default()
+    }
+}
+
 /// A position-only setpoint in `MAV_FRAME_LOCAL_NED`: PX4 holds `p`.
 pub fn position_setpoint(
     now: Duration,
@@ -869,15 +881,10 @@ pub fn position_setpoint(
     p: NedPos,
 ) -> SET_POSITION_TARGET_LOCAL_NED_DATA {
     SET_POSITION_TARGET_LOCAL_NED_DATA {
-        time_boot_ms: now.as_millis() as u32,
-        target_system: target,
-        target_component: AUTOPILOT_COMPONENT,
-        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-        type_mask: PositionTargetTypemask::from_bits_truncate(POSITION_ONLY_MASK),
         x: p.north as f32,
         y: p.east as f32,
         z: p.down as f32,
-        ..Default::default()
+        ..setpoint_frame(now, target, POSITION_ONLY_MASK)
     }
 }
 
@@ -888,15 +895,10 @@ pub fn velocity_setpoint(
     v: NedVel,
 ) -> SET_POSITION_TARGET_LOCAL_NED_DATA {
     SET_POSITION_TARGET_LOCAL_NED_DATA {
-        time_boot_ms: now.as_millis() as u32,
-        target_system: target,
-        target_component: AUTOPILOT_COMPONENT,
-        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-        type_mask: PositionTargetTypemask::from_bits_truncate(VELOCITY_ONLY_MASK),
         vx: v.north as f32,
         vy: v.east as f32,
         vz: v.down as f32,
-        ..Default::default()
+        ..setpoint_frame(now, target, VELOCITY_ONLY_MASK)
     }
 }
 
