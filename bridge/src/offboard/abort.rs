@@ -149,8 +149,10 @@ impl Bridge {
         let (launch, proof) = match &self.phase {
             Phase::Arming { launch, .. } => (launch.clone(), ArmProof::Unknown),
             Phase::EnteringOffboard { launch, proof, .. } => (launch.clone(), *proof),
+            // OFFBOARD took (it was asked for and shown): it stays the one mode allowed.
             Phase::Climbing { .. } => (
                 super::launch::Launch {
+                    offboards: 1,
                     seen_offboard: true,
                     ..super::launch::Launch::new(laei_link::px4::Px4Mode::OFFBOARD)
                 },

@@ -422,3 +422,43 @@ fn the_blocking_checks_are_logged_when_they_change_and_a_fleet_mismatch_names_bo
         "logged on change, not every tick: {logged:?}"
     );
 }
+
+#[test]
+fn a_hold_while_climbing_still_on_the_ground_disarms_in_offboard_and_is_ready_again() {
+    // OFFBOARD has taken but the vehicle has not left the ground: the abort disarms it, and
+    // PX4 staying in OFFBOARD meanwhile is what was asked for, not someone else's mode.
+    let mut b = auto_bridge();
+    let ground = Script::ground();
+    let t = into_entering_offboard(&mut b, &ground);
+    let offboard = Script {
+        armed: true,
+        status: MavState::MAV_STATE_ACTIVE,
+        ..ground.mode(Px4Mode::OFFBOARD)
+    };
+    let _ = offboard.run(&mut b, t, t + 700);
+    assert!(
+        matches!(b.phase(), Phase::Climbing { .. }),
+        "{:?}",
+        b.phase()
+    );
+    let out = mission_command(
+        &mut b,
+        t + 700,
+        1,
+        ld::LaeiCommand::LAEI_COMMAND_HOLD,
+        ld::LaeiCommandFlags::empty(),
+    );
+    assert_eq!(command_acks(&out), vec![(1, LAEI_ACK_RESULT_ACCEPTED)]);
+    assert!(commands(&out).contains(&(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 0.0)));
+    let _ = offboard.run(&mut b, t + 720, t + 2000);
+    assert!(
+        matches!(b.phase(), Phase::Disarming { .. }),
+        "{:?}",
+        b.phase()
+    );
+    let out = ground
+        .mode(Px4Mode::OFFBOARD)
+        .run(&mut b, t + 2000, t + 4000);
+    assert_eq!(b.phase(), &Phase::Ready);
+    assert!(control_commands(&out).is_empty());
+}
