@@ -747,9 +747,7 @@ impl Bridge {
             }
             Phase::Landing { retry_at, from } => {
                 if !self.px4.armed && self.on_ground() {
-                    self.counters.sorties += 1;
-                    self.commands.supersede();
-                    self.set_phase(Phase::Landed { since: now }, out);
+                    self.sortie_landed(now, out);
                 } else if retry_at.is_some_and(|t| now >= t) && self.commands.in_flight().is_none()
                 {
                     self.set_phase(
@@ -794,6 +792,13 @@ impl Bridge {
         self.request_land(now, out);
     }
 
+    /// PX4 has landed and disarmed the vehicle it was asked to land: the sortie is over.
+    fn sortie_landed(&mut self, now: Duration, out: &mut Vec<Output>) {
+        self.counters.sorties += 1;
+        self.commands.supersede();
+        self.set_phase(Phase::Landed { since: now }, out);
+    }
+
     /// Forgets the last sortie's progress: a launch begins a new one.
     fn new_sortie(&mut self) {
         self.at_goal_since = None;
@@ -806,7 +811,7 @@ impl Bridge {
 
     /// Logs the checks that block a launch whenever they change.
     fn log_blocking(&mut self, now: Duration, out: &mut Vec<Output>) {
-        let checks = self.launch_blocking(now, self.cfg.auto_launch);
+        let checks = self.checklist(now).blocking(self.cfg.auto_launch, false);
         if self.blocking_logged == Some(checks) {
             return;
         }

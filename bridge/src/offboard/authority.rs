@@ -373,10 +373,7 @@ impl Bridge {
             && self.on_ground()
             && matches!(self.phase, Phase::Landing { .. })
         {
-            self.counters.sorties += 1;
-            self.commands.supersede();
-            self.set_phase(Phase::Landed { since: now }, out);
-            return;
+            return self.sortie_landed(now, out);
         }
         match verdict {
             Verdict::Keep => {}
