@@ -49,11 +49,13 @@ pub const REQUIRED: LaeiCheck = LaeiCheck::LAEI_CHECK_PX4_LINK
 pub const OVERRIDABLE: LaeiCheck =
     LaeiCheck::LAEI_CHECK_FLEET_MATCH.union(LaeiCheck::LAEI_CHECK_NEIGHBORS);
 
-/// The go/no-go checklist: what passes and what fails; a check in neither does not apply.
+/// The go/no-go checklist: what passes and what fails; a check in neither does not apply, or is
+/// `deferred` to the launch (it must pass before ARM, not before the launch).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Checklist {
     pub passed: LaeiCheck,
     pub failed: LaeiCheck,
+    pub deferred: LaeiCheck,
 }
 
 impl Checklist {
@@ -75,7 +77,7 @@ impl Checklist {
         if needs_supervisor {
             blocking |= LaeiCheck::LAEI_CHECK_SUPERVISOR;
         }
-        let missing_required = REQUIRED - self.passed - self.failed;
+        let missing_required = REQUIRED - self.passed - self.failed - self.deferred;
         (self.failed | missing_required) & blocking
     }
 }
@@ -127,6 +129,7 @@ impl Bridge {
         let mut c = Checklist {
             passed: LaeiCheck::empty(),
             failed: LaeiCheck::empty(),
+            deferred: LaeiCheck::empty(),
         };
         c.set(LaeiCheck::LAEI_CHECK_PX4_LINK, Some(self.monitor.alive()));
         let prearm = self.prearm_passing(now);
@@ -136,10 +139,11 @@ impl Bridge {
             && self.px4.mode.is_some_and(|m| m.is_offboard())
             && !self.px4.armed
             && self.on_ground();
-        c.set(
-            LaeiCheck::LAEI_CHECK_PX4_PREARM,
-            (!deferred).then_some(prearm),
-        );
+        if deferred {
+            c.deferred |= LaeiCheck::LAEI_CHECK_PX4_PREARM;
+        } else {
+            c.set(LaeiCheck::LAEI_CHECK_PX4_PREARM, Some(prearm));
+        }
         c.set(
             LaeiCheck::LAEI_CHECK_POSITION,
             Some(self.position_valid(now).is_some()),
@@ -190,27 +194,13 @@ impl Bridge {
         self.px4.landed == Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND)
     }
 
-    /// The checks that block a launch now (`forced`: past the overridable ones).
-    pub(super) fn launch_blocking(&self, now: Duration, forced: bool) -> LaeiCheck {
-        let c = self.checklist(now);
-        let mut blocking = c.blocking(forced, false);
-        // A deferred pre-arm check (neither passed nor failed) is not missing.
-        if !c.passed.contains(LaeiCheck::LAEI_CHECK_PX4_PREARM)
-            && !c.failed.contains(LaeiCheck::LAEI_CHECK_PX4_PREARM)
-            && self.px4.mode.is_some_and(|m| m.is_offboard())
-        {
-            blocking -= LaeiCheck::LAEI_CHECK_PX4_PREARM;
-        }
-        blocking
-    }
-
     /// Ready on the ground and a launch from a supervisor would be accepted now.
     pub fn go(&self, now: Duration) -> bool {
-        let mut blocking = self.launch_blocking(now, false);
-        if !self.cfg.auto_launch && !self.guidance.leader_fresh(now) {
-            blocking |= LaeiCheck::LAEI_CHECK_SUPERVISOR;
-        }
-        self.phase == Phase::Ready && blocking.is_empty()
+        self.phase == Phase::Ready
+            && self
+                .checklist(now)
+                .blocking(false, !self.cfg.auto_launch)
+                .is_empty()
     }
 
     /// A LAUNCH from the leading supervisor: `Ok` when it starts, else the blocking checks (or
@@ -224,7 +214,7 @@ impl Bridge {
         if self.phase != Phase::Ready {
             return Err(LaeiCheck::empty());
         }
-        let blocking = self.launch_blocking(now, forced);
+        let blocking = self.checklist(now).blocking(forced, false);
         if !blocking.is_empty() {
             out.push(Output::Event(Event::LaunchRefused { failed: blocking }));
             return Err(blocking);
@@ -267,8 +257,9 @@ impl Bridge {
         if self.cfg.auto_launch && !self.auto_launch_used {
             // `--auto-launch` is the operator's go given in advance: what an operator may
             // override (a peer not heard, say, on a one-vehicle SITL) is logged, not waited for.
-            if self.launch_blocking(now, true).is_empty() {
-                let forced = !self.launch_blocking(now, false).is_empty();
+            let c = self.checklist(now);
+            if c.blocking(true, false).is_empty() {
+                let forced = !c.blocking(false, false).is_empty();
                 let _ = self.start_launch(now, forced, out);
             }
         }
