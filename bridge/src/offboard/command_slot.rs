@@ -85,6 +85,7 @@ impl CommandSlot {
 
     /// When the command in flight was last sent, and its answer deadline, relative to `now`
     /// (for the model check's state key).
+    #[cfg(test)]
     pub fn timing(&self, now: Duration) -> Option<(Duration, Duration)> {
         self.in_flight.as_ref().map(|f| {
             (
