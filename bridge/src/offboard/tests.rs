@@ -341,16 +341,19 @@ pub(super) fn into_arming(b: &mut Bridge, px4: &Script) -> u64 {
 }
 
 /// ARM accepted, OFFBOARD requested and accepted (PX4's heartbeat not yet showing it).
-pub(super) fn into_entering_offboard(b: &mut Bridge, px4: &Script) -> u64 {
+/// [`into_arming`], then PX4 answers the ARM with `result`: the time, and what the bridge sent.
+pub(super) fn arm_answered(b: &mut Bridge, px4: &Script, result: MavResult) -> (u64, Vec<Output>) {
     let t = into_arming(b, px4);
     let out = b.on_mavlink(
         ms(t),
         &PX4,
-        &ack(
-            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-            MavResult::MAV_RESULT_ACCEPTED,
-        ),
+        &ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, result),
     );
+    (t, out)
+}
+
+pub(super) fn into_entering_offboard(b: &mut Bridge, px4: &Script) -> u64 {
+    let (t, out) = arm_answered(b, px4, MavResult::MAV_RESULT_ACCEPTED);
     assert_eq!(
         commands(&out),
         vec![(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 6.0)]

@@ -256,15 +256,7 @@ fn an_arm_without_an_answer_is_never_followed_by_another_in_that_launch() {
 fn offboard_refused_too_often_disarms_what_the_launch_armed_and_abandons() {
     let mut b = auto_bridge();
     let ground = Script::ground();
-    let t = into_arming(&mut b, &ground);
-    let _ = b.on_mavlink(
-        ms(t),
-        &PX4,
-        &ack(
-            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-            MavResult::MAV_RESULT_ACCEPTED,
-        ),
-    );
+    let (t, _) = arm_answered(&mut b, &ground, MavResult::MAV_RESULT_ACCEPTED);
     // The first OFFBOARD request (sent on the ARM ACK) is refused too.
     let _ = b.on_mavlink(
         ms(t + 5),
@@ -362,15 +354,7 @@ fn a_pilots_mode_change_between_arm_attempts_ends_the_launch_without_another_arm
     // send two more ARMs in the pilot's mode.
     let mut b = auto_bridge();
     let ground = Script::ground();
-    let t = into_arming(&mut b, &ground);
-    let _ = b.on_mavlink(
-        ms(t),
-        &PX4,
-        &ack(
-            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-            MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
-        ),
-    );
+    let (t, _) = arm_answered(&mut b, &ground, MavResult::MAV_RESULT_TEMPORARILY_REJECTED);
     assert!(
         matches!(b.phase(), Phase::Priming { .. }),
         "{:?}",
